@@ -1,0 +1,361 @@
+"""Run configuration: frozen dataclasses read from YAML, validated key by key.
+
+Every field carries a one-line doc (meaning, unit, range) used for error messages and CLI help.
+Unknown keys are rejected with a "did you mean" hint; every value is type- and range-checked.
+Imports only the standard library, yaml and `errors`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from .errors import ConfigError
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+CONFIG_DIR = PACKAGE_ROOT / "configs"
+DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
+
+
+def option(default, doc: str, *, lo=None, hi=None, choices=None):
+    """A config field with its doc, inclusive range and allowed values."""
+    return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices})
+
+
+def section(cls):
+    return field(default_factory=cls, metadata={"doc": cls.__doc__.strip().splitlines()[0]})
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """The driver: a feed-forward network from sensor inputs to steer and accelerate."""
+
+    hidden_layers: int = option(3, "number of hidden layers (0-10)", lo=0, hi=10)
+    neurons_per_layer: int = option(6, "neurons in each hidden layer (1-64)", lo=1, hi=64)
+    activation: str = option("tanh", "hidden-layer activation; the output layer is always tanh",
+                             choices=("tanh", "relu"))
+    bias: float = option(1.0, "the constant bias input fed to every neuron (-10 to 10)", lo=-10.0, hi=10.0)
+    init_range: float = option(1.0, "initial weights are uniform in (-a, a) (0 to 100)", lo=0.0, hi=100.0)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Distance rays cast from the car's nose against the road boundary."""
+
+    count: int = option(5, "number of rays (1-32)", lo=1, hi=32)
+    length_m: float = option(25.0, "ray length in metres (1-500)", lo=1.0, hi=500.0)
+    spread_deg: float = option(180.0, "angle between the outermost rays in degrees (0-360)", lo=0.0, hi=360.0)
+    origin_ahead_m: float = option(1.5, "ray origin ahead of the car centre in metres (0-10)", lo=0.0, hi=10.0)
+    height_m: float = option(0.5, "ray height above the road in metres (0-5)", lo=0.0, hi=5.0)
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """One generation's drive: time step and the rules that freeze a car."""
+
+    dt_s: float = option(0.02, "physics time step in seconds (0.001-0.1; the thesis ran 50 Hz)", lo=0.001, hi=0.1)
+    max_s: float = option(40.0, "longest drive in seconds (1-3600)", lo=1.0, hi=3600.0)
+    stall_s: float = option(10.0, "length of the stall window in seconds (0.1-3600)", lo=0.1, hi=3600.0)
+    stall_progress_m: float = option(
+        10.0, "a car gaining less route progress than this (m) in a stall window freezes (0-10000)",
+        lo=0.0, hi=10000.0)
+    chunk_steps: int = option(
+        250, "physics steps per kernel launch; the host checks 'all frozen' between launches (1-100000)",
+        lo=1, hi=100000)
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The car: single-track dynamics (`dynamic`) or the plain kinematic bicycle."""
+
+    model: str = option("dynamic", "vehicle model", choices=("dynamic", "kinematic"))
+    length_m: float = option(4.5, "body length in metres (1-20)", lo=1.0, hi=20.0)
+    width_m: float = option(1.8, "body width in metres (0.5-5)", lo=0.5, hi=5.0)
+    mass_kg: float = option(1500.0, "mass in kg (100-50000)", lo=100.0, hi=50000.0)
+    wheelbase_m: float = option(2.7, "axle-to-axle distance in metres (0.5-10)", lo=0.5, hi=10.0)
+    cg_to_front_m: float = option(1.2, "centre of gravity to front axle in metres, less than the wheelbase",
+                                  lo=0.1, hi=9.9)
+    yaw_inertia_kgm2: float = option(2500.0, "yaw moment of inertia in kg m^2 (10-1e6)", lo=10.0, hi=1e6)
+    max_steer_deg: float = option(35.0, "largest front-wheel steer angle in degrees (30-55)", lo=30.0, hi=55.0)
+    steer_rate_dps: float = option(120.0, "steering rate limit in degrees per second (1-2000)", lo=1.0, hi=2000.0)
+    engine_force_n: float = option(6000.0, "drive force at full throttle in newtons (0-1e6)", lo=0.0, hi=1e6)
+    brake_force_n: float = option(12000.0, "brake force at full brake in newtons (0-1e6)", lo=0.0, hi=1e6)
+    reverse_speed_mps: float = option(3.0, "reverse speed cap in m/s (0-20)", lo=0.0, hi=20.0)
+    drag_n_per_mps2: float = option(0.45, "aerodynamic drag force per (m/s)^2 in N s^2/m^2 (0-100)", lo=0.0, hi=100.0)
+    rolling_resistance: float = option(0.015, "rolling resistance coefficient, force / (m g) (0-1)", lo=0.0, hi=1.0)
+    cornering_stiffness_n_per_rad: float = option(
+        80000.0, "cornering stiffness of each axle in N/rad (100-1e7)", lo=100.0, hi=1e7)
+    mu: float = option(0.9, "tyre-road friction coefficient (0.05-3)", lo=0.05, hi=3.0)
+    kinematic_below_mps: float = option(
+        2.0, "the dynamic model blends into the kinematic one below this speed in m/s (0.1-10)", lo=0.1, hi=10.0)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """One experiment: a population evolving on one scenario."""
+
+    preset: str | None = option(None, "apply a named preset before the file's own keys", choices=(None, "thesis"))
+    scenario: str = option("town", "scenario name under scenarios/ or a path to a scenario file")
+    seed: int = option(0, "random seed (0 to 2^31-1)", lo=0, hi=2**31 - 1)
+    generations: int = option(50, "generations to evolve (1-1000000)", lo=1, hi=1_000_000)
+    population: int = option(100, "cars per generation (2-100000)", lo=2, hi=100_000)
+    selection: str = option("tournament", "parent selection method",
+                            choices=("tournament", "elitist", "tournament_random", "roulette"))
+    tournament_size: int = option(3, "cars per tournament (2-1000)", lo=2, hi=1000)
+    elitist_fraction: float = option(0.5, "elitist: parents come from this best fraction (0-1)", lo=0.0, hi=1.0)
+    random_fraction: float = option(
+        0.2, "tournament_random: this worst fraction by rank gets fresh random genomes (0-1)", lo=0.0, hi=1.0)
+    elites: int = option(1, "best genomes copied unchanged into the next generation (0-100000)", lo=0, hi=100_000)
+    mutation: str = option("multiplicative", "mutation kind: w *= U(1-r, 1+r), or w += N(0, r^2)",
+                           choices=("multiplicative", "gaussian"))
+    mutation_chance: float = option(50.0, "chance in percent that each weight mutates (0-100)", lo=0.0, hi=100.0)
+    mutation_rate: float = option(3.0, "mutation size r in percent (0-1000)", lo=0.0, hi=1000.0)
+    network: NetworkConfig = section(NetworkConfig)
+    sensors: SensorConfig = section(SensorConfig)
+    normalize_inputs: bool = option(True, "inputs scaled: distances / ray length, speed / 30 m/s (true|false)")
+    navigator: bool = option(False, "add 3 inputs: signed turn angles of the next 3 route segments / pi")
+    episode: EpisodeConfig = section(EpisodeConfig)
+    vehicle: VehicleConfig = section(VehicleConfig)
+    fitness: str = option("route", "fitness: metres of route progress, or the thesis's waypoint formula",
+                          choices=("route", "seed"))
+    checkpoint_every: int = option(1, "write a checkpoint every N generations (1-1000000)", lo=1, hi=1_000_000)
+    record_best: bool = option(True, "store the best car's trajectory each generation for replays")
+
+    @property
+    def n_inputs(self) -> int:
+        """Network inputs: one per ray, the speed, and 3 navigator angles when enabled."""
+        return self.sensors.count + 1 + (3 if self.navigator else 0)
+
+    @property
+    def layer_sizes(self) -> tuple[int, ...]:
+        """Widths from inputs to the 2 outputs (steer, accelerate)."""
+        hidden = (self.network.neurons_per_layer,) * self.network.hidden_layers
+        return (self.n_inputs, *hidden, 2)
+
+    @property
+    def max_steps(self) -> int:
+        return int(round(self.episode.max_s / self.episode.dt_s))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def digest(self) -> str:
+        """Hash of everything that shapes the results (checkpoints refuse a different one)."""
+        d = self.to_dict()
+        d.pop("generations")  # a resumed run may extend its length
+        d.pop("checkpoint_every")
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# The thesis's behaviour (its options screen and code), applied by `preset: thesis`.
+PRESETS: dict[str, dict] = {
+    "thesis": {
+        "population": 20,
+        "selection": "tournament",
+        "mutation": "multiplicative",
+        "mutation_chance": 50.0,
+        "mutation_rate": 3.0,
+        "elites": 1,
+        "network": {"hidden_layers": 3, "neurons_per_layer": 6, "activation": "tanh", "bias": 1.0,
+                    "init_range": 1.0},
+        "sensors": {"count": 5, "length_m": 25.0, "spread_deg": 180.0},
+        "normalize_inputs": False,
+        "navigator": False,
+        "fitness": "seed",
+        "episode": {"dt_s": 0.02},
+    },
+}
+
+
+# ---------------------------------------------------------------- reading and validation
+
+def _fields(cls) -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(cls)}
+
+
+def _allowed_text(f: dataclasses.Field) -> str:
+    m = f.metadata
+    if m.get("choices"):
+        return "allowed: " + ", ".join("null" if c is None else str(c) for c in m["choices"])
+    if m.get("lo") is not None:
+        return f"allowed: {m['lo']} to {m['hi']}"
+    return m.get("doc", "")
+
+
+def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -> Any:
+    """Type- and range-check one leaf value; returns it converted (int -> float where needed)."""
+    kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    m = f.metadata
+
+    def bad(what: str):
+        raise ConfigError(f"{what}; {_allowed_text(f)} ({m.get('doc', '')})", file=file, key=key)
+
+    if m.get("choices"):
+        if value not in m["choices"] or isinstance(value, bool):
+            bad(f"unknown value {value!r}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            bad(f"expected true or false, got {value!r}")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            bad(f"expected an integer, got {value!r}")
+    elif kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            bad(f"expected a number, got {value!r}")
+        value = float(value)
+        if value != value:
+            bad("expected a number, got NaN")
+    elif kind == "str":
+        if not isinstance(value, str) or not value:
+            bad(f"expected a non-empty string, got {value!r}")
+    if m.get("lo") is not None and not (m["lo"] <= value <= m["hi"]):
+        bad(f"{value!r} is out of range")
+    return value
+
+
+def _build(cls, data: Any, prefix: str, file: str | None):
+    """Build dataclass `cls` from a mapping, rejecting unknown keys with a hint."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"expected a mapping of keys, got {type(data).__name__}", file=file,
+                          key=prefix.rstrip(".") or None)
+    fields = _fields(cls)
+    kwargs = {}
+    for name, value in data.items():
+        key = f"{prefix}{name}"
+        if name not in fields:
+            hint = difflib.get_close_matches(str(name), fields.keys(), n=1)
+            tip = f"; did you mean '{prefix}{hint[0]}'?" if hint else ""
+            raise ConfigError(f"unknown key{tip} (allowed: {', '.join(fields)})", file=file, key=key)
+        f = fields[name]
+        if dataclasses.is_dataclass(f.default_factory if f.default_factory is not dataclasses.MISSING else None):
+            kwargs[name] = _build(f.default_factory, value, key + ".", file)
+        else:
+            kwargs[name] = _check_value(f, value, key, file)
+    return cls(**kwargs)
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _cross_checks(cfg: RunConfig, file: str | None) -> None:
+    """Rules that involve more than one key."""
+    if cfg.vehicle.cg_to_front_m >= cfg.vehicle.wheelbase_m:
+        raise ConfigError(f"must be less than vehicle.wheelbase_m ({cfg.vehicle.wheelbase_m})",
+                          file=file, key="vehicle.cg_to_front_m")
+    if cfg.elites >= cfg.population:
+        raise ConfigError(f"must be less than population ({cfg.population})", file=file, key="elites")
+    if cfg.selection in ("tournament", "tournament_random") and cfg.tournament_size > cfg.population:
+        raise ConfigError(f"must not exceed population ({cfg.population})", file=file, key="tournament_size")
+    if cfg.selection == "elitist" and round(cfg.elitist_fraction * cfg.population) < 2:
+        raise ConfigError(f"must leave at least 2 parents out of population {cfg.population}",
+                          file=file, key="elitist_fraction")
+
+
+def parse_set(item: str) -> tuple[str, Any]:
+    """Split one `--set KEY=VALUE`; the value is read as YAML (numbers, booleans, strings)."""
+    if "=" not in item:
+        raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. --set network.hidden_layers=2")
+    key, raw = item.split("=", 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f"--set {item!r}: the key is empty")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    return key, value
+
+
+def _nest(key: str, value: Any) -> dict:
+    out: Any = value
+    for part in reversed(key.split(".")):
+        out = {part: out}
+    return out
+
+
+def read_yaml_mapping(path: Path) -> dict:
+    """Read a YAML file that must hold a mapping; one-line errors for missing, empty or malformed."""
+    if not path.exists():
+        raise ConfigError("file not found", file=str(path))
+    if path.is_dir():
+        raise ConfigError("is a folder, expected a YAML file", file=str(path))
+    text = path.read_text(encoding="utf-8", errors="replace")
+    if not text.strip():
+        raise ConfigError("the file is empty; use configs/default.yaml when you mean the defaults",
+                          file=str(path))
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"malformed YAML: {where}{problem}", file=str(path)) from None
+    if data is None:
+        raise ConfigError("the file holds no keys; use configs/default.yaml when you mean the defaults",
+                          file=str(path))
+    if not isinstance(data, dict):
+        raise ConfigError(f"expected a mapping of keys at the top, got {type(data).__name__}", file=str(path))
+    return data
+
+
+def resolve(data: dict, overrides: list[str] = (), file: str | None = None) -> RunConfig:
+    """Defaults, then the preset, then the file's keys, then each `--set`."""
+    data = dict(data)
+    for item in overrides:
+        key, value = parse_set(item)
+        try:
+            _build(RunConfig, _nest(key, value), "", None)  # validate alone, to name the --set in errors
+        except ConfigError as exc:
+            raise ConfigError(f"--set {item}: {exc.message}", key=exc.key) from None
+        data = _merge(data, _nest(key, value))
+    preset = data.get("preset")
+    if preset is not None:
+        _check_value(_fields(RunConfig)["preset"], preset, "preset", file)
+        data = _merge(PRESETS[preset], {k: v for k, v in data.items() if k != "preset"})
+    cfg = _build(RunConfig, data, "", file)
+    cfg = dataclasses.replace(cfg, preset=None)  # resolved: every value is explicit now
+    _cross_checks(cfg, file)
+    return cfg
+
+
+def load(path: str | Path | None = None, overrides: list[str] = ()) -> tuple[RunConfig, str]:
+    """Load a run config file (default: configs/default.yaml); returns (config, config name)."""
+    path = Path(path) if path else DEFAULT_CONFIG
+    data = read_yaml_mapping(path)
+    return resolve(data, overrides, file=str(path)), path.stem
+
+
+def dump(cfg: RunConfig) -> str:
+    """The fully resolved config as YAML; loading it gives the same config."""
+    return yaml.safe_dump(cfg.to_dict(), sort_keys=False)
+
+
+def describe() -> list[tuple[str, str]]:
+    """(dotted key, doc) for every option, for CLI help."""
+    out = []
+
+    def walk(cls, prefix):
+        for f in dataclasses.fields(cls):
+            if f.default_factory is not dataclasses.MISSING and dataclasses.is_dataclass(f.default_factory):
+                walk(f.default_factory, f"{prefix}{f.name}.")
+            else:
+                out.append((prefix + f.name, f.metadata.get("doc", "")))
+
+    walk(RunConfig, "")
+    return out
