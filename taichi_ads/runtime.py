@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 
 import taichi as ti
 
@@ -28,7 +31,8 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         if threads < 1:
             raise ConfigError(f"--threads {threads}: must be at least 1")
         kwargs["cpu_max_num_threads"] = threads
-    ti.init(**kwargs)
+    with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints its arch banner
+        ti.init(**kwargs)
     if arch != "cpu" and ti.lang.impl.current_cfg().arch == ti.cpu:
         raise ConfigError(f"--arch {arch}: Taichi has no {arch} device here; use --arch cpu")
     _started = want

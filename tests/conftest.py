@@ -15,3 +15,19 @@ def taichi_cpu():
     threads = int(os.environ.get("TAICHI_ADS_TEST_THREADS", "2"))
     runtime.init("cpu", threads=threads)
     yield
+
+
+def osm_dir() -> Path:
+    """The shared OSM extracts: skip with a reason on a user's clone, fail in CI where they must exist."""
+    path = Path(os.environ.get("TAICHI_ADS_OSM_DIR", REPO.parent / "shared" / "osm"))
+    if not path.is_dir() or not any(path.glob("*.osm*")):
+        reason = f"needs the OSM test extracts in {path} (set TAICHI_ADS_OSM_DIR)"
+        if os.environ.get("TAICHI_ADS_REQUIRE_SHARED") == "1":
+            pytest.fail(reason + "; TAICHI_ADS_REQUIRE_SHARED=1 says they must be there")
+        pytest.skip(reason)
+    return path
+
+
+@pytest.fixture
+def shared_osm_dir() -> Path:
+    return osm_dir()

@@ -1,0 +1,250 @@
+"""The `taichi-ads` command: run, resume, plot, replay, scenario, bench.
+
+Exit codes: 0 done; 2 bad input (one line on stderr naming the file or key, no traceback);
+1 anything unexpected; 130 interrupted after the checkpoint was written.
+Taichi is imported only by the subcommands that simulate, so bad input fails fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import traceback
+from datetime import datetime
+from pathlib import Path
+
+os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+
+from . import config as config_mod  # noqa: E402
+from .errors import UserError  # noqa: E402
+
+EXIT_OK, EXIT_UNEXPECTED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad option is one line and exit code 2."""
+
+    def error(self, message):
+        raise UserError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _add_backend(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--threads", type=_positive_int, default=None, help="cap Taichi's CPU threads")
+    p.add_argument("--arch", choices=("cpu", "cuda", "vulkan"), default="cpu", help="Taichi backend")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    top = _Parser(prog="taichi-ads", description=__doc__.splitlines()[0])
+    sub = top.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="evolve drivers from a YAML config (default: configs/default.yaml)")
+    run.add_argument("config", nargs="?", help="run config YAML")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a config key, dotted (network.hidden_layers=2); repeatable")
+    run.add_argument("--out", type=Path, help="run directory (default results/<config-name>-<timestamp>/)")
+    run.add_argument("--resume", type=Path, metavar="DIR", help="continue the stopped run in DIR")
+    run.add_argument("--quiet", action="store_true", help="no progress lines")
+    _add_backend(run)
+
+    keys = sub.add_parser("keys", help="list every config key with its meaning, unit and range")
+    keys.add_argument("--grep", default="", help="only keys containing this text")
+
+    plot = sub.add_parser("plot", help="write DIR/fitness.png and DIR/diversity.png from a run's history")
+    plot.add_argument("run_dir", type=Path)
+
+    replay = sub.add_parser("replay", help="draw the recorded best drivers of a run over its map")
+    replay.add_argument("run_dir", type=Path)
+    replay.add_argument("--generation", type=int, action="append", help="generation(s) to draw")
+    replay.add_argument("--out", type=Path, help="PNG path (default DIR/replay.png)")
+
+    scen = sub.add_parser("scenario", help="list, build or draw scenarios")
+    ssub = scen.add_subparsers(dest="action", required=True, parser_class=_Parser)
+    ssub.add_parser("list", help="scenario names under scenarios/")
+    show = ssub.add_parser("show", help="draw roads, walls, route and spawn to a PNG")
+    show.add_argument("name")
+    show.add_argument("--out", type=Path, required=True)
+    build = ssub.add_parser("build", help="compile a scenario (and cache it); print its size")
+    build.add_argument("name")
+
+    bench = sub.add_parser("bench", help="simulator speed in car-steps per second (no GA)")
+    bench.add_argument("--population", type=_positive_int, nargs="+", default=[20, 1024, 4096])
+    bench.add_argument("--steps", type=_positive_int, default=2000, help="physics steps per population")
+    bench.add_argument("--scenario", default="town")
+    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a config key of the default config")
+    _add_backend(bench)
+    return top
+
+
+# ---------------------------------------------------------------- subcommands
+
+
+def _cmd_run(args) -> int:
+    if args.resume and args.config:
+        raise UserError("give either CONFIG or --resume DIR, not both")
+    if args.resume:
+        from .evolve import load_for_resume
+        run_dir = args.resume
+        if not run_dir.is_dir():
+            raise UserError("no such run directory", file=str(run_dir))
+        cfg = load_for_resume(run_dir, args.set)
+        name = _saved_name(run_dir)
+    else:
+        cfg, name = config_mod.load(args.config, args.set)
+        stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+        run_dir = args.out or Path("results") / f"{name}-{stamp}"
+    from .scenario.store import load_scenario
+    load_scenario(cfg.scenario)  # bad scenario: fail before starting Taichi
+
+    from . import runtime
+    runtime.init(args.arch, args.threads)
+    from .evolve import Interrupted, evolve, prepare_run_dir
+    if not args.resume:
+        prepare_run_dir(cfg, run_dir)
+        (run_dir / "name.txt").write_text(name + "\n")
+    progress = None if args.quiet else _progress_printer()
+    print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
+    try:
+        summary = evolve(cfg, name, run_dir, resume=bool(args.resume), progress=progress,
+                         threads=args.threads, arch=args.arch)
+    except Interrupted:
+        print(f"taichi-ads: interrupted; checkpoint saved. Continue with: taichi-ads run --resume {run_dir}",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    print(f"taichi-ads: done: best fitness {summary['best_fitness']:.1f} (generation "
+          f"{summary['best_generation']}), {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
+          f"{summary['wall_s']:.1f} s. Results in {run_dir}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _saved_name(run_dir: Path) -> str:
+    p = run_dir / "name.txt"
+    return p.read_text().strip() if p.exists() else run_dir.name
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def _progress_printer():
+    from rich.console import Console
+    console = Console(stderr=True, highlight=False)
+    started = time.perf_counter()
+    first: dict = {}
+
+    def show(row: dict, cfg, wall_total: float) -> None:
+        gen = row["generation"] + 1
+        first.setdefault("gen", gen - 1)
+        elapsed = time.perf_counter() - started
+        done_here = gen - first["gen"]
+        left = elapsed / max(done_here, 1) * (cfg.generations - gen)
+        rate = row["car_steps"] / row["wall_s"] if row["wall_s"] > 0 else 0.0
+        console.print(
+            f"gen {gen:>4}/{cfg.generations}  best {row['max_fitness']:8.1f}  median {row['median_fitness']:8.1f}"
+            f"  alive {row['alive_at_end']:>5}/{cfg.population}  {rate / 1e6:6.2f} M car-steps/s"
+            f"  elapsed {_clock(elapsed)}  left {_clock(left)}")
+
+    return show
+
+
+def _cmd_keys(args) -> int:
+    for key, doc in config_mod.describe():
+        if args.grep in key:
+            print(f"{key:40s} {doc}")
+    return EXIT_OK
+
+
+def _cmd_plot(args) -> int:
+    from .plots import plot_diversity, plot_fitness
+    a = plot_fitness(args.run_dir)
+    b = plot_diversity(args.run_dir)
+    print(f"wrote {a} and {b}")
+    return EXIT_OK
+
+
+def _cmd_replay(args) -> int:
+    from .plots import plot_replay
+    from .scenario.store import load_scenario
+    cfg_path = args.run_dir / "config.yaml"
+    cfg = config_mod.resolve(config_mod.read_yaml_mapping(cfg_path), file=str(cfg_path))
+    out = plot_replay(args.run_dir, load_scenario(cfg.scenario), args.out or args.run_dir / "replay.png",
+                      args.generation)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _cmd_scenario(args) -> int:
+    from .scenario import store
+    if args.action == "list":
+        for name in store.list_scenarios():
+            print(name)
+        return EXIT_OK
+    t0 = time.perf_counter()
+    scenario = store.load_scenario(args.name)
+    took = time.perf_counter() - t0
+    if args.action == "show":
+        from .scenario.draw import draw_scenario
+        draw_scenario(scenario, args.out)
+        print(f"wrote {args.out}")
+    else:
+        print(f"{scenario.name}: {len(scenario.walls)} wall segments, {len(scenario.faces)} triangles, "
+              f"route {scenario.route_length_m:.0f} m ({len(scenario.route)} waypoints, "
+              f"{'loop' if scenario.route_closed else 'open'}), built in {took:.2f} s")
+    return EXIT_OK
+
+
+def _cmd_bench(args) -> int:
+    from . import runtime
+    cfg = config_mod.resolve({"scenario": args.scenario}, args.set)
+    from .scenario.store import load_scenario
+    scenario = load_scenario(cfg.scenario)
+    runtime.init(args.arch, args.threads)
+    from .bench import run_bench, format_table
+    report = run_bench(cfg, scenario, args.population, args.steps, threads=args.threads, arch=args.arch)
+    if args.json:
+        import json
+        print(json.dumps(report))
+    else:
+        print(format_table(report))
+    return EXIT_OK
+
+
+COMMANDS = {"run": _cmd_run, "keys": _cmd_keys, "plot": _cmd_plot, "replay": _cmd_replay,
+            "scenario": _cmd_scenario, "bench": _cmd_bench}
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except UserError as exc:
+        print(f"taichi-ads: error: {exc.line()}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("taichi-ads: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception:  # a bug: keep the traceback for the report
+        traceback.print_exc()
+        print("taichi-ads: unexpected error (a bug: please report it with the traceback above)",
+              file=sys.stderr)
+        return EXIT_UNEXPECTED
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

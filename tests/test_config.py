@@ -1,0 +1,179 @@
+"""Config validation and the CLI's bad-input contract: exit 2, one line naming the file or key."""
+
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from taichi_ads import config
+from taichi_ads.cli import main
+from taichi_ads.errors import ConfigError
+
+from .conftest import REPO
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    err = capsys.readouterr().err
+    return code, err
+
+
+def write(tmp_path, text, name="cfg.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def assert_one_line_error(code, err, *needles):
+    assert code == 2
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+
+
+# ---------------------------------------------------------------- one fixture per error
+
+
+def test_unknown_key_is_named_with_a_hint(tmp_path, capsys):
+    p = write(tmp_path, "populaton: 20\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, str(p), "populaton", "did you mean 'population'")
+
+
+def test_unknown_nested_key_is_named_dotted(tmp_path, capsys):
+    p = write(tmp_path, "network:\n  hiden_layers: 2\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, "network.hiden_layers", "network.hidden_layers")
+
+
+def test_wrong_type_is_named(tmp_path, capsys):
+    p = write(tmp_path, "population: many\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, "'population'", "expected an integer", "2 to 100000")
+
+
+def test_value_out_of_range_is_named(tmp_path, capsys):
+    p = write(tmp_path, "network:\n  hidden_layers: 11\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, "network.hidden_layers", "out of range", "0 to 10")
+
+
+def test_unknown_enum_value_lists_the_allowed(tmp_path, capsys):
+    p = write(tmp_path, "selection: rank\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, "'selection'", "'rank'", "tournament, elitist, tournament_random, roulette")
+
+
+def test_missing_scenario_is_named(tmp_path, capsys):
+    p = write(tmp_path, "scenario: atlantis\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, "atlantis", "town")
+
+
+def test_missing_config_file_is_named(tmp_path, capsys):
+    code, err = run_cli(capsys, "run", str(tmp_path / "nope.yaml"))
+    assert_one_line_error(code, err, "nope.yaml", "not found")
+
+
+def test_malformed_yaml_names_file_and_line(tmp_path, capsys):
+    p = write(tmp_path, "seed: 1\nnetwork: [1, 2\npopulation: 3\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, str(p), "malformed YAML", "line")
+
+
+def test_empty_config_file_says_it_is_empty(tmp_path, capsys):
+    p = write(tmp_path, "\n  \n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, str(p), "empty", "configs/default.yaml")
+
+
+def test_bad_set_value_is_named(capsys):
+    code, err = run_cli(capsys, "run", "--set", "network.hidden_layers=abc")
+    assert_one_line_error(code, err, "--set network.hidden_layers=abc", "expected an integer")
+
+
+def test_set_without_equals_is_rejected(capsys):
+    code, err = run_cli(capsys, "run", "--set", "population")
+    assert_one_line_error(code, err, "KEY=VALUE")
+
+
+def test_bad_option_is_one_line(capsys):
+    code, err = run_cli(capsys, "run", "--threads", "zero")
+    assert_one_line_error(code, err, "--threads")
+
+
+def test_cross_key_rule_names_the_key(tmp_path, capsys):
+    p = write(tmp_path, "population: 5\nelites: 5\n")
+    code, err = run_cli(capsys, "run", str(p))
+    assert_one_line_error(code, err, "'elites'", "less than population")
+
+
+def test_console_script_exits_2_without_traceback(tmp_path):
+    p = write(tmp_path, "mutation: bitflip\n")
+    proc = subprocess.run([sys.executable, "-m", "taichi_ads", "run", str(p)], capture_output=True, text=True,
+                          cwd=REPO, timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "mutation" in proc.stderr and "multiplicative, gaussian" in proc.stderr
+
+
+# ---------------------------------------------------------------- resolution
+
+
+def test_default_config_file_equals_code_defaults_where_it_speaks():
+    cfg, name = config.load()
+    assert name == "default"
+    assert cfg.scenario == "town" and cfg.population == 100
+    assert cfg.layer_sizes == (6, 6, 6, 6, 2)
+
+
+def test_set_overrides_dotted_keys():
+    cfg, _ = config.load(None, ["network.hidden_layers=2", "selection=roulette", "mutation_rate=2.5"])
+    assert cfg.network.hidden_layers == 2 and cfg.selection == "roulette" and cfg.mutation_rate == 2.5
+
+
+def test_thesis_preset_sets_the_thesis_behaviour():
+    cfg, _ = config.load(REPO / "configs" / "thesis.yaml")
+    assert cfg.population == 20 and cfg.fitness == "seed" and not cfg.normalize_inputs
+    assert cfg.mutation == "multiplicative" and cfg.sensors.count == 5 and cfg.sensors.length_m == 25
+    assert (cfg.network.hidden_layers, cfg.network.neurons_per_layer) == (3, 6)
+
+
+def test_file_keys_override_the_preset():
+    cfg = config.resolve({"preset": "thesis", "population": 50})
+    assert cfg.population == 50 and cfg.fitness == "seed"
+
+
+def test_resolved_dump_reloads_to_the_same_config(tmp_path):
+    cfg = config.resolve({"preset": "thesis", "seed": 7, "navigator": True, "vehicle": {"model": "kinematic"}})
+    p = tmp_path / "config.yaml"
+    p.write_text(config.dump(cfg))
+    again, _ = config.load(p)
+    assert again == cfg and again.digest() == cfg.digest()
+
+
+def test_navigator_adds_three_inputs():
+    assert config.resolve({"navigator": True}).n_inputs == config.resolve({}).n_inputs + 3
+
+
+def test_every_option_has_a_doc():
+    for key, doc in config.describe():
+        assert doc, key
+
+
+def test_int_given_for_float_is_accepted_but_bool_is_not():
+    assert config.resolve({"mutation_rate": 2}).mutation_rate == 2.0
+    with pytest.raises(ConfigError):
+        config.resolve({"mutation_rate": True})
+
+
+def test_all_shipped_configs_are_valid():
+    for p in (REPO / "configs").glob("*.yaml"):
+        data = yaml.safe_load(p.read_text())
+        if "base" in data:  # sweep files (a later issue)
+            continue
+        config.load(p)

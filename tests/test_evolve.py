@@ -1,0 +1,143 @@
+"""Whole runs: reproducibility across thread counts, resume, interrupts, every GA option, learning."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from taichi_ads import config, records
+from taichi_ads.evolve import evolve, load_for_resume, prepare_run_dir
+
+from .conftest import REPO
+
+TINY = ["population=20", "generations=4", "episode.max_s=8", "record_best=false"]
+
+
+def history_without_timing(run_dir):
+    with open(run_dir / "history.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert rows, "empty history"
+    for r in rows:
+        for col in records.TIMING_COLUMNS:
+            r.pop(col)
+    return rows
+
+
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True,
+                          cwd=REPO, timeout=kw.pop("timeout", 300), **kw)
+
+
+def run_in_process(tmp_path, name, overrides):
+    cfg = config.resolve({}, overrides)
+    out = tmp_path / name
+    prepare_run_dir(cfg, out)
+    summary = evolve(cfg, name, out)
+    return cfg, out, summary
+
+
+def test_history_has_the_documented_columns(tmp_path):
+    _, out, summary = run_in_process(tmp_path, "cols", TINY)
+    with open(out / "history.csv") as f:
+        header = f.readline().strip()
+    assert header == ("generation,max_fitness,median_fitness,mean_fitness,min_fitness,std_fitness,"
+                      "alive_at_end,diversity,sim_steps,car_steps,wall_s")
+    rows = records.read_history(out / "history.csv")
+    assert [r["generation"] for r in rows] == [0, 1, 2, 3]
+    for r in rows:
+        assert r["min_fitness"] <= r["median_fitness"] <= r["max_fitness"]
+        assert 0 < r["car_steps"] <= 20 * r["sim_steps"]
+    assert summary["generations_done"] == 4
+    for name in ("config.yaml", "checkpoint.npz", "best.npz", "summary.json"):
+        assert (out / name).exists(), name
+
+
+def test_same_seed_same_history_with_one_and_two_threads(tmp_path):
+    sets = [a for s in TINY + ["selection=roulette"] for a in ("--set", s)]
+    for threads in ("1", "2"):
+        proc = cli("run", *sets, "--threads", threads, "--quiet", "--out", str(tmp_path / f"t{threads}"))
+        assert proc.returncode == 0, proc.stderr
+    assert history_without_timing(tmp_path / "t1") == history_without_timing(tmp_path / "t2")
+
+
+def test_same_seed_twice_gives_identical_history_and_other_seed_differs(tmp_path):
+    _, a, _ = run_in_process(tmp_path, "a", TINY)
+    _, b, _ = run_in_process(tmp_path, "b", TINY)
+    _, c, _ = run_in_process(tmp_path, "c", TINY + ["seed=1"])
+    assert history_without_timing(a) == history_without_timing(b)
+    assert history_without_timing(a) != history_without_timing(c)
+
+
+def test_resume_equals_uninterrupted(tmp_path):
+    base = ["population=20", "episode.max_s=8", "record_best=false"]
+    _, full, _ = run_in_process(tmp_path, "full", base + ["generations=10"])
+    _, part, _ = run_in_process(tmp_path, "part", base + ["generations=4"])
+    cfg = load_for_resume(part, ["generations=10"])
+    evolve(cfg, "part", part, resume=True)
+    assert history_without_timing(full) == history_without_timing(part)
+    a = np.load(full / "checkpoint.npz")["genomes"]
+    b = np.load(part / "checkpoint.npz")["genomes"]
+    assert np.array_equal(a, b)
+
+
+def test_resume_refuses_other_settings(tmp_path, capsys):
+    from taichi_ads.cli import main
+    _, part, _ = run_in_process(tmp_path, "part", TINY)
+    code = main(["run", "--resume", str(part), "--set", "population=30"])
+    err = capsys.readouterr().err
+    assert code == 2 and "generations" in err and len(err.strip().splitlines()) == 1
+
+
+def test_ctrl_c_writes_checkpoint_exits_130_and_resume_finishes(tmp_path):
+    out = tmp_path / "int"
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "run", "--set", "population=50",
+                             "--set", "generations=200", "--set", "episode.max_s=8", "--out", str(out)],
+                            cwd=REPO, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and not (out / "history.csv").exists():
+        time.sleep(0.2)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    ckpt = records.Checkpoint.load(out)
+    rows = records.read_history(out / "history.csv")
+    assert ckpt.generation >= len(rows) >= 1  # nothing finished was lost
+    done = cli("run", "--resume", str(out), "--set", f"generations={ckpt.generation + 2}", "--quiet")
+    assert done.returncode == 0, done.stderr
+    assert len(records.read_history(out / "history.csv")) == ckpt.generation + 2
+
+
+@pytest.mark.parametrize("selection", ["tournament", "elitist", "tournament_random", "roulette"])
+@pytest.mark.parametrize("mutation", ["multiplicative", "gaussian"])
+def test_every_selection_and_mutation_runs(tmp_path, selection, mutation):
+    _, out, summary = run_in_process(tmp_path, f"{selection}-{mutation}",
+                                     TINY + [f"selection={selection}", f"mutation={mutation}"])
+    rows = records.read_history(out / "history.csv")
+    assert len(rows) == 4 and all(np.isfinite(r["max_fitness"]) for r in rows)
+    assert summary["best_fitness"] >= rows[0]["max_fitness"]
+
+
+def test_best_genome_replays_to_its_recorded_fitness(tmp_path):
+    cfg, out, summary = run_in_process(tmp_path, "best", ["population=20", "generations=3", "episode.max_s=10"])
+    best = np.load(out / "best.npz")
+    trajs = records.load_trajectories(out)
+    assert sorted(trajs) == [0, 1, 2]
+    assert float(best["fitness"]) == pytest.approx(summary["best_fitness"])
+    assert trajs[int(best["generation"])].shape[1] == 5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_default_config_learns_on_the_town(tmp_path, seed):
+    _, out, _ = run_in_process(tmp_path, f"learn{seed}", [f"seed={seed}", "generations=30", "record_best=false"])
+    rows = records.read_history(out / "history.csv")
+    first, last = rows[0]["max_fitness"], rows[-1]["max_fitness"]
+    assert len(rows) == 30
+    assert last >= 2 * first, (first, last)
+    assert first > 0
