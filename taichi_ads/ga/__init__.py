@@ -8,7 +8,7 @@ from __future__ import annotations
 from ..config import RunConfig
 from .population import PopulationFields
 from .select import SELECTORS
-from .vary import vary
+from .vary import write_offspring
 
 
 def breed(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
@@ -17,8 +17,8 @@ def breed(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
     Needs `pop.set_fitness` for generation gen first; seed and rates come from cfg per call.
     """
     SELECTORS[cfg.selection](pop, cfg, gen)
-    vary(pop, cfg, gen)
+    write_offspring(pop, cfg, gen)
     pop.swap()
 
 
-__all__ = ["PopulationFields", "SELECTORS", "breed", "vary"]
+__all__ = ["PopulationFields", "SELECTORS", "breed", "write_offspring"]

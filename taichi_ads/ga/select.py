@@ -50,6 +50,8 @@ def select_tournament(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
     members stay out of the pool for later slots. B is the drawn member with the best rank
     (fitness highest, ties to the lower index).
     """
+    if not 1 <= cfg.tournament_size <= pop.n_pop:
+        raise ValueError(f"tournament_size {cfg.tournament_size} must be 1 to n_pop ({pop.n_pop})")
     _tournament(pop.rank, pop.parents, pop.pool, cfg.tournament_size, cfg.seed, gen)
 
 

@@ -1,0 +1,44 @@
+"""Record files: atomic writes, checkpoint round trip, the true median."""
+
+import numpy as np
+import pytest
+
+from taichi_ads import records
+
+
+def test_atomic_write_leaves_old_file_when_writing_fails(tmp_path, monkeypatch):
+    target = tmp_path / "history.csv"
+    records.write_atomic(target, "old\n")
+
+    def boom(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(records.os, "replace", boom)
+    with pytest.raises(OSError):
+        records.write_atomic(target, "new\n")
+    assert target.read_text() == "old\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["history.csv"]  # no temp file left
+
+
+def test_generation_row_uses_the_true_median():
+    row = records.generation_row(3, np.array([1, 2, 3, 100], np.float32), 2, 0.5, 10, 40, 0.1)
+    assert row["median_fitness"] == 2.5 and row["max_fitness"] == 100 and row["min_fitness"] == 1
+    assert row["mean_fitness"] == pytest.approx(26.5)
+
+
+def test_history_csv_round_trips(tmp_path):
+    rows = [records.generation_row(g, np.array([g, g + 1.25]), 1, 0.1, 5, 9, 0.01) for g in range(3)]
+    records.write_atomic(tmp_path / "history.csv", records.history_csv(rows))
+    assert records.read_history(tmp_path / "history.csv") == rows
+
+
+def test_checkpoint_round_trips(tmp_path):
+    ck = records.Checkpoint(generation=4, genomes=np.random.default_rng(0).random((5, 3), dtype=np.float32),
+                            fitness=np.arange(5, dtype=np.float32), config_digest="abc",
+                            history=[{"generation": 0, "max_fitness": 1.5}], best_genome=np.ones(3, np.float32),
+                            best_fitness=9.5, best_generation=2, wall_s=1.25)
+    ck.save(tmp_path)
+    back = records.Checkpoint.load(tmp_path)
+    assert back.generation == 4 and back.config_digest == "abc" and back.history == ck.history
+    assert np.array_equal(back.genomes, ck.genomes) and back.genomes.dtype == np.float32
+    assert back.best_fitness == 9.5 and back.best_generation == 2
