@@ -1,0 +1,140 @@
+"""`FitnessFields`: route progress per car, the fitness formula and the stall rule.
+
+Progress is the car's arc length along the route polyline, found by projecting onto a small
+window of segments around the car's current one (O(1) per step) and unwrapped across a loop's
+seam with a lap counter, so laps accumulate and driving backwards lowers it. Fitness is
+maximised: 'route' is the progress in metres; 'seed' is the thesis's formula. Imports only `config`.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from ..config import RunConfig
+
+WINDOW = 3  # segments searched either side of the current one
+
+
+@ti.data_oriented
+class FitnessFields:
+    """Route position, progress, stall window and fitness per car."""
+
+    STATE = ("segment", "laps", "s_now", "progress", "window_progress", "window_steps", "fitness",
+             "offset")
+
+    def __init__(self, cfg: RunConfig, n_cars: int):
+        self.n_cars = n_cars
+        self.seed_formula = cfg.fitness == "seed"
+        self.stall_steps = max(1, int(round(cfg.episode.stall_s / cfg.episode.dt_s)))
+        self.stall_progress_m = float(cfg.episode.stall_progress_m)
+        self.segment = ti.field(ti.i32, shape=n_cars)  # (n_cars,) current route segment [-]
+        self.laps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) seam crossings, forward positive [-]
+        self.s_now = ti.field(ti.f32, shape=n_cars)  # (n_cars,) arc length of the projection [m]
+        self.s_start = ti.field(ti.f32, shape=n_cars)  # (n_cars,) arc length at reset [m]
+        self.progress = ti.field(ti.f32, shape=n_cars)  # (n_cars,) signed route progress [m]
+        self.window_progress = ti.field(ti.f32, shape=n_cars)  # (n_cars,) progress at the window start [m]
+        self.window_steps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) steps into the stall window [-]
+        self.offset = ti.field(ti.f32, shape=n_cars)  # (n_cars,) 'seed' formula at reset, subtracted [m]
+        self.fitness = ti.field(ti.f32, shape=n_cars)  # (n_cars,) fitness, maximised [m]
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k).to_numpy() for k in self.STATE + ("s_start",)}
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        for k, arr in state.items():
+            f = getattr(self, k)
+            f.from_numpy(np.asarray(arr, dtype=f.to_numpy().dtype).reshape(self.n_cars))
+
+    # ------------------------------------------------------------ route geometry
+
+    @ti.func
+    def _nearest_in_window(self, track: ti.template(), k0, x, y):
+        """(segment, arc length) of the nearest point over segments k0 - WINDOW .. k0 + WINDOW."""
+        best_d2 = ti.f32(1e30)
+        best_k, best_s = k0, 0.0
+        for dk in ti.static(range(-WINDOW, WINDOW + 1)):
+            k = k0 + dk
+            if ti.static(track.route_closed):
+                k = (k + track.n_segments) % track.n_segments
+            else:
+                k = ti.min(ti.max(k, 0), track.n_segments - 1)
+            a = track.route[k]
+            e = track.seg_vec[k]
+            ln = track.seg_len[k]
+            px, py = x - a[0], y - a[1]
+            t = 0.0
+            if ln > 0.0:
+                t = ti.min(ti.max((px * e[0] + py * e[1]) / (ln * ln), 0.0), 1.0)
+            qx, qy = px - t * e[0], py - t * e[1]
+            d2 = qx * qx + qy * qy
+            if d2 < best_d2:
+                best_d2, best_k, best_s = d2, k, track.route_s[k] + t * ln
+        return best_k, best_s
+
+    @ti.func
+    def _seed_value(self, track: ti.template(), i, x, y):
+        """Thesis formula: passed segment lengths + distance from the last passed waypoint,
+        negative when the car is nearer the waypoint behind than the one ahead."""
+        k = self.segment[i]
+        nw = track.n_waypoints
+        wp = track.route[k]
+        d = ti.sqrt((x - wp[0]) ** 2 + (y - wp[1]) ** 2)
+        ahead = track.route[(k + 1) % nw]
+        has_behind = True
+        kb = k - 1
+        if ti.static(track.route_closed):
+            kb = (k - 1 + nw) % nw
+        elif k == 0:
+            has_behind = False
+            kb = 0
+        behind = track.route[kb]
+        if has_behind:
+            db = (x - behind[0]) ** 2 + (y - behind[1]) ** 2
+            da = (x - ahead[0]) ** 2 + (y - ahead[1]) ** 2
+            if db < da:
+                d = -d
+        return self.laps[i] * track.route_length_m + track.route_s[k] + d
+
+    # ------------------------------------------------------------ per car
+
+    @ti.func
+    def reset_car(self, track: ti.template(), i, x, y):
+        self.segment[i] = track.spawn_segment
+        _, s = self._nearest_in_window(track, track.spawn_segment, x, y)
+        self.laps[i] = 0
+        self.s_now[i], self.s_start[i] = s, s
+        self.progress[i], self.window_progress[i], self.window_steps[i] = 0.0, 0.0, 0
+        self.offset[i] = 0.0
+        if ti.static(self.seed_formula):
+            self.offset[i] = self._seed_value(track, i, x, y)
+        self.fitness[i] = 0.0
+
+    @ti.func
+    def update(self, track: ti.template(), i, x, y):
+        """Project car i at (x, y) onto the route; update progress and fitness."""
+        k, s = self._nearest_in_window(track, self.segment[i], x, y)
+        if ti.static(track.route_closed):
+            ds = s - self.s_now[i]
+            if ds < -0.5 * track.route_length_m:
+                self.laps[i] += 1
+            elif ds > 0.5 * track.route_length_m:
+                self.laps[i] -= 1
+        self.segment[i], self.s_now[i] = k, s
+        p = self.laps[i] * track.route_length_m + (s - self.s_start[i])
+        self.progress[i] = p
+        if ti.static(self.seed_formula):
+            self.fitness[i] = self._seed_value(track, i, x, y) - self.offset[i]
+        else:
+            self.fitness[i] = p
+
+    @ti.func
+    def stalled(self, i):
+        """Advance car i's stall window by one step; True when a window ends with too little progress."""
+        out = False
+        self.window_steps[i] += 1
+        if self.window_steps[i] >= self.stall_steps:
+            if self.progress[i] - self.window_progress[i] < self.stall_progress_m:
+                out = True
+            self.window_progress[i] = self.progress[i]
+            self.window_steps[i] = 0
+        return out

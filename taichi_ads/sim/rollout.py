@@ -1,0 +1,216 @@
+"""`Rollout`: every car of a population driving one scenario, in fused multi-step kernels.
+
+One launch advances every car (outer loop, parallel) by up to `episode.chunk_steps` steps
+(inner loop, serial per car): sense -> act -> integrate -> collide -> fitness -> stall. A car's
+computation reads only its own state, so results do not depend on the thread count or on the
+other cars. The host checks 'all frozen' between launches through a 0-D counter.
+Composes `sim.*`; never imports `ga/`.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from ..config import RunConfig
+from ..scenario.core import Scenario
+from .fitness import FitnessFields
+from .policy import PolicyFields
+from .sensors import SensorFields
+from .track import TrackFields
+from .vehicles import COLLIDED, DRIVING, STALLED, TIMED_OUT, VehicleFields
+
+SPEED_SCALE_MPS = 30.0  # normalised speed input = vx / 30 m/s
+NAV_TURNS = 3
+CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)  # navigator inputs: turn angles of the next 3 route segments
+
+
+@ti.data_oriented
+class Rollout:
+    """Track, cars, sensors, policy and fitness for `n_cars` cars; all fields allocated here."""
+
+    def __init__(self, cfg: RunConfig, scenario: Scenario, n_cars: int, track=None,
+                 record_steps: int = 1):
+        self.cfg = cfg
+        self.scenario = scenario
+        self.n_cars = int(n_cars)
+        self.track = track if track is not None else TrackFields(scenario)
+        self.vehicles = VehicleFields(cfg, self.n_cars)
+        self.sensors = SensorFields(cfg, self.n_cars)
+        self.policy = PolicyFields(cfg, self.n_cars)
+        self.fitness_fields = FitnessFields(cfg, self.n_cars)
+        self.n_weights = self.policy.n_weights
+        # constants baked into the kernels
+        self.dt = float(cfg.episode.dt_s)
+        self.normalize = bool(cfg.normalize_inputs)
+        self.navigator = bool(cfg.navigator)
+        self.inv_ray = 1.0 / float(cfg.sensors.length_m) if self.normalize else 1.0
+        self.inv_speed = 1.0 / SPEED_SCALE_MPS if self.normalize else 1.0
+        self.collide_z_m = float(cfg.sensors.height_m)  # walls are tested at the ray height
+
+        self.collisions = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) wall contacts begun [-]
+        self.touching = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) 1 while in contact with a wall
+        self.alive = ti.field(ti.i32, shape=())  # 0-D cars still driving after the last launch
+        self.summary = ti.field(ti.i64, shape=4)  # (4,) longest car steps, car-steps, alive, collisions
+        # Taichi 1.7's CPU range-for hands out blocks of >= 512 iterations whatever loop_config says,
+        # so 20 cars would run on one thread. Spacing cars CAR_STRIDE iterations apart puts each in
+        # its own block (the empty iterations cost ~1 ns); large populations fill blocks anyway.
+        self.car_stride = CAR_STRIDE if self.n_cars < 8192 else 1
+        self.record_steps = max(1, int(record_steps))
+        self.track_log = ti.field(ti.f32, shape=(self.record_steps + 1, 5))  # (T+1, 5) x, y, z [m], heading [rad], vx [m/s]
+        self._solo = None  # the 1-car Rollout behind trajectory(), built on first use
+        self._solo_genome = None
+
+    # ------------------------------------------------------------ kernels
+
+    @ti.kernel
+    def _reset(self):
+        x0, y0, z0, h0 = self.track.spawn
+        for i in range(self.n_cars):
+            self.vehicles.place(i, x0, y0, z0, h0)
+            z, gx, gy = self.track.surface_height_and_grad(x0, y0, z0)
+            self.vehicles.z[i] = z
+            self.vehicles.slope_x[i], self.vehicles.slope_y[i] = gx, gy
+            self.fitness_fields.reset_car(self.track, i, x0, y0)
+            self.collisions[i], self.touching[i] = 0, 0
+        self.alive[None] = self.n_cars
+
+    @ti.func
+    def _log_pose(self, i, row):
+        v = self.vehicles
+        self.track_log[row, 0], self.track_log[row, 1], self.track_log[row, 2] = v.x[i], v.y[i], v.z[i]
+        self.track_log[row, 3], self.track_log[row, 4] = v.heading[i], v.vx[i]
+
+    @ti.func
+    def _step(self, genomes: ti.template(), i, keep_driving, max_steps):
+        """One physics step of car i: sense, act, integrate, collide, fitness, stall."""
+        v, tr = self.vehicles, self.track
+        # sense
+        self.sensors.cast(i, tr, v.x[i], v.y[i], v.z[i], v.heading[i])
+        # act
+        for k in ti.static(range(self.sensors.n_rays)):
+            self.policy.set_input(i, k, self.sensors.distances[i, k] * self.inv_ray)
+        self.policy.set_input(i, self.sensors.n_rays, v.vx[i] * self.inv_speed)
+        if ti.static(self.navigator):
+            seg = self.fitness_fields.segment[i]
+            for n in ti.static(range(NAV_TURNS)):
+                turn = 0.0
+                kk = seg + n
+                if ti.static(tr.route_closed):
+                    turn = tr.seg_turn[kk % tr.n_segments]
+                elif kk < tr.n_segments:
+                    turn = tr.seg_turn[kk]
+                self.policy.set_input(i, self.sensors.n_rays + 1 + n, turn)
+        steer, accel = self.policy.forward(genomes, i)
+        # integrate, then the road under the new position
+        px, py, ph = v.x[i], v.y[i], v.heading[i]
+        v.integrate(i, steer, accel, self.dt, v.grade_sin(i))
+        z, gx, gy = tr.surface_height_and_grad(v.x[i], v.y[i], v.z[i])
+        v.z[i], v.slope_x[i], v.slope_y[i] = z, gx, gy
+        # collide
+        hit = tr.rect_hits_wall(v.x[i], v.y[i], v.heading[i], v.half_len, v.half_wid, z + self.collide_z_m)
+        if hit and self.touching[i] == 0:
+            self.collisions[i] += 1
+        self.touching[i] = ti.cast(hit, ti.i32)
+        if hit and keep_driving != 0:  # benchmark mode: the wall stops the car instead of freezing it
+            v.x[i], v.y[i], v.heading[i] = px, py, ph
+            v.vx[i], v.vy[i], v.yaw_rate[i] = 0.0, 0.0, 0.0
+        # fitness and the freezing rules
+        self.fitness_fields.update(tr, i, v.x[i], v.y[i])
+        v.steps[i] += 1
+        stalled = self.fitness_fields.stalled(i)
+        if keep_driving == 0:
+            if hit:
+                v.frozen[i] = COLLIDED
+            elif stalled:
+                v.frozen[i] = STALLED
+            elif v.steps[i] >= max_steps:
+                v.frozen[i] = TIMED_OUT
+
+    @ti.kernel
+    def _advance(self, genomes: ti.template(), n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
+                 record: ti.i32):
+        self.alive[None] = 0
+        for slot in range(self.n_cars * self.car_stride):
+            i = slot // self.car_stride
+            if slot % self.car_stride == 0 and self.vehicles.frozen[i] == DRIVING:
+                for _ in range(n_steps):
+                    self._step(genomes, i, keep_driving, max_steps)
+                    if record != 0:
+                        self._log_pose(i, self.vehicles.steps[i])
+                    if self.vehicles.frozen[i] != DRIVING:
+                        break
+                if self.vehicles.frozen[i] == DRIVING:
+                    ti.atomic_add(self.alive[None], 1)
+
+    @ti.kernel
+    def _summarize(self):
+        for k in range(4):
+            self.summary[k] = 0
+        for i in range(self.n_cars):
+            fz = self.vehicles.frozen[i]
+            ti.atomic_max(self.summary[0], ti.cast(self.vehicles.steps[i], ti.i64))
+            ti.atomic_add(self.summary[1], ti.cast(self.vehicles.steps[i], ti.i64))
+            if fz == DRIVING or fz == TIMED_OUT:
+                ti.atomic_add(self.summary[2], 1)
+            ti.atomic_add(self.summary[3], ti.cast(self.collisions[i], ti.i64))
+
+    # ------------------------------------------------------------ host API
+
+    def reset(self) -> None:
+        """Every car at scenario.spawns[0] (z from the surface), at rest, unfrozen, progress 0."""
+        self._reset()
+
+    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None, _record: bool = False) -> dict:
+        """Reset, then drive until every car is frozen or `max_steps` (default cfg.max_steps).
+
+        genomes: a Taichi f32 field (>= n_cars, n_weights); car i drives row i.
+        keep_driving: benchmark mode, collisions are counted but nothing freezes; runs max_steps.
+        """
+        if genomes.shape[0] < self.n_cars or genomes.shape[1] != self.n_weights:
+            raise ValueError(f"genomes must be (>= {self.n_cars}, {self.n_weights}), got {genomes.shape}")
+        max_steps = int(self.cfg.max_steps if max_steps is None else max_steps)
+        if _record and max_steps > self.record_steps:
+            raise ValueError(f"recording holds {self.record_steps} steps, asked for {max_steps}")
+        chunk = int(self.cfg.episode.chunk_steps)
+        self._reset()
+        if _record:
+            self._log_first()
+        done = 0
+        while done < max_steps:
+            n = min(chunk, max_steps - done)
+            self._advance(genomes, n, int(keep_driving), max_steps, int(_record))
+            done += n
+            if not keep_driving and self.alive[None] == 0:
+                break
+        self._summarize()
+        s = self.summary.to_numpy()
+        return {"sim_steps": int(s[0]), "car_steps": int(s[1]), "alive_at_end": int(s[2]),
+                "collisions": int(s[3])}
+
+    @ti.kernel
+    def _log_first(self):
+        for i in range(1):
+            self._log_pose(i, 0)
+
+    def fitness(self) -> np.ndarray:
+        """(n_cars,) f32 fitness of the last run, maximised: the one bulk read per generation."""
+        return self.fitness_fields.fitness.to_numpy()
+
+    def frozen(self) -> np.ndarray:
+        """(n_cars,) i32 frozen reason: 0 driving, 1 collided, 2 stalled, 3 timed out."""
+        return self.vehicles.frozen.to_numpy()
+
+    def trajectory(self, genome_row: np.ndarray) -> np.ndarray:
+        """(T + 1, 5) x, y, z, heading, forward speed of one car driving `genome_row` alone,
+        the spawn pose first. Its fitness (`last_trajectory_fitness`) equals the population run's."""
+        if self._solo is None:
+            self._solo = Rollout(self.cfg, self.scenario, 1, track=self.track, record_steps=self.cfg.max_steps)
+            self._solo_genome = ti.field(ti.f32, shape=(1, self.n_weights))  # (1, n_weights) the replayed genome
+        row = np.asarray(genome_row, np.float32).reshape(1, self.n_weights)
+        self._solo_genome.from_numpy(row)
+        info = self._solo.run(self._solo_genome, _record=True)
+        self.last_trajectory_fitness = float(self._solo.fitness()[0])
+        return self._solo.track_log.to_numpy()[: info["sim_steps"] + 1]
+
+
+__all__ = ["Rollout", "COLLIDED", "STALLED", "TIMED_OUT", "DRIVING"]

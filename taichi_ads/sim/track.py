@@ -1,0 +1,305 @@
+"""`TrackFields`: one `Scenario` uploaded to Taichi once, read-only in kernels.
+
+Owns the geometry queries every car makes each step: the road height and slope under a point,
+ray-vs-wall distance (a DDA walk through the wall grid, so its cost does not grow with the map)
+and car-rectangle-vs-wall contact. Grid sizes are fixed for the object's life, so they are plain
+attributes baked into kernels. Imports only the scenario contract.
+"""
+
+
+import numpy as np
+import taichi as ti
+
+from ..scenario.core import Scenario
+
+_BIG = 1e30
+_EDGE_TOL_M = 1e-3  # a point this close outside a triangle edge still counts as on it [m]
+_U_TOL = 1e-6  # a ray through a wall's end point still hits it (shared corners are closed)
+
+
+def _route_arrays(sc: Scenario):
+    """Per-segment start, vector, length and the signed turn at its end (radians / pi)."""
+    pts = np.asarray(sc.route[:, :2], dtype=np.float64)
+    nxt = np.roll(pts, -1, axis=0) if sc.route_closed else pts[1:]
+    a = pts[: len(nxt)]
+    vec = nxt - a
+    length = np.linalg.norm(vec, axis=1)
+    ang = np.arctan2(vec[:, 1], vec[:, 0])
+    turn = np.zeros(len(a))
+    nseg = len(a)
+    for k in range(nseg):
+        if k + 1 < nseg or sc.route_closed:
+            d = ang[(k + 1) % nseg] - ang[k]
+            turn[k] = (d + np.pi) % (2.0 * np.pi) - np.pi
+    return a, vec, length, turn / np.pi
+
+
+def project_on_route(sc: Scenario, x: float, y: float) -> tuple[int, float]:
+    """(segment, arc length) of the nearest route point to (x, y): the NumPy reference, O(n)."""
+    a, vec, length, _ = _route_arrays(sc)
+    p = np.array([x, y])
+    t = np.clip(((p - a) * vec).sum(1) / np.maximum(length**2, 1e-12), 0.0, 1.0)
+    d2 = ((a + t[:, None] * vec - p) ** 2).sum(1)
+    k = int(np.argmin(d2))
+    return k, float(sc.route_s[k] + t[k] * length[k])
+
+
+@ti.data_oriented
+class TrackFields:
+    """Walls, surface and route of one scenario with their grid indexes (CSR)."""
+
+    def __init__(self, scenario: Scenario):
+        sc = scenario
+        self.scenario = sc
+        walls = np.asarray(sc.walls, dtype=np.float64).reshape(-1, 6)
+        self.n_walls = len(walls)
+        wg = sc.wall_grid
+        # kernel-time constants: the grid never changes for this object
+        self.origin_x, self.origin_y = float(wg.origin[0]), float(wg.origin[1])
+        self.cell_m = float(wg.cell_m)
+        self.nx, self.ny = int(wg.nx), int(wg.ny)
+
+        nw = max(1, self.n_walls)
+        self.wall_seg = ti.Vector.field(4, ti.f32, shape=nw)  # (n_walls,) x0, y0, x1, y1 [m]
+        self.wall_z = ti.Vector.field(2, ti.f32, shape=nw)  # (n_walls,) z_min, z_max [m]
+        self.wall_start = ti.field(ti.i32, shape=self.nx * self.ny + 1)  # (n_cells + 1,) CSR offsets
+        self.wall_items = ti.field(ti.i32, shape=max(1, len(wg.items)))  # (n_entries,) wall index
+        seg = np.zeros((nw, 4), np.float32)
+        zr = np.tile(np.array([_BIG, -_BIG], np.float32), (nw, 1))  # padding wall: never hit
+        if self.n_walls:
+            seg[:] = walls[:, :4]
+            zr[:] = walls[:, 4:6]
+        self.wall_seg.from_numpy(seg)
+        self.wall_z.from_numpy(zr)
+        self.wall_start.from_numpy(wg.start.astype(np.int32))
+        self.wall_items.from_numpy(np.resize(wg.items.astype(np.int32), max(1, len(wg.items))))
+
+        # surface: triangles as three inward edge lines and a plane through the first vertex
+        sg = sc.surface_grid
+        assert (sg.origin, sg.cell_m, sg.nx, sg.ny) == (wg.origin, wg.cell_m, wg.nx, wg.ny)
+        tri = np.asarray(sc.vertices, np.float64)[np.asarray(sc.faces, np.int64)]  # (nf, 3, 3)
+        nf = max(1, len(tri))
+        self.n_faces = len(tri)
+        self.tri_edges = ti.Vector.field(9, ti.f32, shape=nf)  # (n_faces,) 3 x (nx, ny, offset) [m]
+        self.tri_plane = ti.Vector.field(5, ti.f32, shape=nf)  # (n_faces,) ax, ay, az [m], dz/dx, dz/dy
+        self.surf_start = ti.field(ti.i32, shape=self.nx * self.ny + 1)  # (n_cells + 1,) CSR offsets
+        self.surf_items = ti.field(ti.i32, shape=max(1, len(sg.items)))  # (n_entries,) face index
+        edges = np.full((nf, 9), 0.0)
+        edges[:, 2::3] = _BIG  # padding face: never contains a point
+        plane = np.zeros((nf, 5))
+        for f, (a, b, c) in enumerate(tri):
+            area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+            if abs(area2) < 1e-12:
+                continue  # degenerate: keep the never-inside padding
+            if area2 < 0:
+                b, c = c, b
+                area2 = -area2
+            for e, (p, q) in enumerate(((a, b), (b, c), (c, a))):
+                ex, ey = q[0] - p[0], q[1] - p[1]
+                n = np.array([-ey, ex]) / np.hypot(ex, ey)  # inward for a ccw triangle
+                edges[f, 3 * e: 3 * e + 3] = (n[0], n[1], n[0] * p[0] + n[1] * p[1])
+            # plane z = az + gx (x - ax) + gy (y - ay)
+            m = np.array([[b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]])
+            gx, gy = np.linalg.solve(m, np.array([b[2] - a[2], c[2] - a[2]]))
+            plane[f] = (a[0], a[1], a[2], gx, gy)
+        self.tri_edges.from_numpy(edges.astype(np.float32))
+        self.tri_plane.from_numpy(plane.astype(np.float32))
+        self.surf_start.from_numpy(sg.start.astype(np.int32))
+        self.surf_items.from_numpy(np.resize(sg.items.astype(np.int32), max(1, len(sg.items))))
+
+        # route: waypoints, arc length, per-segment vectors and turn angles
+        a, vec, length, turn = _route_arrays(sc)
+        self.route_closed = bool(sc.route_closed)
+        self.n_waypoints = len(sc.route)
+        self.n_segments = len(a)
+        self.route_length_m = float(sc.route_s[-1])
+        self.route = ti.Vector.field(3, ti.f32, shape=self.n_waypoints)  # (n_waypoints,) x, y, z [m]
+        self.route_s = ti.field(ti.f32, shape=len(sc.route_s))  # (n_waypoints + closed,) arc length [m]
+        self.seg_vec = ti.Vector.field(2, ti.f32, shape=self.n_segments)  # (n_segments,) end - start [m]
+        self.seg_len = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) length [m]
+        self.seg_turn = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) turn at its end [rad / pi]
+        self.route.from_numpy(np.asarray(sc.route, np.float32))
+        self.route_s.from_numpy(np.asarray(sc.route_s, np.float32))
+        self.seg_vec.from_numpy(vec.astype(np.float32))
+        self.seg_len.from_numpy(length.astype(np.float32))
+        self.seg_turn.from_numpy(turn.astype(np.float32))
+
+        # spawn pose (spawns[0]) and where it projects on the route
+        self.spawn = tuple(float(v) for v in sc.spawns[0])  # x, y, z [m], heading [rad]
+        self.spawn_segment, self.spawn_s = project_on_route(sc, self.spawn[0], self.spawn[1])
+
+    # ------------------------------------------------------------ grid helpers
+
+    @ti.func
+    def _cell_x(self, x):
+        return ti.min(ti.max(ti.cast(ti.floor((x - self.origin_x) / self.cell_m), ti.i32), 0), self.nx - 1)
+
+    @ti.func
+    def _cell_y(self, y):
+        return ti.min(ti.max(ti.cast(ti.floor((y - self.origin_y) / self.cell_m), ti.i32), 0), self.ny - 1)
+
+    # ------------------------------------------------------------ surface
+
+    @ti.func
+    def surface_height_and_grad(self, x, y, z_last):
+        """(z, dz/dx, dz/dy) of the triangle under (x, y); of several, the one nearest z_last
+        (bridges); off the surface: (z_last, 0, 0)."""
+        z, gx, gy = z_last, 0.0, 0.0
+        best = ti.f32(_BIG)
+        c = self._cell_y(y) * self.nx + self._cell_x(x)
+        for e in range(self.surf_start[c], self.surf_start[c + 1]):
+            f = self.surf_items[e]
+            ed = self.tri_edges[f]
+            d0 = ed[0] * x + ed[1] * y - ed[2]
+            d1 = ed[3] * x + ed[4] * y - ed[5]
+            d2 = ed[6] * x + ed[7] * y - ed[8]
+            if ti.min(d0, ti.min(d1, d2)) >= -_EDGE_TOL_M:
+                pl = self.tri_plane[f]
+                zf = pl[2] + pl[3] * (x - pl[0]) + pl[4] * (y - pl[1])
+                if ti.abs(zf - z_last) < best:
+                    best = ti.abs(zf - z_last)
+                    z, gx, gy = zf, pl[3], pl[4]
+        return z, gx, gy
+
+    # ------------------------------------------------------------ rays
+
+    @ti.func
+    def _ray_hits_in_cell(self, c, ox, oy, dx, dy, z, best):
+        """The nearest ray parameter t < best over the walls listed in cell c."""
+        for e in range(self.wall_start[c], self.wall_start[c + 1]):
+            w = self.wall_items[e]
+            zr = self.wall_z[w]
+            if zr[0] <= z and z <= zr[1]:
+                s = self.wall_seg[w]
+                ex, ey = s[2] - s[0], s[3] - s[1]
+                den = dx * ey - dy * ex
+                qx, qy = s[0] - ox, s[1] - oy
+                tn = qx * ey - qy * ex  # t * den
+                un = qx * dy - qy * dx  # u * den
+                if den < 0.0:
+                    den, tn, un = -den, -tn, -un
+                # t = tn / den in [0, best), u = un / den in [0, 1]: divide only on a hit
+                if den > 0.0 and tn >= 0.0 and tn < best * den and un >= -_U_TOL * den \
+                        and un <= (1.0 + _U_TOL) * den:
+                    best = tn / den
+        return best
+
+    @ti.func
+    def ray_distance(self, ox, oy, dx, dy, length, z):
+        """Distance along the unit direction (dx, dy) to the nearest wall whose z range holds z.
+
+        Amanatides-Woo walk through the wall grid: test the walls of each visited cell, stop once
+        the nearest hit lies before the next cell boundary. Returns `length` when nothing is hit.
+        """
+        best = length
+        cm = self.cell_m
+        lx, ly = ox - self.origin_x, oy - self.origin_y  # grid-local origin [m]
+        w_m, h_m = self.nx * cm, self.ny * cm
+        # clip the ray to the grid rectangle (walls never lie outside it)
+        t0, t1 = 0.0, length
+        if dx != 0.0:
+            ta, tb = -lx / dx, (w_m - lx) / dx
+            t0, t1 = ti.max(t0, ti.min(ta, tb)), ti.min(t1, ti.max(ta, tb))
+        elif lx < 0.0 or lx > w_m:
+            t1 = -1.0
+        if dy != 0.0:
+            ta, tb = -ly / dy, (h_m - ly) / dy
+            t0, t1 = ti.max(t0, ti.min(ta, tb)), ti.min(t1, ti.max(ta, tb))
+        elif ly < 0.0 or ly > h_m:
+            t1 = -1.0
+        if t0 <= t1:
+            px, py = lx + t0 * dx, ly + t0 * dy
+            ix = ti.min(ti.max(ti.cast(ti.floor(px / cm), ti.i32), 0), self.nx - 1)
+            iy = ti.min(ti.max(ti.cast(ti.floor(py / cm), ti.i32), 0), self.ny - 1)
+            step_x, step_y = 1, 1
+            t_max_x, t_max_y = ti.f32(_BIG), ti.f32(_BIG)
+            t_dx, t_dy = ti.f32(_BIG), ti.f32(_BIG)
+            if dx > 0.0:
+                t_max_x = t0 + ((ix + 1) * cm - px) / dx
+                t_dx = cm / dx
+            elif dx < 0.0:
+                step_x = -1
+                t_max_x = t0 + (ix * cm - px) / dx
+                t_dx = -cm / dx
+            if dy > 0.0:
+                t_max_y = t0 + ((iy + 1) * cm - py) / dy
+                t_dy = cm / dy
+            elif dy < 0.0:
+                step_y = -1
+                t_max_y = t0 + (iy * cm - py) / dy
+                t_dy = -cm / dy
+            while True:
+                best = self._ray_hits_in_cell(iy * self.nx + ix, ox, oy, dx, dy, z, best)
+                t_next = ti.min(t_max_x, t_max_y)
+                if best <= t_next or t_next >= t1:
+                    break
+                if t_max_x < t_max_y:
+                    ix += step_x
+                    t_max_x += t_dx
+                    if ix < 0 or ix >= self.nx:
+                        break
+                else:
+                    iy += step_y
+                    t_max_y += t_dy
+                    if iy < 0 or iy >= self.ny:
+                        break
+        return best
+
+    # ------------------------------------------------------------ collision
+
+    @ti.func
+    def _segment_hits_box(self, x0, y0, x1, y1, hl, hw):
+        """Liang-Barsky: does the segment meet the closed box [-hl, hl] x [-hw, hw]?"""
+        t0, t1 = 0.0, 1.0
+        dx, dy = x1 - x0, y1 - y0
+        ok = True
+        for side in ti.static(range(4)):
+            p, q = 0.0, 0.0
+            if ti.static(side == 0):
+                p, q = -dx, x0 + hl
+            elif ti.static(side == 1):
+                p, q = dx, hl - x0
+            elif ti.static(side == 2):
+                p, q = -dy, y0 + hw
+            else:
+                p, q = dy, hw - y0
+            if p == 0.0:
+                if q < 0.0:
+                    ok = False
+            else:
+                r = q / p
+                if p < 0.0:
+                    t0 = ti.max(t0, r)
+                else:
+                    t1 = ti.min(t1, r)
+        return ok and t0 <= t1
+
+    @ti.func
+    def rect_hits_wall(self, cx, cy, heading, half_len, half_wid, z):
+        """Does the car rectangle (centre, heading, half sizes) touch a wall whose z range holds z?"""
+        c, s = ti.cos(heading), ti.sin(heading)
+        ex = half_len * ti.abs(c) + half_wid * ti.abs(s)
+        ey = half_len * ti.abs(s) + half_wid * ti.abs(c)
+        ix0, ix1 = self._cell_x(cx - ex), self._cell_x(cx + ex)
+        iy0, iy1 = self._cell_y(cy - ey), self._cell_y(cy + ey)
+        hit = False
+        for iy in range(iy0, iy1 + 1):
+            for ix in range(ix0, ix1 + 1):
+                cell = iy * self.nx + ix
+                for e in range(self.wall_start[cell], self.wall_start[cell + 1]):
+                    w = self.wall_items[e]
+                    zr = self.wall_z[w]
+                    sg = self.wall_seg[w]
+                    if not hit and zr[0] <= z and z <= zr[1] \
+                            and ti.max(sg[0], sg[2]) >= cx - ex and ti.min(sg[0], sg[2]) <= cx + ex \
+                            and ti.max(sg[1], sg[3]) >= cy - ey and ti.min(sg[1], sg[3]) <= cy + ey:
+                        ax, ay = sg[0] - cx, sg[1] - cy
+                        bx, by = sg[2] - cx, sg[3] - cy
+                        hit = self._segment_hits_box(ax * c + ay * s, -ax * s + ay * c,
+                                                     bx * c + by * s, -bx * s + by * c,
+                                                     half_len, half_wid)
+                if hit:
+                    break
+            if hit:
+                break
+        return hit
