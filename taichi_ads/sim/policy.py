@@ -15,7 +15,6 @@ import taichi as ti
 
 from ..config import RunConfig
 
-UNROLL_WEIGHTS = 256  # layers with at most this many weights are unrolled at compile time
 TANH_CLAMP = 20.0  # tanh(20) == 1 in f32; clamping keeps exp finite for any input
 
 
@@ -95,18 +94,12 @@ class PolicyFields:
             n_in = ti.static(self.layer_sizes[l])
             n_out = ti.static(self.layer_sizes[l + 1])
             off = ti.static(self.offsets[l])
-            if ti.static((n_in + 1) * n_out <= UNROLL_WEIGHTS):
-                for o in ti.static(range(n_out)):
-                    s = self.bias * genomes[i, off + o * (n_in + 1) + n_in]
-                    for j in ti.static(range(n_in)):
-                        s += src[i, j] * genomes[i, off + o * (n_in + 1) + j]
-                    dst[i, o] = self._activate(s, l == n_layers - 1)
-            else:
-                for o in range(n_out):
-                    base = off + o * (n_in + 1)
-                    s = self.bias * genomes[i, base + n_in]
-                    for j in range(n_in):
-                        s += src[i, j] * genomes[i, base + j]
-                    dst[i, o] = self._activate(s, l == n_layers - 1)
+            # loops, not unrolled: unrolling a 3 x 6 net ran ~10 % faster but compiled ~3 s longer
+            for o in range(n_out):
+                base = off + o * (n_in + 1)
+                s = self.bias * genomes[i, base + n_in]
+                for j in range(n_in):
+                    s += src[i, j] * genomes[i, base + j]
+                dst[i, o] = self._activate(s, l == n_layers - 1)
         out = ti.static(bufs[n_layers % 2])
         return out[i, 0], out[i, 1]

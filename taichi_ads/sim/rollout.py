@@ -20,16 +20,15 @@ from .track import TrackFields
 from .vehicles import COLLIDED, DRIVING, STALLED, TIMED_OUT, VehicleFields
 
 SPEED_SCALE_MPS = 30.0  # normalised speed input = vx / 30 m/s
-NAV_TURNS = 3
-CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)  # navigator inputs: turn angles of the next 3 route segments
+NAV_TURNS = 3  # navigator inputs: turn angles of the next 3 route segments
+CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)
 
 
 @ti.data_oriented
 class Rollout:
     """Track, cars, sensors, policy and fitness for `n_cars` cars; all fields allocated here."""
 
-    def __init__(self, cfg: RunConfig, scenario: Scenario, n_cars: int, track=None,
-                 record_steps: int = 1):
+    def __init__(self, cfg: RunConfig, scenario: Scenario, n_cars: int, track=None):
         self.cfg = cfg
         self.scenario = scenario
         self.n_cars = int(n_cars)
@@ -55,10 +54,10 @@ class Rollout:
         # so 20 cars would run on one thread. Spacing cars CAR_STRIDE iterations apart puts each in
         # its own block (the empty iterations cost ~1 ns); large populations fill blocks anyway.
         self.car_stride = CAR_STRIDE if self.n_cars < 8192 else 1
-        self.record_steps = max(1, int(record_steps))
-        self.track_log = ti.field(ti.f32, shape=(self.record_steps + 1, 5))  # (T+1, 5) x, y, z [m], heading [rad], vx [m/s]
-        self._solo = None  # the 1-car Rollout behind trajectory(), built on first use
-        self._solo_genome = None
+        # The kernels read this one genome field, so they compile once, not once per GA buffer.
+        self.genomes = ti.field(ti.f32, shape=(self.n_cars, self.n_weights))  # (n_cars, n_weights) f32 weights [-]
+        self.replay_genome = ti.field(ti.f32, shape=self.n_weights)  # (n_weights,) f32 genome of a replay [-]
+        self.track_log = ti.field(ti.f32, shape=(cfg.max_steps + 1, 5))  # (T+1, 5) x, y, z [m], heading [rad], vx [m/s]
 
     # ------------------------------------------------------------ kernels
 
@@ -81,7 +80,7 @@ class Rollout:
         self.track_log[row, 3], self.track_log[row, 4] = v.heading[i], v.vx[i]
 
     @ti.func
-    def _step(self, genomes: ti.template(), i, keep_driving, max_steps):
+    def _step(self, i, keep_driving, max_steps):
         """One physics step of car i: sense, act, integrate, collide, fitness, stall."""
         v, tr = self.vehicles, self.track
         # sense
@@ -100,7 +99,7 @@ class Rollout:
                 elif kk < tr.n_segments:
                     turn = tr.seg_turn[kk]
                 self.policy.set_input(i, self.sensors.n_rays + 1 + n, turn)
-        steer, accel = self.policy.forward(genomes, i)
+        steer, accel = self.policy.forward(self.genomes, i)
         # integrate, then the road under the new position
         px, py, ph = v.x[i], v.y[i], v.heading[i]
         v.integrate(i, steer, accel, self.dt, v.grade_sin(i))
@@ -127,14 +126,24 @@ class Rollout:
                 v.frozen[i] = TIMED_OUT
 
     @ti.kernel
-    def _advance(self, genomes: ti.template(), n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
+    def _copy_genomes(self, src: ti.template()):
+        for i, j in self.genomes:
+            self.genomes[i, j] = src[i, j]
+
+    @ti.kernel
+    def _put_replay_genome(self):
+        for j in range(self.n_weights):
+            self.genomes[0, j] = self.replay_genome[j]
+
+    @ti.kernel
+    def _advance(self, n_active: ti.i32, n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
                  record: ti.i32):
         self.alive[None] = 0
-        for slot in range(self.n_cars * self.car_stride):
+        for slot in range(n_active * self.car_stride):
             i = slot // self.car_stride
             if slot % self.car_stride == 0 and self.vehicles.frozen[i] == DRIVING:
                 for _ in range(n_steps):
-                    self._step(genomes, i, keep_driving, max_steps)
+                    self._step(i, keep_driving, max_steps)
                     if record != 0:
                         self._log_pose(i, self.vehicles.steps[i])
                     if self.vehicles.frozen[i] != DRIVING:
@@ -143,10 +152,10 @@ class Rollout:
                     ti.atomic_add(self.alive[None], 1)
 
     @ti.kernel
-    def _summarize(self):
+    def _summarize(self, n_active: ti.i32):
         for k in range(4):
             self.summary[k] = 0
-        for i in range(self.n_cars):
+        for i in range(n_active):
             fz = self.vehicles.frozen[i]
             ti.atomic_max(self.summary[0], ti.cast(self.vehicles.steps[i], ti.i64))
             ti.atomic_add(self.summary[1], ti.cast(self.vehicles.steps[i], ti.i64))
@@ -160,7 +169,7 @@ class Rollout:
         """Every car at scenario.spawns[0] (z from the surface), at rest, unfrozen, progress 0."""
         self._reset()
 
-    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None, _record: bool = False) -> dict:
+    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None) -> dict:
         """Reset, then drive until every car is frozen or `max_steps` (default cfg.max_steps).
 
         genomes: a Taichi f32 field (>= n_cars, n_weights); car i drives row i.
@@ -168,21 +177,26 @@ class Rollout:
         """
         if genomes.shape[0] < self.n_cars or genomes.shape[1] != self.n_weights:
             raise ValueError(f"genomes must be (>= {self.n_cars}, {self.n_weights}), got {genomes.shape}")
+        self._copy_genomes(genomes)
+        return self._drive(self.n_cars, keep_driving, max_steps, record=False)
+
+    def _drive(self, n_active: int, keep_driving: bool, max_steps: int | None, record: bool) -> dict:
+        """Cars 0..n_active-1 drive their rows of self.genomes, in chunks of fused steps."""
         max_steps = int(self.cfg.max_steps if max_steps is None else max_steps)
-        if _record and max_steps > self.record_steps:
-            raise ValueError(f"recording holds {self.record_steps} steps, asked for {max_steps}")
+        if record and max_steps > self.cfg.max_steps:
+            raise ValueError(f"recording holds {self.cfg.max_steps} steps, asked for {max_steps}")
         chunk = int(self.cfg.episode.chunk_steps)
         self._reset()
-        if _record:
+        if record:
             self._log_first()
         done = 0
         while done < max_steps:
             n = min(chunk, max_steps - done)
-            self._advance(genomes, n, int(keep_driving), max_steps, int(_record))
+            self._advance(n_active, n, int(keep_driving), max_steps, int(record))
             done += n
             if not keep_driving and self.alive[None] == 0:
                 break
-        self._summarize()
+        self._summarize(n_active)
         s = self.summary.to_numpy()
         return {"sim_steps": int(s[0]), "car_steps": int(s[1]), "alive_at_end": int(s[2]),
                 "collisions": int(s[3])}
@@ -201,16 +215,11 @@ class Rollout:
         return self.vehicles.frozen.to_numpy()
 
     def trajectory(self, genome_row: np.ndarray) -> np.ndarray:
-        """(T + 1, 5) x, y, z, heading, forward speed of one car driving `genome_row` alone,
-        the spawn pose first. Its fitness (`last_trajectory_fitness`) equals the population run's."""
-        if self._solo is None:
-            self._solo = Rollout(self.cfg, self.scenario, 1, track=self.track, record_steps=self.cfg.max_steps)
-            self._solo_genome = ti.field(ti.f32, shape=(1, self.n_weights))  # (1, n_weights) the replayed genome
-        row = np.asarray(genome_row, np.float32).reshape(1, self.n_weights)
-        self._solo_genome.from_numpy(row)
-        info = self._solo.run(self._solo_genome, _record=True)
-        self.last_trajectory_fitness = float(self._solo.fitness()[0])
-        return self._solo.track_log.to_numpy()[: info["sim_steps"] + 1]
-
-
-__all__ = ["Rollout", "COLLIDED", "STALLED", "TIMED_OUT", "DRIVING"]
+        """(T + 1, 5) x, y, z, heading, forward speed of one car driving `genome_row` alone, the
+        spawn pose first. The same kernels drive it as car 0, so its fitness
+        (`last_trajectory_fitness`) equals the population run's. Overwrites the last run's state."""
+        self.replay_genome.from_numpy(np.asarray(genome_row, np.float32).reshape(self.n_weights))
+        self._put_replay_genome()
+        info = self._drive(1, keep_driving=False, max_steps=None, record=True)
+        self.last_trajectory_fitness = float(self.fitness_fields.fitness[0])
+        return self.track_log.to_numpy()[: info["sim_steps"] + 1]

@@ -2,7 +2,7 @@
 
 Rays start `origin_ahead_m` ahead of the car centre at height z + `height_m` and fan evenly from
 -spread/2 (right) to +spread/2 (left) around the heading; one ray points straight ahead. Ray
-directions are fixed offsets, baked in, rotated by the heading each step. Imports only `config`;
+directions are fixed offsets, kept in a small field, rotated by the heading each step. Imports only `config`;
 the geometry comes from a `TrackFields` passed in.
 """
 
@@ -35,8 +35,8 @@ class SensorFields:
         self.origin_ahead_m = float(s.origin_ahead_m)
         self.height_m = float(s.height_m)
         offs = ray_offsets_rad(s.count, s.spread_deg)
-        self.ray_cos = [math.cos(a) for a in offs]  # baked constants
-        self.ray_sin = [math.sin(a) for a in offs]
+        self.ray_dir = ti.Vector.field(2, ti.f32, shape=self.n_rays)  # (n_rays,) cos, sin of each ray's offset
+        self.ray_dir.from_numpy(np.array([[math.cos(a), math.sin(a)] for a in offs], np.float32))
         self.distances = ti.field(ti.f32, shape=(n_cars, self.n_rays))  # (n_cars, n_rays) f32 hit distance [m]
 
     def state_dict(self) -> dict[str, np.ndarray]:
@@ -51,7 +51,8 @@ class SensorFields:
         ch, sh = ti.cos(heading), ti.sin(heading)
         ox, oy = x + self.origin_ahead_m * ch, y + self.origin_ahead_m * sh
         zr = z + self.height_m
-        for k in ti.static(range(self.n_rays)):
-            dx = ch * self.ray_cos[k] - sh * self.ray_sin[k]
-            dy = sh * self.ray_cos[k] + ch * self.ray_sin[k]
+        for k in range(self.n_rays):  # a loop, not unrolled: one ray cast to compile, not n_rays
+            rc, rs = self.ray_dir[k][0], self.ray_dir[k][1]
+            dx = ch * rc - sh * rs
+            dy = sh * rc + ch * rs
             self.distances[i, k] = track.ray_distance(ox, oy, dx, dy, self.length_m, zr)
