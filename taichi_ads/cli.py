@@ -142,7 +142,7 @@ def _clock(seconds: float) -> str:
 
 def _progress_printer():
     from rich.console import Console
-    console = Console(stderr=True, highlight=False)
+    console = Console(stderr=True, highlight=False, soft_wrap=True)
     started = time.perf_counter()
     first: dict = {}
 

@@ -127,7 +127,7 @@ def test_console_script_exits_2_without_traceback(tmp_path):
 def test_default_config_file_equals_code_defaults_where_it_speaks():
     cfg, name = config.load()
     assert name == "default"
-    assert cfg.scenario == "town" and cfg.population == 100
+    assert cfg.scenario == "town" and cfg.population == 100 and cfg.selection == "elitist"
     assert cfg.layer_sizes == (6, 6, 6, 6, 2)
 
 

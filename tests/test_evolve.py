@@ -33,8 +33,8 @@ def cli(*args, **kw):
                           cwd=REPO, timeout=kw.pop("timeout", 300), **kw)
 
 
-def run_in_process(tmp_path, name, overrides):
-    cfg = config.resolve({}, overrides)
+def run_in_process(tmp_path, name, overrides, config_file=None):
+    cfg = config.load(config_file, overrides)[0] if config_file else config.resolve({}, overrides)
     out = tmp_path / name
     prepare_run_dir(cfg, out)
     summary = evolve(cfg, name, out)
@@ -135,9 +135,17 @@ def test_best_genome_replays_to_its_recorded_fitness(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_default_config_learns_on_the_town(tmp_path, seed):
-    _, out, _ = run_in_process(tmp_path, f"learn{seed}", [f"seed={seed}", "generations=30", "record_best=false"])
+    _, out, _ = run_in_process(tmp_path, f"learn{seed}", [f"seed={seed}", "generations=30", "record_best=false"],
+                               config_file=config.DEFAULT_CONFIG)
     rows = records.read_history(out / "history.csv")
     first, last = rows[0]["max_fitness"], rows[-1]["max_fitness"]
     assert len(rows) == 30
     assert last >= 2 * first, (first, last)
     assert first > 0
+
+
+def test_rerunning_the_saved_config_reproduces_the_run(tmp_path):
+    _, first, _ = run_in_process(tmp_path, "first", TINY + ["selection=tournament_random", "seed=5"])
+    again = cli("run", str(first / "config.yaml"), "--quiet", "--out", str(tmp_path / "again"))
+    assert again.returncode == 0, again.stderr
+    assert history_without_timing(first) == history_without_timing(tmp_path / "again")
