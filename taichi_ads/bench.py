@@ -20,8 +20,19 @@ from .sim.policy import genome_size
 from .sim.rollout import Rollout
 
 
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine_info(threads: int | None, arch: str) -> dict:
-    return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+    return {"cpu": _cpu_name(), "cores": os.cpu_count(),
             "threads": threads or os.cpu_count(), "arch": arch, "python": platform.python_version(),
             "taichi": ".".join(map(str, ti.__version__)), "platform": platform.platform()}
 
