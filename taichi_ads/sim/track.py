@@ -44,6 +44,20 @@ def project_on_route(sc: Scenario, x: float, y: float) -> tuple[int, float]:
     return k, float(sc.route_s[k] + t[k] * length[k])
 
 
+@ti.func
+def _dda_axis(d, cell, p, t0, cm):
+    """One axis of the grid walk: (cell step, ray t at the next cell boundary, t per cell)."""
+    step, t_max, t_delta = 1, ti.f32(_BIG), ti.f32(_BIG)
+    if d > 0.0:
+        t_max = t0 + ((cell + 1) * cm - p) / d
+        t_delta = cm / d
+    elif d < 0.0:
+        step = -1
+        t_max = t0 + (cell * cm - p) / d
+        t_delta = -cm / d
+    return step, t_max, t_delta
+
+
 @ti.data_oriented
 class TrackFields:
     """Walls, surface and route of one scenario with their grid indexes (CSR)."""
@@ -211,23 +225,8 @@ class TrackFields:
             px, py = lx + t0 * dx, ly + t0 * dy
             ix = ti.min(ti.max(ti.cast(ti.floor(px / cm), ti.i32), 0), self.nx - 1)
             iy = ti.min(ti.max(ti.cast(ti.floor(py / cm), ti.i32), 0), self.ny - 1)
-            step_x, step_y = 1, 1
-            t_max_x, t_max_y = ti.f32(_BIG), ti.f32(_BIG)
-            t_dx, t_dy = ti.f32(_BIG), ti.f32(_BIG)
-            if dx > 0.0:
-                t_max_x = t0 + ((ix + 1) * cm - px) / dx
-                t_dx = cm / dx
-            elif dx < 0.0:
-                step_x = -1
-                t_max_x = t0 + (ix * cm - px) / dx
-                t_dx = -cm / dx
-            if dy > 0.0:
-                t_max_y = t0 + ((iy + 1) * cm - py) / dy
-                t_dy = cm / dy
-            elif dy < 0.0:
-                step_y = -1
-                t_max_y = t0 + (iy * cm - py) / dy
-                t_dy = -cm / dy
+            step_x, t_max_x, t_dx = _dda_axis(dx, ix, px, t0, cm)
+            step_y, t_max_y, t_dy = _dda_axis(dy, iy, py, t0, cm)
             while True:
                 best = self._ray_hits_in_cell(iy * self.nx + ix, ox, oy, dx, dy, z, best)
                 t_next = ti.min(t_max_x, t_max_y)
