@@ -109,12 +109,12 @@ def _cmd_run(args) -> int:
     from .scenario.store import load_scenario
     load_scenario(cfg.scenario)  # bad scenario: fail before starting Taichi
 
-    from . import runtime
-    runtime.init(args.arch, args.threads)
     from .evolve import Interrupted, evolve, prepare_run_dir
     if not args.resume:
         prepare_run_dir(cfg, run_dir)
         (run_dir / "name.txt").write_text(name + "\n")
+    from . import runtime
+    runtime.init(args.arch, args.threads)
     progress = None if args.quiet else _progress_printer()
     print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
     try:

@@ -26,7 +26,7 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     if arch not in ARCHES:
         raise ConfigError(f"unknown --arch {arch!r}; allowed: cpu, cuda, vulkan")
     kwargs = dict(arch=getattr(ti, ARCHES[arch]), default_fp=ti.f32, default_ip=ti.i32,
-                  random_seed=0, debug=debug, log_level=ti.WARN, offline_cache=True)
+                  random_seed=0, debug=debug, log_level=ti.ERROR, offline_cache=True)
     if threads is not None:
         if threads < 1:
             raise ConfigError(f"--threads {threads}: must be at least 1")
