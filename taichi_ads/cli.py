@@ -71,7 +71,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     scen = sub.add_parser("scenario", help="list, build or draw scenarios")
     ssub = scen.add_subparsers(dest="action", required=True, parser_class=_Parser)
-    ssub.add_parser("list", help="scenario names under scenarios/")
+    ssub.add_parser("list", help="scenarios: name, source, whether its data is present")
+    fetch = ssub.add_parser("fetch", help="download a city's OSM data from the Overpass API, then build it")
+    fetch.add_argument("name", nargs="?", help="a shipped scenario (its bbox), or with --bbox the new name")
+    fetch.add_argument("--bbox", help="SOUTH,WEST,NORTH,EAST in degrees: any place")
+    fetch.add_argument("--name", dest="new_name", help="name of the new scenario (with --bbox)")
+    fetch.add_argument("--endpoint", default=None, help="Overpass API URL (default: the public one)")
+    export = ssub.add_parser("export", help="the road surface (and buildings) as a 3D file (.glb, .obj, .ply)")
+    export.add_argument("name")
+    export.add_argument("--out", type=Path, required=True)
     show = ssub.add_parser("show", help="draw roads, walls, route and spawn to a PNG")
     show.add_argument("name")
     show.add_argument("--out", type=Path, required=True)
@@ -190,8 +198,17 @@ def _cmd_replay(args) -> int:
 def _cmd_scenario(args) -> int:
     from .scenario import store
     if args.action == "list":
-        for name in store.list_scenarios():
-            print(name)
+        rows = store.describe_scenarios()
+        print(f"{'name':12s} {'source':24s} data")
+        for r in rows:
+            print(f"{r['name']:12s} {r['source']:24s} {'present ' + r['where'] if r['present'] else 'missing (scenario fetch)'}")
+        return EXIT_OK
+    if args.action == "fetch":
+        return _cmd_fetch(args)
+    if args.action == "export":
+        from .scenario.export import export_scenario
+        out = export_scenario(args.name, args.out)
+        print(f"wrote {out}")
         return EXIT_OK
     t0 = time.perf_counter()
     scenario = store.load_scenario(args.name)
@@ -204,6 +221,38 @@ def _cmd_scenario(args) -> int:
         print(f"{scenario.name}: {len(scenario.walls)} wall segments, {len(scenario.faces)} triangles, "
               f"route {scenario.route_length_m:.0f} m ({len(scenario.route)} waypoints, "
               f"{'loop' if scenario.route_closed else 'open'}), built in {took:.2f} s")
+    return EXIT_OK
+
+
+def _cmd_fetch(args) -> int:
+    """Download into the user cache (never a half-written file), then build to check it."""
+    from .scenario import fetch, store
+    from .scenario.paths import cache_dir
+    endpoint = args.endpoint or fetch.DEFAULT_ENDPOINT
+    if args.bbox:
+        if not args.new_name:
+            raise UserError("--bbox needs --name NAME for the new scenario")
+        bbox = fetch.parse_bbox(args.bbox)
+        extract = cache_dir() / f"{args.new_name}.osm"
+        fetch.check_endpoint(endpoint)
+        info = fetch.fetch_bbox(bbox, extract, endpoint=endpoint)
+        spec_path = fetch.write_scenario_file(args.new_name, extract, cache_dir(), bbox=bbox)
+        name = args.new_name
+    else:
+        if not args.name:
+            raise UserError("give a scenario NAME, or --bbox SOUTH,WEST,NORTH,EAST --name NAME")
+        spec_path = store.resolve_scenario_path(args.name)
+        spec = store.read_spec(spec_path)
+        if spec.get("kind") != "osm" or not spec.get("bbox"):
+            raise UserError("is not an OSM scenario with a bbox to download", file=str(spec_path))
+        extract = cache_dir() / Path(str(spec["source"])).name
+        info = fetch.fetch_bbox(fetch.check_bbox(tuple(spec["bbox"])), extract, endpoint=endpoint)
+        name = args.name
+    print(f"fetched {info['bytes']:,} bytes from {endpoint} in {info['tries']} tries -> {extract}")
+    t0 = time.perf_counter()
+    scenario = store.load_scenario(name)
+    print(f"built {name}: {len(scenario.walls)} wall segments, route {scenario.route_length_m:.0f} m, "
+          f"in {time.perf_counter() - t0:.1f} s ({spec_path})")
     return EXIT_OK
 
 

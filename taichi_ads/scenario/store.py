@@ -14,38 +14,49 @@ import tempfile
 from pathlib import Path
 
 from ..errors import ScenarioError
+from . import cities
 from .core import Scenario
+from .paths import SCENARIO_DIR, cache_dir
 from .town import build_roads_scenario, read_spec
 
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "scenarios"
-BUILD_VERSION = "1"  # bump whenever a builder's output changes for the same file
-BUILDERS = {"roads": build_roads_scenario}  # kind -> builder(spec, file) -> Scenario
+BUILD_VERSION = "2"  # bump whenever a builder's output changes for the same file
+BUILDERS = {"roads": build_roads_scenario, "osm": cities.build_osm_scenario}  # kind -> builder(spec, file)
 
 
 def list_scenarios() -> list[str]:
-    """Names of the scenarios shipped in scenarios/."""
-    return sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+    """Names of the shipped scenarios (scenarios/) and the fetched ones (the user cache)."""
+    names = {p.stem for p in SCENARIO_DIR.glob("*.yaml")}
+    names |= {p.stem for p in cache_dir().glob("*.yaml")} if cache_dir().is_dir() else set()
+    return sorted(names)
+
+
+def describe_scenarios() -> list[dict]:
+    """Name, source and whether its data is present, for `scenario list`."""
+    out = []
+    for name in list_scenarios():
+        path = resolve_scenario_path(name)
+        spec = read_spec(path)
+        if spec.get("kind", "roads") == "osm" and isinstance(spec.get("source"), str):
+            found = cities.find_source(spec, path)
+            out.append({"name": name, "source": spec["source"], "present": found is not None,
+                        "where": str(found) if found else ""})
+        else:
+            out.append({"name": name, "source": "built in", "present": True, "where": str(path)})
+    return out
 
 
 def resolve_scenario_path(ref) -> Path:
-    """A bare name means scenarios/<name>.yaml; anything else is a path to a scenario file."""
+    """A bare name means scenarios/<name>.yaml, else <cache>/<name>.yaml; anything else is a path."""
     ref = str(ref)
-    named = SCENARIO_DIR / f"{ref}.yaml"
-    if os.sep not in ref and "/" not in ref and not ref.endswith((".yaml", ".yml")) and named.is_file():
-        return named
+    if os.sep not in ref and "/" not in ref and not ref.endswith((".yaml", ".yml")):
+        for folder in (SCENARIO_DIR, cache_dir()):
+            if (folder / f"{ref}.yaml").is_file():
+                return folder / f"{ref}.yaml"
     path = Path(ref).expanduser()
     if path.is_file():
         return path
     raise ScenarioError(f"no scenario named or at '{ref}'; available: {', '.join(list_scenarios()) or 'none'}",
                         key="scenario")
-
-
-def cache_dir() -> Path:
-    """$TAICHI_ADS_CACHE, else $XDG_CACHE_HOME/taichi-ads, else ~/.cache/taichi-ads."""
-    if os.environ.get("TAICHI_ADS_CACHE"):
-        return Path(os.environ["TAICHI_ADS_CACHE"])
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "taichi-ads"
 
 
 def cache_key(data: bytes) -> str:
@@ -57,6 +68,8 @@ def build_scenario_file(path) -> Scenario:
 
     The metadata records the file's sha256 and BUILD_VERSION, so a record names what it ran on.
     """
+    if cities.is_osm_path(path):
+        return cities.build_bare_osm(path)
     spec = read_spec(path)
     kind = spec.get("kind", "roads")
     if kind not in BUILDERS:
@@ -89,6 +102,12 @@ def load_scenario(ref, use_cache: bool = True) -> Scenario:
         data = path.read_bytes()
     except OSError as e:
         raise ScenarioError(f"cannot read the scenario file ({e.strerror})", file=str(path)) from None
+    if cities.is_osm_path(path):
+        data = hashlib.sha256(data).digest()
+    else:
+        spec = read_spec(path)
+        if spec.get("kind") == "osm" and isinstance(spec.get("source"), str):
+            data += cities.source_digest(spec, path)  # a new download of the extract rebuilds
     entry = cache_dir() / f"scenario-{path.stem}-{cache_key(data)[:32]}.npz"
     if use_cache and entry.is_file():
         try:

@@ -1,0 +1,27 @@
+# taichi-ads scenario, kind "osm": a real street network from an OpenStreetMap extract.
+#
+#   source: file name, looked up in this folder, then $TAICHI_ADS_OSM_DIR, then the user cache
+#           ($TAICHI_ADS_CACHE, else $XDG_CACHE_HOME/taichi-ads, else ~/.cache/taichi-ads); or a path
+#   bbox: [south, west, north, east]  optional crop [deg]
+#   spawn: auto | {lat, lon, heading_deg}
+#   route: explore | {via: [[lat, lon], ...]}  via points joined by shortest paths along the roads;
+#          the route is a loop when the last via point equals the first
+#   waypoint_spacing_m: 10
+#
+# Tampa Heights, just north of downtown Tampa, FL: a loop of about 2 km through the street grid,
+# north on North Tampa Street, east on East Emily Street, south on North Florida Avenue and west
+# on East Columbus Drive. Get the data with `taichi-ads scenario fetch tampa`.
+name: tampa
+kind: osm
+source: tampa_heights.osm
+bbox: [27.9649, -82.4730, 27.9786, -82.4539]
+spawn: auto
+route:
+  via:
+    - [27.966895, -82.460887]   # North Tampa Street at East Columbus Drive
+    - [27.975210, -82.460911]   # North Tampa Street at East Emily Street
+    - [27.975207, -82.459425]   # North Florida Avenue at East Emily Street
+    - [27.966890, -82.459448]   # North Florida Avenue at East Columbus Drive
+    - [27.966895, -82.460887]
+waypoint_spacing_m: 10
+credits: "© OpenStreetMap contributors"

@@ -1,0 +1,136 @@
+"""Scenario files of kind `osm`, and bare OSM files used as scenarios: find the extract, read it, build it.
+
+The extract is looked up beside the scenario file, then in $TAICHI_ADS_OSM_DIR, then in the user
+cache (where `taichi-ads scenario fetch` puts downloads), or taken as an explicit path.
+Imports the reader (`osm`) and the builder (`city`) when first needed; no Taichi.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+import os
+from pathlib import Path
+
+from ..errors import ScenarioError
+from .core import Scenario
+from .paths import cache_dir
+
+OSM_SUFFIXES = (".osm", ".osm.gz", ".osm.bz2", ".osm.xz", ".osm.pbf", ".pbf", ".json")
+SPEC_KEYS = ("name", "kind", "source", "bbox", "spawn", "route", "waypoint_spacing_m", "credits",
+             "description", "layer_height_m")
+CREDITS = "© OpenStreetMap contributors"
+
+
+def is_osm_path(path: Path) -> bool:
+    return str(path).lower().endswith(OSM_SUFFIXES)
+
+
+def source_candidates(source: str, spec_file: Path) -> list[Path]:
+    """Where an extract named `source` may be, in lookup order."""
+    p = Path(source).expanduser()
+    if p.is_absolute() or os.sep in source or "/" in source:
+        return [p if p.is_absolute() else (Path(spec_file).parent / p)]
+    out = [Path(spec_file).parent / source]
+    if os.environ.get("TAICHI_ADS_OSM_DIR"):
+        out.append(Path(os.environ["TAICHI_ADS_OSM_DIR"]) / source)
+    out.append(cache_dir() / source)
+    return out
+
+
+def find_source(spec: dict, spec_file: Path) -> Path | None:
+    """The extract a spec names, or None when it is nowhere to be found."""
+    for p in source_candidates(str(spec["source"]), spec_file):
+        if p.is_file():
+            return p
+    return None
+
+
+def _need_source(spec: dict, spec_file: Path) -> Path:
+    found = find_source(spec, spec_file)
+    if found is None:
+        where = ", ".join(str(p.parent) for p in source_candidates(str(spec["source"]), spec_file))
+        name = spec.get("name") or Path(spec_file).stem
+        raise ScenarioError(f"its extract {spec['source']!r} is not in {where}; download it with "
+                            f"`taichi-ads scenario fetch {name}`", file=str(spec_file), key="source")
+    return found
+
+
+def source_digest(spec: dict, spec_file: Path) -> bytes:
+    """The extract's sha256, part of the build cache key so a new download rebuilds."""
+    return hashlib.sha256(_need_source(spec, spec_file).read_bytes()).digest()
+
+
+def _latlon(item, spec_file: Path, key: str) -> tuple[float, float]:
+    ok = isinstance(item, (list, tuple)) and len(item) == 2 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in item)
+    if not ok or not (-90 <= item[0] <= 90 and -180 <= item[1] <= 180):
+        raise ScenarioError(f"expected [lat, lon] in degrees, got {item!r}", file=str(spec_file), key=key)
+    return float(item[0]), float(item[1])
+
+
+def check_spec(spec: dict, spec_file: Path) -> None:
+    for key in spec:
+        if key not in SPEC_KEYS:
+            hint = difflib.get_close_matches(str(key), SPEC_KEYS, n=1)
+            tip = f"; did you mean '{hint[0]}'?" if hint else ""
+            raise ScenarioError(f"unknown key{tip} (allowed: {', '.join(SPEC_KEYS)})", file=str(spec_file),
+                                key=str(key))
+    if not isinstance(spec.get("source"), str) or not spec["source"]:
+        raise ScenarioError("expected the extract's file name or path", file=str(spec_file), key="source")
+
+
+def build_osm_scenario(spec: dict, spec_file) -> Scenario:
+    """Builder for `kind: osm` scenario files (registered in store.BUILDERS)."""
+    from .city import build_city  # the OSM stack loads only when a city is built
+    from .osm import project, read_osm
+
+    spec_file = Path(spec_file)
+    check_spec(spec, spec_file)
+    source = _need_source(spec, spec_file)
+    bbox = spec.get("bbox")
+    if bbox is not None:
+        if not (isinstance(bbox, list) and len(bbox) == 4):
+            raise ScenarioError("expected [south, west, north, east] in degrees", file=str(spec_file), key="bbox")
+        bbox = tuple(float(v) for v in bbox)
+    roadmap = read_osm(source, bbox=bbox)
+    origin = (roadmap.origin_lat, roadmap.origin_lon)
+
+    def to_xy(latlon):
+        x, y = project(latlon[0], latlon[1], *origin)
+        return float(x), float(y)
+
+    spawn = spec.get("spawn", "auto")
+    if spawn == "auto":
+        spawn_arg = ("auto",)
+    elif isinstance(spawn, dict) and {"lat", "lon", "heading_deg"} <= set(spawn):
+        x, y = to_xy(_latlon([spawn["lat"], spawn["lon"]], spec_file, "spawn"))
+        spawn_arg = (x, y, math.radians(float(spawn["heading_deg"])))
+    else:
+        raise ScenarioError("expected auto or {lat, lon, heading_deg}", file=str(spec_file), key="spawn")
+
+    route = spec.get("route", "explore")
+    if route == "explore":
+        route_arg = ("explore",)
+    elif isinstance(route, dict) and isinstance(route.get("via"), list) and len(route["via"]) >= 2:
+        pts = [_latlon(v, spec_file, f"route.via[{n}]") for n, v in enumerate(route["via"])]
+        route_arg = ("via", [to_xy(p) for p in pts])
+    else:
+        raise ScenarioError("expected explore or {via: [[lat, lon], ...]} with at least 2 points",
+                            file=str(spec_file), key="route")
+    name = str(spec.get("name") or spec_file.stem)
+    meta = {"kind": "osm", "source": str(source), "credits": spec.get("credits") or CREDITS,
+            "bbox": list(bbox) if bbox else None, "description": spec.get("description", "")}
+    try:
+        return build_city(roadmap, name=name, route=route_arg, spawn=spawn_arg,
+                          spacing_m=float(spec.get("waypoint_spacing_m", 10.0)),
+                          layer_height_m=float(spec.get("layer_height_m", 6.0)), metadata=meta)
+    except ScenarioError as exc:
+        raise ScenarioError(exc.message, file=exc.file or str(spec_file), key=exc.key) from None
+
+
+def build_bare_osm(path: Path) -> Scenario:
+    """A bare OSM file as a scenario: auto spawn, an explored route."""
+    return build_osm_scenario({"name": Path(path).name.split(".")[0], "kind": "osm", "source": str(Path(path).resolve())},
+                              Path(path))
