@@ -1,0 +1,389 @@
+"""A `RoadMap` -> a 2.5D `Scenario`: levels, ramps, stacked road surfaces, walls, route and spawn.
+
+Recipe: (1) each way's level is its `layer`; ways that cross in the plane without a shared node
+where one is a motorway, trunk or *_link are lifted apart (untagged grade separation); (2) each
+way gets a height profile along its arc length, ramping where it meets ways of another level at
+shared nodes; (3) per level, the buffered ways are unioned and cleaned into an area whose
+boundary becomes walls (z range about the local road height) and whose interior becomes surface
+triangles; (4) wall pieces of one level lying inside another level's area at about the same height
+(a ramp's foot on its street) are dropped so cars drive across the joint. Route and spawn come from
+`routing`. Imports numpy, shapely, `errors` and `scenario.{core, mesh, roads, routing}`; no Taichi.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry.polygon import orient
+
+from ..errors import ScenarioError
+from .core import DEFAULT_CELL_M, Scenario
+from .mesh import (CLEAN_M, MIN_HOLE_M2, SIMPLIFY_M, WALL_ABOVE_M, WALL_BELOW_M, _polygons,
+                   triangulate_area)
+from .roads import RoadMap
+from .routing import WayIndex, auto_spawn, explore_route, road_graph, route_via, snap_spawn
+
+CREDITS = "© OpenStreetMap contributors"
+LAYER_HEIGHT_M = 6.0  # height of one level [m]
+RAMP_M = 80.0  # length over which a way climbs from a shared node to its level [m]
+RAMP_CLEARANCE_M = 3.0  # a ramp reaches its level this far before the kerb of a road it crosses [m]
+WALL_PIECE_M = 5.0  # longest wall segment, so each piece's z range follows the road [m]
+JOINT_DZ_M = 1.5  # boundary pieces inside another level's area within this height are a joint [m]
+SURFACE_CELL_M = 5.0  # sloped levels are cut into cells this size before triangulation [m]
+PROFILE_STEP_M = 5.0  # height profiles are sampled at least this often [m]
+MAX_LIFT_ROUNDS = 8
+
+
+def motorway_rank(highway: str) -> int | None:
+    """Grade-separation priority of a class (0 the highest), None for ordinary streets."""
+    order = ("motorway", "trunk", "motorway_link", "trunk_link")
+    if highway in order:
+        return order.index(highway)
+    return len(order) if highway.endswith("_link") else None
+
+
+@dataclass(frozen=True)
+class Levels:
+    """Per way: its level, whether untagged grade separation lifted it, and its plane crossings."""
+
+    level: np.ndarray  # (n_ways,) i64 level (0 ground, 1 one deck up, -1 tunnel)
+    lifted: np.ndarray  # (n_ways,) bool: raised because it crossed another way without a node
+    crossings: list  # per way: [(s along this way [m], other way index)] where they cross unjoined
+
+
+def crossings_without_node(index: WayIndex, tol_m: float = 0.05) -> list[tuple[int, int, float, float]]:
+    """(way a, way b, s on a, s on b) for every point where two ways cross without a shared node."""
+    lines = np.array(index.lines, dtype=object)
+    a_idx, b_idx = index.tree.query(lines, predicate="intersects")
+    out = []
+    for a, b in zip(a_idx.tolist(), b_idx.tolist()):
+        if a >= b:
+            continue
+        wa, wb = index.ways[a], index.ways[b]
+        shared = np.intersect1d(wa.node_ids, wb.node_ids)
+        shared_xy = wa.xy[np.isin(wa.node_ids, shared)]
+        hit = index.lines[a].intersection(index.lines[b])
+        for p in shapely.get_parts(hit):
+            if p.geom_type != "Point":
+                continue  # collinear overlap: drawn twice, not a crossing
+            xy = np.asarray(p.coords[0])
+            if len(shared_xy) and np.min(np.linalg.norm(shared_xy - xy, axis=1)) < tol_m:
+                continue
+            out.append((a, b, float(index.lines[a].project(p)), float(index.lines[b].project(p))))
+    return out
+
+
+def way_levels(index: WayIndex, crossings=None) -> Levels:
+    """Levels from `layer`, then untagged grade separation: of two ways at one level that cross
+    without a node, the motorway-class one (the higher class; tie: the larger id) goes one up."""
+    ways = index.ways
+    level = np.array([int(w.layer) for w in ways], dtype=np.int64)
+    lifted = np.zeros(len(ways), dtype=bool)
+    crossings = crossings_without_node(index) if crossings is None else crossings
+    for _ in range(MAX_LIFT_ROUNDS):
+        changed = False
+        for a, b, _, _ in crossings:
+            if level[a] != level[b]:
+                continue
+            ra, rb = motorway_rank(ways[a].highway), motorway_rank(ways[b].highway)
+            if ra is None and rb is None:
+                continue  # two streets crossing unjoined at one level: leave them merged
+            ka = (ra if ra is not None else 99, -ways[a].id)
+            kb = (rb if rb is not None else 99, -ways[b].id)
+            up = a if ka < kb else b
+            level[up] += 1
+            lifted[up] = True
+            changed = True
+        if not changed:
+            break
+    per_way: list[list] = [[] for _ in ways]
+    for a, b, sa, sb in crossings:
+        per_way[a].append((sa, b))
+        per_way[b].append((sb, a))
+    return Levels(level, lifted, per_way)
+
+
+class WayHeights:
+    """Each way's height along its arc length: its level, ramping at shared nodes to other levels."""
+
+    def __init__(self, index: WayIndex, levels: Levels, layer_height_m: float = LAYER_HEIGHT_M,
+                 ramp_m: float = RAMP_M, passes: int = 3):
+        self.index, self.levels, self.ramp_m = index, levels, ramp_m
+        self.base = [float(lv) * layer_height_m for lv in levels.level]
+        self.s = [np.array([0.0, s[-1]]) for s in index.s_nodes]
+        self.z = [np.array([h, h]) for h in self.base]
+        anchors = self._anchors(index, levels)
+        # a ramp ends at the height its base way really has at the node, which may itself be on a
+        # ramp: a few passes settle chains (link -> ramped motorway -> street)
+        for _ in range(passes):
+            zs = [[(s_a, float(self(b, [s_b])[0])) for s_a, b, s_b in items] for items in anchors]
+            for w in range(len(anchors)):
+                self.s[w], self.z[w] = self._profile(w, zs[w])
+
+    def _profile(self, w: int, anchors) -> tuple[np.ndarray, np.ndarray]:
+        h, lv, index = self.base[w], self.levels.level, self.index
+        s_nodes = index.s_nodes[w]
+        length = float(s_nodes[-1])
+        if not anchors:
+            return np.array([0.0, length]), np.array([h, h])
+        ramps = []
+        for s_a, z_a in anchors:
+            r = min(self.ramp_m, length)
+            others = [abs(s_b - s_a) for s_b, _ in anchors if abs(s_b - s_a) > 1e-6]
+            if others:
+                r = min(r, 0.5 * min(others))
+            for s_c, o in self.levels.crossings[w]:
+                if lv[o] != lv[w]:
+                    d = abs(s_c - s_a)
+                    r = min(r, max(d - 0.5 * index.ways[o].width_m - RAMP_CLEARANCE_M, 0.5 * d))
+            ramps.append((s_a, z_a, max(r, 1e-3)))
+        s = np.unique(np.concatenate([
+            s_nodes, np.linspace(0.0, length, max(2, int(np.ceil(length / PROFILE_STEP_M)) + 1)),
+            np.clip([q for s_a, _, r in ramps for q in (s_a - r, s_a + r)], 0.0, length)]))
+        dev = np.zeros_like(s)
+        for s_a, z_a, r in ramps:
+            d = (z_a - h) * (1.0 - np.minimum(np.abs(s - s_a) / r, 1.0))
+            dev = np.where(np.abs(d) > np.abs(dev), d, dev)
+        return s, h + dev
+
+    @staticmethod
+    def _anchors(index: WayIndex, levels: Levels) -> list[list]:
+        """Per way: (s here, base way, s on the base way) of shared nodes whose level differs.
+
+        A node's level is that of the ways passing through it (the node is interior to them), else
+        of all its ways; of several, the one nearest the ground. Ways of other levels ramp to it.
+        """
+        at_node: dict[int, list] = {}
+        for w, way in enumerate(index.ways):
+            n = len(way.node_ids)
+            for k, nid in enumerate(way.node_ids.tolist()):
+                at_node.setdefault(nid, []).append((w, k, 0 < k < n - 1))
+        anchors: list[list] = [[] for _ in index.ways]
+        for items in at_node.values():
+            lv = {int(levels.level[w]) for w, _, _ in items}
+            if len(lv) < 2:
+                continue
+            through = [int(levels.level[w]) for w, _, inner in items if inner]
+            base = min(through or lv, key=lambda v: (abs(v), v))
+            bw, bk = next((w, k) for w, k, inner in items
+                          if int(levels.level[w]) == base and (inner or not through))
+            for w, k, _ in items:
+                if int(levels.level[w]) != base:
+                    anchors[w].append((float(index.s_nodes[w][k]), bw, float(index.s_nodes[bw][bk])))
+        return anchors
+
+    def __call__(self, w: int, s) -> np.ndarray:
+        return np.interp(np.atleast_1d(np.asarray(s, dtype=np.float64)), self.s[w], self.z[w])
+
+    def is_flat(self, w: int) -> bool:
+        return bool(np.ptp(self.z[w]) == 0.0)
+
+
+class LevelSurface:
+    """One level's ways: road height at any point from the nearest of them."""
+
+    def __init__(self, index: WayIndex, heights: WayHeights, ways: np.ndarray):
+        self.ways = np.asarray(ways, dtype=np.int64)
+        self.lines = np.array([index.lines[w] for w in self.ways], dtype=object)
+        self.tree = shapely.STRtree(self.lines)
+        self.heights = heights
+
+    def z_at(self, xy: np.ndarray) -> np.ndarray:
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if len(xy) == 0:
+            return np.zeros(0)
+        pts = shapely.points(xy)
+        near = self.tree.query_nearest(pts, all_matches=False)
+        way_of = np.empty(len(xy), dtype=np.int64)
+        way_of[near[0]] = near[1]
+        s = shapely.line_locate_point(self.lines[way_of], pts)
+        z = np.empty(len(xy))
+        for k in np.unique(way_of):
+            m = way_of == k
+            z[m] = self.heights(int(self.ways[k]), s[m])
+        return z
+
+
+def buffer_ways(index: WayIndex, ways) -> list:
+    """Each way buffered by half its width with flat caps, plus a disc at each end it shares with
+    another way, so ways meeting at an angle join round (mesh.buffer_road assumes one polyline
+    per road, so its flat caps would leave a notch at every OSM way joint)."""
+    ways = list(ways)
+    if not ways:
+        return []
+    node_count = Counter(int(n) for w in index.ways for n in np.unique(w.node_ids))
+    half = np.array([0.5 * index.ways[w].width_m for w in ways])
+    lines = np.array([index.lines[w] for w in ways], dtype=object)
+    polys = list(shapely.buffer(lines, half, cap_style="flat", join_style="round", quad_segs=8))
+    for w, r in zip(ways, half):
+        way = index.ways[w]
+        for k in (0, len(way.node_ids) - 1):
+            if node_count[int(way.node_ids[k])] > 1:
+                polys.append(shapely.buffer(shapely.points(way.xy[k]), r, quad_segs=8))
+    return polys
+
+
+def clean_union(polys, clean_m: float = CLEAN_M, simplify_m: float = SIMPLIFY_M,
+                min_hole_m2: float = MIN_HOLE_M2):
+    """mesh.drivable_area on ready-made footprints: union, close (seal notches) and open (trim
+    slivers) by clean_m, simplify, drop tiny holes, orient rings with the road on the left."""
+    union = shapely.union_all(polys)
+    g = union.buffer(clean_m, join_style="mitre").buffer(-clean_m, join_style="mitre")
+    g = g.buffer(-clean_m, join_style="mitre").buffer(clean_m, join_style="mitre")
+    g = g.simplify(simplify_m, preserve_topology=True)
+    parts = []
+    for poly in _polygons(g):
+        holes = [h for h in poly.interiors if Polygon(h).area >= min_hole_m2]
+        parts.append(orient(Polygon(poly.exterior, holes), sign=1.0))
+    return parts[0] if len(parts) == 1 else MultiPolygon(parts), union
+
+
+def _edges(lines) -> np.ndarray:
+    """(n, 4) x0, y0, x1, y1 of every segment of a (multi)line geometry."""
+    rows = [np.zeros((0, 4))]
+    for part in shapely.get_parts(lines):
+        if part.geom_type in ("LineString", "LinearRing") and not part.is_empty:
+            xy = np.asarray(part.coords)[:, :2]
+            rows.append(np.hstack([xy[:-1], xy[1:]]))
+    seg = np.vstack(rows)
+    return seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > 1e-9]
+
+
+def level_walls(areas: dict, surfaces: dict) -> np.ndarray:
+    """(n, 6) walls of every level: its area's boundary in pieces <= WALL_PIECE_M, z range about the
+    local road height; pieces inside another level's area within JOINT_DZ_M of its height dropped."""
+    out = [np.zeros((0, 6))]
+    for lv, area in areas.items():
+        others = [a for o, a in areas.items() if o != lv]
+        bnd = area.boundary  # rings oriented road-on-the-left by clean_union
+        if others:
+            other = shapely.union_all(others)
+            kept = _edges(shapely.segmentize(bnd.difference(other), WALL_PIECE_M))
+            inner = _edges(shapely.segmentize(bnd.intersection(other), WALL_PIECE_M))
+            mid = 0.5 * (inner[:, :2] + inner[:, 2:])
+            z_here = surfaces[lv].z_at(mid)
+            joint = np.zeros(len(inner), dtype=bool)
+            for o, a in areas.items():
+                if o == lv:
+                    continue
+                cover = shapely.covers(a.buffer(1e-6), shapely.points(mid))
+                if cover.any():
+                    dz = np.abs(surfaces[o].z_at(mid[cover]) - z_here[cover])
+                    joint[np.flatnonzero(cover)[dz < JOINT_DZ_M]] = True
+            seg = np.vstack([kept, inner[~joint]])
+        else:
+            seg = _edges(shapely.segmentize(bnd, WALL_PIECE_M))
+        z0, z1 = surfaces[lv].z_at(seg[:, :2]), surfaces[lv].z_at(seg[:, 2:])
+        z = np.stack([np.minimum(z0, z1) - WALL_BELOW_M, np.maximum(z0, z1) + WALL_ABOVE_M], 1)
+        out.append(np.hstack([seg, z]))
+    return np.vstack(out)
+
+
+def level_surface(area, surface: LevelSurface, flat_z: float | None,
+                  cell_m: float = SURFACE_CELL_M) -> tuple[np.ndarray, np.ndarray]:
+    """Triangles of one level: a flat level in one earcut pass; a sloped one cut into cells first so
+    no triangle spans a ramp's kink, with vertex heights from the nearest way of the level."""
+    if flat_z is not None:
+        return triangulate_area(area, flat_z)
+    x0, y0, x1, y1 = area.bounds
+    xs = np.arange(np.floor(x0 / cell_m) * cell_m, x1, cell_m)
+    ys = np.arange(np.floor(y0 / cell_m) * cell_m, y1, cell_m)
+    gx, gy = np.meshgrid(xs, ys)
+    boxes = shapely.box(gx.ravel(), gy.ravel(), gx.ravel() + cell_m, gy.ravel() + cell_m)
+    shapely.prepare(area)
+    boxes = boxes[shapely.intersects(area, boxes)]
+    pieces = [p for g in shapely.intersection(boxes, area) for p in _polygons(g) if p.area > 1e-6]
+    verts, faces, offset = [], [], 0
+    for piece in pieces:
+        v, f = triangulate_area(piece, 0.0)
+        verts.append(v)
+        faces.append(f + offset)
+        offset += len(v)
+    v = np.vstack(verts)
+    v[:, 2] = surface.z_at(v[:, :2])
+    return v, np.vstack(faces).astype(np.int32)
+
+
+def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto",),
+               spacing_m: float = 10.0, layer_height_m: float = LAYER_HEIGHT_M, ramp_m: float = RAMP_M,
+               metadata: dict | None = None, cell_m: float = DEFAULT_CELL_M) -> Scenario:
+    """The 2.5D scenario of a road map.
+
+    route: ("via", [(x, y), ...]) in the map's metric frame (closed when the last equals the first)
+    or ("explore",). spawn: ("auto",) or (x, y, heading_rad).
+    """
+    t0 = time.perf_counter()
+    ways = [w for w in roadmap.ways
+            if len(w.xy) >= 2 and np.linalg.norm(np.diff(w.xy, axis=0), axis=1).sum() > 0]
+    if not ways:
+        raise ScenarioError("no drivable ways in the map", file=roadmap.source)
+    roadmap = RoadMap(roadmap.source, roadmap.origin_lat, roadmap.origin_lon, ways, roadmap.buildings,
+                      roadmap.bounds_latlon)
+    index = WayIndex(roadmap)
+    levels = way_levels(index)
+    heights = WayHeights(index, levels, layer_height_m, ramp_m)
+
+    areas, raw, surfaces, verts, faces, offset = {}, {}, {}, [], [], 0
+    for lv in sorted(set(levels.level.tolist())):
+        members = np.flatnonzero(levels.level == lv)
+        areas[lv], raw[lv] = clean_union(buffer_ways(index, members))
+        surfaces[lv] = LevelSurface(index, heights, members)
+        flat = all(heights.is_flat(w) for w in members)
+        v, f = level_surface(areas[lv], surfaces[lv], lv * layer_height_m if flat else None)
+        verts.append(v)
+        faces.append(f + offset)
+        offset += len(v)
+    walls = level_walls(areas, surfaces)
+
+    graph = road_graph(index)
+    kind = route[0] if route else None
+    if kind == "via":
+        rt = route_via(roadmap, route[1], spacing_m, z_of=heights, index=index, graph=graph)
+    elif kind == "explore":
+        rt = explore_route(roadmap, spacing_m, z_of=heights, index=index, graph=graph)
+    else:
+        raise ScenarioError(f"route must be ('via', points) or ('explore',), not {route!r}",
+                            file=roadmap.source, key="route")
+    if spawn and spawn[0] == "auto":
+        spawns = auto_spawn(roadmap, route=rt, z_of=heights, index=index)
+    elif spawn and len(spawn) == 3:
+        spawns = snap_spawn(roadmap, float(spawn[0]), float(spawn[1]), float(spawn[2]), z_of=heights,
+                            index=index)
+    else:
+        raise ScenarioError(f"spawn must be ('auto',) or (x, y, heading_rad), not {spawn!r}",
+                            file=roadmap.source, key="spawn")
+
+    meta = dict(metadata or {})
+    meta.setdefault("source", roadmap.source)
+    meta.setdefault("credits", CREDITS)
+    meta.update(origin_lat=roadmap.origin_lat, origin_lon=roadmap.origin_lon,
+                road_km=float(sum(index.s_nodes[w][-1] for w in range(len(ways))) / 1000.0),
+                n_ways=len(ways), width_rules=dict(Counter(w.width_rule for w in ways)),
+                levels={str(k): int(v) for k, v in Counter(levels.level.tolist()).items()},
+                n_lifted=int(levels.lifted.sum()),
+                area_m2=float(shapely.union_all(list(areas.values())).area),
+                layer_height_m=layer_height_m, build_s=round(time.perf_counter() - t0, 3))
+    return Scenario(name=name, walls=walls, vertices=np.vstack(verts),
+                    faces=np.vstack(faces).astype(np.int32),
+                    route=rt.waypoints, route_closed=rt.closed, spawns=spawns, metadata=meta, cell_m=cell_m)
+
+
+def city_parts(roadmap: RoadMap, layer_height_m: float = LAYER_HEIGHT_M, ramp_m: float = RAMP_M):
+    """(index, levels, heights, {level: (clean area, raw union)}): the intermediate geometry, for
+    checks and drawings that compare the scenario against its ways."""
+    index = WayIndex(roadmap)
+    levels = way_levels(index)
+    heights = WayHeights(index, levels, layer_height_m, ramp_m)
+    areas = {lv: clean_union(buffer_ways(index, np.flatnonzero(levels.level == lv)))
+             for lv in sorted(set(levels.level.tolist()))}
+    return index, levels, heights, areas
+
+
+__all__ = ["build_city", "city_parts", "way_levels", "crossings_without_node", "WayHeights",
+           "LevelSurface", "buffer_ways", "clean_union", "level_walls", "level_surface",
+           "motorway_rank", "Levels", "CREDITS"]
