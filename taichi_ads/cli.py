@@ -246,7 +246,8 @@ def _cmd_fetch(args) -> int:
         if spec.get("kind") != "osm" or not spec.get("bbox"):
             raise UserError("is not an OSM scenario with a bbox to download", file=str(spec_path))
         extract = cache_dir() / Path(str(spec["source"])).name
-        info = fetch.fetch_bbox(fetch.check_bbox(tuple(spec["bbox"])), extract, endpoint=endpoint)
+        from .scenario.cities import spec_bbox
+        info = fetch.fetch_bbox(spec_bbox(spec, spec_path), extract, endpoint=endpoint)
         name = args.name
     print(f"fetched {info['bytes']:,} bytes from {endpoint} in {info['tries']} tries -> {extract}")
     t0 = time.perf_counter()

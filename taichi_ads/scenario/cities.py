@@ -7,6 +7,7 @@ Imports the reader (`osm`) and the builder (`city`) when first needed; no Taichi
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import hashlib
 import math
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from ..errors import ScenarioError
 from .core import Scenario
+from .mesh import spawn_from_route
 from .paths import cache_dir
 
 OSM_SUFFIXES = (".osm", ".osm.gz", ".osm.bz2", ".osm.xz", ".osm.pbf", ".pbf", ".json")
@@ -81,6 +83,21 @@ def check_spec(spec: dict, spec_file: Path) -> None:
         raise ScenarioError("expected the extract's file name or path", file=str(spec_file), key="source")
 
 
+def spec_bbox(spec: dict, spec_file: Path) -> tuple[float, float, float, float] | None:
+    """The crop box, [south, west, north, east] or {south, west, north, east}, in degrees."""
+    bbox = spec.get("bbox")
+    if bbox is None:
+        return None
+    if isinstance(bbox, dict) and set(bbox) == {"south", "west", "north", "east"}:
+        bbox = [bbox["south"], bbox["west"], bbox["north"], bbox["east"]]
+    ok = isinstance(bbox, list) and len(bbox) == 4 and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in bbox)
+    if not ok or not (bbox[0] < bbox[2] and bbox[1] < bbox[3]):
+        raise ScenarioError("expected [south, west, north, east] in degrees, south < north, west < east",
+                            file=str(spec_file), key="bbox")
+    return tuple(float(v) for v in bbox)
+
+
 def build_osm_scenario(spec: dict, spec_file) -> Scenario:
     """Builder for `kind: osm` scenario files (registered in store.BUILDERS)."""
     from .city import build_city  # the OSM stack loads only when a city is built
@@ -89,11 +106,7 @@ def build_osm_scenario(spec: dict, spec_file) -> Scenario:
     spec_file = Path(spec_file)
     check_spec(spec, spec_file)
     source = _need_source(spec, spec_file)
-    bbox = spec.get("bbox")
-    if bbox is not None:
-        if not (isinstance(bbox, list) and len(bbox) == 4):
-            raise ScenarioError("expected [south, west, north, east] in degrees", file=str(spec_file), key="bbox")
-        bbox = tuple(float(v) for v in bbox)
+    bbox = spec_bbox(spec, spec_file)
     roadmap = read_osm(source, bbox=bbox)
     origin = (roadmap.origin_lat, roadmap.origin_lon)
 
@@ -123,11 +136,17 @@ def build_osm_scenario(spec: dict, spec_file) -> Scenario:
     meta = {"kind": "osm", "source": str(source), "credits": spec.get("credits") or CREDITS,
             "bbox": list(bbox) if bbox else None, "description": spec.get("description", "")}
     try:
-        return build_city(roadmap, name=name, route=route_arg, spawn=spawn_arg,
-                          spacing_m=float(spec.get("waypoint_spacing_m", 10.0)),
-                          layer_height_m=float(spec.get("layer_height_m", 6.0)), metadata=meta)
+        scenario = build_city(roadmap, name=name, route=route_arg, spawn=spawn_arg,
+                              spacing_m=float(spec.get("waypoint_spacing_m", 10.0)),
+                              layer_height_m=float(spec.get("layer_height_m", 6.0)), metadata=meta)
     except ScenarioError as exc:
-        raise ScenarioError(exc.message, file=exc.file or str(spec_file), key=exc.key) from None
+        # route and spawn come from the scenario file: name it, not the extract
+        file = str(spec_file) if exc.key in ("route", "spawn") or not exc.file else exc.file
+        raise ScenarioError(exc.message, file=file, key=exc.key) from None
+    if route_arg[0] == "via" and spawn_arg == ("auto",):
+        # a chosen route starts where its author put the first via point: spawn there, along it
+        scenario = dataclasses.replace(scenario, spawns=spawn_from_route(scenario.route))
+    return scenario
 
 
 def build_bare_osm(path: Path) -> Scenario:

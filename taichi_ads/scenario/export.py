@@ -24,7 +24,7 @@ def _buildings(spec: dict, spec_path: Path, origin: tuple[float, float] | None) 
     source = cities.find_source(spec, spec_path)
     if source is None:
         return []
-    bbox = tuple(spec["bbox"]) if spec.get("bbox") else None
+    bbox = cities.spec_bbox(spec, spec_path)
     roadmap = read_osm(source, bbox=bbox, origin=origin)
     out = []
     for b in roadmap.buildings:

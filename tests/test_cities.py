@@ -1,0 +1,250 @@
+"""The real extracts in ../shared/osm as scenarios: valid builds, the shipped cities, fetch, bad input.
+
+These need the shared OSM files: they skip with a reason on a user's clone and fail in CI
+(TAICHI_ADS_REQUIRE_SHARED=1) when the files are missing.
+"""
+
+import shutil
+import threading
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Point
+from shapely.ops import unary_union
+
+from taichi_ads import config, records
+from taichi_ads.cli import main
+from taichi_ads.evolve import evolve, prepare_run_dir
+from taichi_ads.scenario import store
+from taichi_ads.scenario.city import buffer_ways, city_parts
+from taichi_ads.scenario.osm import read_osm
+from taichi_ads.scenario.routing import WayIndex
+
+from .conftest import osm_dir
+
+EXTRACTS = ["tampa_heights.osm", "san_diego_utc.osm", "austin_downtown.osm", "greenville_downtown.osm",
+            "tampa_ybor_arterials.osm.gz"]
+
+
+@pytest.fixture(autouse=True)
+def own_cache(tmp_path, monkeypatch, shared_osm_dir):
+    monkeypatch.setenv("TAICHI_ADS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("TAICHI_ADS_OSM_DIR", str(shared_osm_dir))
+
+
+@pytest.fixture(scope="module")
+def built():
+    """Each extract built once as a bare-file scenario (auto spawn, explored route)."""
+    folder = osm_dir()
+    return {name: store.build_scenario_file(folder / name) for name in EXTRACTS}
+
+
+def buffered_union(roadmap):
+    return unary_union(list(buffer_ways(WayIndex(roadmap), range(len(roadmap.ways)))))
+
+
+@pytest.mark.parametrize("name", EXTRACTS)
+def test_every_wall_lies_on_the_union_of_the_buffered_ways(built, name):
+    """On the boundary of the union of the buffered ways of one level (a bridge's kerbs lie inside
+    the plan-view union of everything, but on the boundary of its own level's union)."""
+    scenario = built[name]
+    roadmap = read_osm(osm_dir() / name)
+    index, levels, _, _ = city_parts(roadmap, 6.0, 80.0)
+    boundaries = [unary_union(list(buffer_ways(index, np.flatnonzero(levels.level == lv)))).boundary
+                  for lv in sorted(set(levels.level.tolist()))]
+    walls = scenario.walls
+    mids = [Point((w[0] + w[2]) / 2, (w[1] + w[3]) / 2) for w in walls]
+    # cleaning seals notches and slivers of 0.05 m, which moves acute corners by up to ~0.2 m
+    far = [i for i, p in enumerate(mids) if min(b.distance(p) for b in boundaries) > 0.25]
+    assert len(walls) > 100 and not far, f"{len(far)} walls off the boundary, e.g. {walls[far[:3]]}"
+
+
+@pytest.mark.parametrize("name", EXTRACTS)
+def test_drivable_area_equals_the_union_of_buffered_ways(built, name):
+    scenario = built[name]
+    roadmap = read_osm(osm_dir() / name)
+    union = buffered_union(roadmap)
+    _, _, _, areas = city_parts(roadmap, 6.0, 80.0)
+    drivable = unary_union([clean for clean, _ in areas.values()])
+    assert drivable.area == pytest.approx(union.area, rel=0.01)
+    tri = scenario.vertices[scenario.faces][:, :, :2]
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    tri_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
+    assert tri_area >= union.area * 0.99  # stacked levels may count twice, never less
+
+
+@pytest.mark.parametrize("name", EXTRACTS)
+def test_route_waypoints_lie_on_the_drivable_area(built, name):
+    scenario = built[name]
+    roadmap = read_osm(osm_dir() / name)
+    union = buffered_union(roadmap).buffer(1e-6)
+    assert len(scenario.route) >= 20 and scenario.route_length_m > 300
+    outside = [p for p in scenario.route if not union.contains(Point(p[0], p[1]))]
+    assert not outside
+
+
+def test_shipped_cities_build_with_their_via_routes():
+    for name, lo, hi in (("tampa", 1800, 2500), ("san_diego", 1700, 2600)):
+        scenario = store.load_scenario(name)
+        assert scenario.route_closed and lo < scenario.route_length_m < hi, (name, scenario.route_length_m)
+        assert scenario.metadata["credits"] == "© OpenStreetMap contributors"
+        start, heading = scenario.route[0], scenario.spawns[0, 3]
+        assert np.allclose(scenario.spawns[0, :2], start[:2])
+        d = scenario.route[1, :2] - start[:2]
+        assert abs(np.angle(np.exp(1j * (heading - np.arctan2(d[1], d[0]))))) < 1e-6
+
+
+def test_second_build_comes_from_the_cache_and_a_new_extract_rebuilds(tmp_path, shared_osm_dir, monkeypatch):
+    spec = tmp_path / "utc.yaml"
+    shutil.copy(shared_osm_dir / "san_diego_utc.osm", tmp_path / "utc.osm")
+    spec.write_text("name: utc\nkind: osm\nsource: utc.osm\nspawn: auto\nroute: explore\n")
+    first = store.load_scenario(str(spec))
+    entries = sorted((tmp_path / "cache").glob("scenario-utc-*.npz"))
+    assert len(entries) == 1
+    again = store.load_scenario(str(spec))
+    assert np.array_equal(first.walls, again.walls)
+    assert sorted((tmp_path / "cache").glob("scenario-utc-*.npz")) == entries  # a hit, no new entry
+    text = (tmp_path / "utc.osm").read_text().replace("Genesee Avenue", "Genesee Av", 1)
+    (tmp_path / "utc.osm").write_text(text)
+    store.load_scenario(str(spec))
+    assert len(list((tmp_path / "cache").glob("scenario-utc-*.npz"))) == 2  # the edit invalidated it
+
+
+@pytest.mark.parametrize("name", EXTRACTS)
+def test_a_20_car_5_generation_run_completes(tmp_path, shared_osm_dir, name):
+    cfg = config.resolve({"scenario": str(shared_osm_dir / name), "population": 20, "generations": 5,
+                          "record_best": False})
+    out = tmp_path / "run"
+    prepare_run_dir(cfg, out)
+    summary = evolve(cfg, name, out)
+    rows = records.read_history(out / "history.csv")
+    assert summary["generations_done"] == 5 and len(rows) == 5
+    assert all(np.isfinite(r["max_fitness"]) and r["car_steps"] > 0 for r in rows)
+
+
+# ---------------------------------------------------------------- grade separation
+
+
+def _lifted_crossings(name):
+    """(upper way, lower way, crossing point, upper z, lower z) found in the data: ways at
+    different heights that cross in the plane without a shared node."""
+    roadmap = read_osm(osm_dir() / name)
+    index, levels, heights, _ = city_parts(roadmap, 6.0, 80.0)
+    out = []
+    for a, pairs in enumerate(levels.crossings):
+        for s_a, b in pairs:
+            if b < a:
+                continue
+            p = index.lines[a].interpolate(s_a)
+            za = float(heights(a, s_a)[0])
+            zb = float(heights(b, index.lines[b].project(p))[0])
+            if abs(za - zb) > 4.0:
+                up, down = (a, b) if za > zb else (b, a)
+                out.append((roadmap.ways[up], roadmap.ways[down], (p.x, p.y), max(za, zb), min(za, zb)))
+    return out
+
+
+@pytest.mark.parametrize("name", ["san_diego_utc.osm", "austin_downtown.osm"])
+def test_rays_on_a_bridge_never_see_the_road_below_and_vice_versa(built, name):
+    import taichi as ti
+
+    from taichi_ads.sim.track import TrackFields
+
+    crossings = _lifted_crossings(name)
+    assert crossings, "the extract has grade-separated crossings"
+    scenario = built[name]
+    track = TrackFields(scenario)
+    n = len(crossings)
+    rays = np.zeros((2 * n, 5), np.float32)  # ox, oy, dx, dy, z
+    for k, (up, down, p, z_up, z_down) in enumerate(crossings):
+        for row, way, z in ((2 * k, up, z_up), (2 * k + 1, down, z_down)):
+            line = LineString(way.xy)
+            s = line.project(Point(p))
+            a, b = line.interpolate(max(0.0, s - 1.0)), line.interpolate(min(line.length, s + 1.0))
+            d = np.array([b.x - a.x, b.y - a.y])
+            d /= np.linalg.norm(d)
+            # start 12 m back along the way and look along it, across the other road
+            rays[row] = [p[0] - 12 * d[0], p[1] - 12 * d[1], d[0], d[1], z + 0.5]
+    inp = ti.field(ti.f32, shape=(2 * n, 5))
+    out = ti.field(ti.f32, shape=2 * n)
+    inp.from_numpy(rays)
+
+    @ti.kernel
+    def cast():
+        for r in range(2 * n):
+            out[r] = track.ray_distance(inp[r, 0], inp[r, 1], inp[r, 2], inp[r, 3], 24.0, inp[r, 4])
+
+    cast()
+    dist = out.to_numpy()
+    # a ray along the deck (or along the street below) crosses the other road's kerbs at about
+    # 12 m +- half its width; it must pass them: no hit before 12 m + half the other width
+    for k, (up, down, p, z_up, z_down) in enumerate(crossings):
+        assert dist[2 * k] > 12 + down.width_m / 2 - 0.5, (name, up.name, down.name, dist[2 * k])
+        assert dist[2 * k + 1] > 12 + up.width_m / 2 - 0.5, (name, down.name, up.name, dist[2 * k + 1])
+
+
+# ---------------------------------------------------------------- commands and bad input
+
+
+def test_scenario_show_draws_the_cities(tmp_path, capsys):
+    for name in ("tampa", "san_diego"):
+        assert main(["scenario", "show", name, "--out", str(tmp_path / f"{name}.png")]) == 0
+        assert (tmp_path / f"{name}.png").stat().st_size > 50_000
+
+
+def test_scenario_list_says_where_the_data_is(capsys):
+    assert main(["scenario", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "tampa" in out and "present" in out and "pasadena" in out and "missing" in out
+
+
+def test_fetch_bbox_against_a_loopback_server_then_run(tmp_path, shared_osm_dir, monkeypatch, capsys):
+    from .test_fetch import Overpass
+
+    for var in ("http_proxy", "https_proxy", "HTTP_PROXY", "HTTPS_PROXY"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("no_proxy", "127.0.0.1")
+    server = Overpass((shared_osm_dir / "san_diego_utc.osm").read_bytes(), ["ok"])
+    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+    thread.start()
+    try:
+        code = main(["scenario", "fetch", "--bbox", "32.8548,-117.2361,32.8764,-117.2052", "--name", "utc_fetched",
+                     "--endpoint", server.endpoint])
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(timeout=5)
+    assert code == 0, capsys.readouterr().err
+    cache = tmp_path / "cache"
+    assert (cache / "utc_fetched.osm").read_bytes() == (shared_osm_dir / "san_diego_utc.osm").read_bytes()
+    assert (cache / "utc_fetched.yaml").is_file()
+    scenario = store.load_scenario("utc_fetched")
+    assert scenario.route_length_m > 300
+
+
+def test_via_point_far_from_any_road_names_it_and_the_road(tmp_path, shared_osm_dir, capsys):
+    spec = tmp_path / "far.yaml"
+    spec.write_text(f"name: far\nkind: osm\nsource: {shared_osm_dir / 'san_diego_utc.osm'}\n"
+                    "route:\n  via: [[32.8724177, -117.2141305], [32.9000, -117.1000], [32.8724177, -117.2141305]]\n")
+    code = main(["scenario", "build", str(spec)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert "via point 1" in err and "m from the nearest road" in err and str(spec) in err
+
+
+def test_truncated_extract_is_one_line_and_leaves_no_cache_entry(tmp_path, shared_osm_dir, capsys):
+    cut = tmp_path / "cut.osm"
+    data = (shared_osm_dir / "austin_downtown.osm").read_bytes()
+    cut.write_bytes(data[: len(data) // 3])
+    code = main(["scenario", "build", str(cut)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and str(cut) in err
+    assert not list((tmp_path / "cache").glob("*")) if (tmp_path / "cache").exists() else True
+
+
+def test_missing_extract_says_how_to_get_it(tmp_path, capsys):
+    spec = tmp_path / "nowhere.yaml"
+    spec.write_text("name: nowhere\nkind: osm\nsource: nowhere.osm\n")
+    code = main(["scenario", "build", str(spec)])
+    err = capsys.readouterr().err
+    assert code == 2 and "scenario fetch nowhere" in err and len(err.strip().splitlines()) == 1
