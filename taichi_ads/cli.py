@@ -218,7 +218,9 @@ def _cmd_scenario(args) -> int:
         draw_scenario(scenario, args.out)
         print(f"wrote {args.out}")
     else:
-        print(f"{scenario.name}: {len(scenario.walls)} wall segments, {len(scenario.faces)} triangles, "
+        km = scenario.metadata.get("road_km")
+        road = f"{km:.1f} km of road, " if isinstance(km, (int, float)) else ""
+        print(f"{scenario.name}: {road}{len(scenario.walls)} wall segments, {len(scenario.faces)} triangles, "
               f"route {scenario.route_length_m:.0f} m ({len(scenario.route)} waypoints, "
               f"{'loop' if scenario.route_closed else 'open'}), built in {took:.2f} s")
     return EXIT_OK

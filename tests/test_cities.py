@@ -248,3 +248,14 @@ def test_missing_extract_says_how_to_get_it(tmp_path, capsys):
     code = main(["scenario", "build", str(spec)])
     err = capsys.readouterr().err
     assert code == 2 and "scenario fetch nowhere" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_default_config_learns_on_tampa(tmp_path):
+    cfg, _ = config.load(config.DEFAULT_CONFIG, ["scenario=tampa", "generations=50", "record_best=false"])
+    out = tmp_path / "tampa"
+    prepare_run_dir(cfg, out)
+    evolve(cfg, "tampa", out)
+    rows = records.read_history(out / "history.csv")
+    assert rows[0]["max_fitness"] > 0
+    assert rows[-1]["max_fitness"] >= 2 * rows[0]["max_fitness"], (rows[0]["max_fitness"], rows[-1]["max_fitness"])
