@@ -214,8 +214,12 @@ def _cmd_scenario(args) -> int:
     scenario = store.load_scenario(args.name)
     took = time.perf_counter() - t0
     if args.action == "show":
+        from .scenario import cities
         from .scenario.draw import draw_scenario
-        draw_scenario(scenario, args.out)
+        path = store.resolve_scenario_path(args.name)
+        spec = {} if cities.is_osm_path(path) else store.read_spec(path)
+        ways = cities.drawing_ways(spec, path) if cities.is_osm_path(path) or spec.get("kind") == "osm" else None
+        draw_scenario(scenario, args.out, ways=ways)
         print(f"wrote {args.out}")
     else:
         km = scenario.metadata.get("road_km")

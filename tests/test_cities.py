@@ -186,10 +186,22 @@ def test_rays_on_a_bridge_never_see_the_road_below_and_vice_versa(built, name):
 # ---------------------------------------------------------------- commands and bad input
 
 
-def test_scenario_show_draws_the_cities(tmp_path, capsys):
-    for name in ("tampa", "san_diego"):
-        assert main(["scenario", "show", name, "--out", str(tmp_path / f"{name}.png")]) == 0
-        assert (tmp_path / f"{name}.png").stat().st_size > 50_000
+def test_scenario_show_draws_the_cities_with_roads_coloured_by_class(tmp_path, capsys):
+    import matplotlib.colors as mcolors
+    import matplotlib.image as mimage
+
+    from taichi_ads.scenario.draw import CLASS_COLOURS
+
+    def share_of(img, hex_colour):
+        rgb = np.array(mcolors.to_rgb(hex_colour))
+        return float((np.abs(img[:, :, :3] - rgb).max(axis=2) < 0.02).mean())
+
+    for name, must in (("tampa", ["primary", "residential"]), ("san_diego", ["motorway", "trunk"])):
+        out = tmp_path / f"{name}.png"
+        assert main(["scenario", "show", name, "--out", str(out)]) == 0
+        img = mimage.imread(out)
+        for cls in must:
+            assert share_of(img, CLASS_COLOURS[cls]) > 1e-4, (name, cls)
 
 
 def test_scenario_list_says_where_the_data_is(capsys):

@@ -153,3 +153,15 @@ def build_bare_osm(path: Path) -> Scenario:
     """A bare OSM file as a scenario: auto spawn, an explored route."""
     return build_osm_scenario({"name": Path(path).name.split(".")[0], "kind": "osm", "source": str(Path(path).resolve())},
                               Path(path))
+
+
+def drawing_ways(spec: dict, spec_file: Path) -> list:
+    """[(xy, width_m, highway, level)] of an OSM scenario's ways, for `scenario show`."""
+    from .city import way_levels
+    from .osm import read_osm
+    from .routing import WayIndex
+
+    source = Path(spec_file) if is_osm_path(Path(spec_file)) else _need_source(spec, Path(spec_file))
+    roadmap = read_osm(source, bbox=None if is_osm_path(Path(spec_file)) else spec_bbox(spec, Path(spec_file)))
+    levels = way_levels(WayIndex(roadmap))
+    return [(w.xy, w.width_m, w.highway, int(lv)) for w, lv in zip(roadmap.ways, levels.level)]
