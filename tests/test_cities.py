@@ -271,3 +271,36 @@ def test_default_config_learns_on_tampa(tmp_path):
     rows = records.read_history(out / "history.csv")
     assert rows[0]["max_fitness"] > 0
     assert rows[-1]["max_fitness"] >= 2 * rows[0]["max_fitness"], (rows[0]["max_fitness"], rows[-1]["max_fitness"])
+
+
+def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, shared_osm_dir, monkeypatch, capsys):
+    from .test_fetch import Overpass
+
+    for var in ("http_proxy", "https_proxy", "HTTP_PROXY", "HTTPS_PROXY"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("no_proxy", "127.0.0.1")
+    monkeypatch.delenv("TAICHI_ADS_OSM_DIR")  # the build must use the download
+    server = Overpass((shared_osm_dir / "san_diego_utc.osm").read_bytes(), [(503, {}), "ok"])
+    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
+    thread.start()
+    try:
+        code = main(["scenario", "fetch", "san_diego", "--endpoint", server.endpoint])
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(timeout=5)
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert "in 2 tries" in captured.out and "built san_diego" in captured.out
+    body = server.requests[-1]["body"].decode()
+    assert "32.8548" in body and "-117.2052" in body  # the scenario's bbox was asked for
+    assert (tmp_path / "cache" / "san_diego_utc.osm").is_file()
+
+
+def test_spawn_far_from_any_road_is_one_line(tmp_path, shared_osm_dir, capsys):
+    spec = tmp_path / "farspawn.yaml"
+    spec.write_text(f"name: farspawn\nkind: osm\nsource: {shared_osm_dir / 'san_diego_utc.osm'}\n"
+                    "spawn: {lat: 32.9000, lon: -117.1000, heading_deg: 0}\nroute: explore\n")
+    code = main(["scenario", "build", str(spec)])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "spawn" in err and str(spec) in err
