@@ -5,7 +5,6 @@ These need the shared OSM files: they skip with a reason on a user's clone and f
 """
 
 import shutil
-import threading
 
 import numpy as np
 import pytest
@@ -21,6 +20,7 @@ from taichi_ads.scenario.osm import read_osm
 from taichi_ads.scenario.routing import WayIndex
 
 from .conftest import osm_dir
+from .test_fetch import extract, serve  # noqa: F401  (fixtures: the loopback Overpass stand-in)
 
 EXTRACTS = ["tampa_heights.osm", "san_diego_utc.osm", "austin_downtown.osm", "greenville_downtown.osm",
             "tampa_ybor_arterials.osm.gz"]
@@ -210,22 +210,18 @@ def test_scenario_list_says_where_the_data_is(capsys):
     assert "tampa" in out and "present" in out and "pasadena" in out and "missing" in out
 
 
-def test_fetch_bbox_against_a_loopback_server_then_run(tmp_path, shared_osm_dir, monkeypatch, capsys):
-    from .test_fetch import Overpass
-
+@pytest.fixture
+def direct_http(monkeypatch):
+    """The loopback server must be reached directly, never through a proxy from the environment."""
     for var in ("http_proxy", "https_proxy", "HTTP_PROXY", "HTTPS_PROXY"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.setenv("no_proxy", "127.0.0.1")
-    server = Overpass((shared_osm_dir / "san_diego_utc.osm").read_bytes(), ["ok"])
-    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
-    thread.start()
-    try:
-        code = main(["scenario", "fetch", "--bbox", "32.8548,-117.2361,32.8764,-117.2052", "--name", "utc_fetched",
-                     "--endpoint", server.endpoint])
-    finally:
-        server.shutdown()
-        server.server_close()
-        thread.join(timeout=5)
+
+
+def test_fetch_bbox_against_a_loopback_server_then_run(tmp_path, shared_osm_dir, serve, direct_http, capsys):
+    server = serve(["ok"])
+    code = main(["scenario", "fetch", "--bbox", "32.8548,-117.2361,32.8764,-117.2052", "--name", "utc_fetched",
+                 "--endpoint", server.endpoint])
     assert code == 0, capsys.readouterr().err
     cache = tmp_path / "cache"
     assert (cache / "utc_fetched.osm").read_bytes() == (shared_osm_dir / "san_diego_utc.osm").read_bytes()
@@ -273,22 +269,11 @@ def test_default_config_learns_on_tampa(tmp_path):
     assert rows[-1]["max_fitness"] >= 2 * rows[0]["max_fitness"], (rows[0]["max_fitness"], rows[-1]["max_fitness"])
 
 
-def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, shared_osm_dir, monkeypatch, capsys):
-    from .test_fetch import Overpass
-
-    for var in ("http_proxy", "https_proxy", "HTTP_PROXY", "HTTPS_PROXY"):
-        monkeypatch.delenv(var, raising=False)
-    monkeypatch.setenv("no_proxy", "127.0.0.1")
+def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, serve, direct_http, monkeypatch,
+                                                                     capsys):
     monkeypatch.delenv("TAICHI_ADS_OSM_DIR")  # the build must use the download
-    server = Overpass((shared_osm_dir / "san_diego_utc.osm").read_bytes(), [(503, {}), "ok"])
-    thread = threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True)
-    thread.start()
-    try:
-        code = main(["scenario", "fetch", "san_diego", "--endpoint", server.endpoint])
-    finally:
-        server.shutdown()
-        server.server_close()
-        thread.join(timeout=5)
+    server = serve([(503, {}), "ok"])
+    code = main(["scenario", "fetch", "san_diego", "--endpoint", server.endpoint])
     captured = capsys.readouterr()
     assert code == 0, captured.err
     assert "in 2 tries" in captured.out and "built san_diego" in captured.out
