@@ -289,3 +289,17 @@ def test_spawn_far_from_any_road_is_one_line(tmp_path, shared_osm_dir, capsys):
     code = main(["scenario", "build", str(spec)])
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and "spawn" in err and str(spec) in err
+
+
+def test_export_writes_the_road_surface_and_extruded_buildings(tmp_path, capsys):
+    import trimesh
+
+    out = tmp_path / "tampa.glb"
+    assert main(["scenario", "export", "tampa", "--out", str(out)]) == 0
+    scene = trimesh.load(out)
+    meshes = list(scene.geometry.values())
+    scenario = store.load_scenario("tampa")
+    assert len(meshes) > 100  # the road and Tampa Heights' buildings
+    assert sum(len(m.faces) for m in meshes) > len(scenario.faces)
+    heights = scene.bounds[1, 1] - scene.bounds[0, 1]  # glTF is y-up
+    assert heights >= 6.0  # buildings of at least two levels stand above the road
