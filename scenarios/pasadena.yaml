@@ -9,7 +9,7 @@ name: pasadena
 kind: osm
 source: pasadena.osm
 bbox: [34.140, -118.158, 34.152, -118.140]
-spawn: auto
+spawn: {lat: 34.14590, lon: -118.15020, heading_deg: 0}   # the route start, heading east
 route:
   via:
     - [34.14590, -118.15020]   # Fair Oaks Avenue at Colorado Boulevard

@@ -7,7 +7,7 @@ name: san_diego
 kind: osm
 source: san_diego_utc.osm
 bbox: [32.8548, -117.2361, 32.8764, -117.2052]
-spawn: auto
+spawn: {lat: 32.8724177, lon: -117.2141305, heading_deg: -90}   # the route start, heading south
 route:
   via:
     - [32.8724177, -117.2141305]   # Genesee Avenue at La Jolla Village Drive

@@ -3,10 +3,13 @@
 #   source: file name, looked up in this folder, then $TAICHI_ADS_OSM_DIR, then the user cache
 #           ($TAICHI_ADS_CACHE, else $XDG_CACHE_HOME/taichi-ads, else ~/.cache/taichi-ads); or a path
 #   bbox: [south, west, north, east]  optional crop [deg]
-#   spawn: auto | {lat, lon, heading_deg}
+#   spawn: auto | {lat, lon, heading_deg}  auto: on the widest road nearest the centre, heading along
+#          it; heading_deg counter-clockwise from east (0 east, 90 north), as in every scenario file
 #   route: explore | {via: [[lat, lon], ...]}  via points joined by shortest paths along the roads;
 #          the route is a loop when the last via point equals the first
 #   waypoint_spacing_m: 10
+#   layer_height_m: 6      height of one level (bridge, layer tag, lifted motorway) [m]
+#   highway_classes: [...] drivable OSM highway classes (default: motorway to service, the links)
 #
 # Tampa Heights, just north of downtown Tampa, FL: a loop of about 2 km through the street grid,
 # north on North Tampa Street, east on East Emily Street, south on North Florida Avenue and west
@@ -15,7 +18,7 @@ name: tampa
 kind: osm
 source: tampa_heights.osm
 bbox: [27.9649, -82.4730, 27.9786, -82.4539]
-spawn: auto
+spawn: {lat: 27.966895, lon: -82.460887, heading_deg: 90}   # the route start, heading north
 route:
   via:
     - [27.966895, -82.460887]   # North Tampa Street at East Columbus Drive

@@ -7,7 +7,6 @@ Imports the reader (`osm`) and the builder (`city`) when first needed; no Taichi
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import hashlib
 import math
@@ -16,12 +15,11 @@ from pathlib import Path
 
 from ..errors import ScenarioError
 from .core import Scenario
-from .mesh import spawn_from_route
 from .paths import cache_dir
 
 OSM_SUFFIXES = (".osm", ".osm.gz", ".osm.bz2", ".osm.xz", ".osm.pbf", ".pbf", ".json")
 SPEC_KEYS = ("name", "kind", "source", "bbox", "spawn", "route", "waypoint_spacing_m", "credits",
-             "description", "layer_height_m")
+             "description", "layer_height_m", "highway_classes")
 CREDITS = "© OpenStreetMap contributors"
 
 
@@ -107,7 +105,11 @@ def build_osm_scenario(spec: dict, spec_file) -> Scenario:
     check_spec(spec, spec_file)
     source = _need_source(spec, spec_file)
     bbox = spec_bbox(spec, spec_file)
-    roadmap = read_osm(source, bbox=bbox)
+    classes = spec.get("highway_classes")
+    if classes is not None and not (isinstance(classes, list) and classes and all(isinstance(c, str) for c in classes)):
+        raise ScenarioError("expected a list of OSM highway classes, e.g. [primary, secondary, residential]",
+                            file=str(spec_file), key="highway_classes")
+    roadmap = read_osm(source, bbox=bbox, **({"classes": classes} if classes else {}))
     origin = (roadmap.origin_lat, roadmap.origin_lon)
 
     def to_xy(latlon):
@@ -143,9 +145,6 @@ def build_osm_scenario(spec: dict, spec_file) -> Scenario:
         # route and spawn come from the scenario file: name it, not the extract
         file = str(spec_file) if exc.key in ("route", "spawn") or not exc.file else exc.file
         raise ScenarioError(exc.message, file=file, key=exc.key) from None
-    if route_arg[0] == "via" and spawn_arg == ("auto",):
-        # a chosen route starts where its author put the first via point: spawn there, along it
-        scenario = dataclasses.replace(scenario, spawns=spawn_from_route(scenario.route))
     return scenario
 
 
