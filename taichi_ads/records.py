@@ -21,6 +21,8 @@ HISTORY_COLUMNS = (
     "alive_at_end", "diversity", "sim_steps", "car_steps", "wall_s",
 )
 TIMING_COLUMNS = ("wall_s",)
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 def write_atomic(path: Path, data: bytes | str) -> None:
@@ -34,6 +36,7 @@ def write_atomic(path: Path, data: bytes | str) -> None:
             f.write(raw)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; records are ordinary files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
