@@ -58,6 +58,20 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_backend(run)
 
+    sweep = sub.add_parser("sweep", help="run many configurations and seeds, locally or on a Dask cluster")
+    sweep.add_argument("sweep_file", type=Path)
+    sweep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a sweep key (replicates=1) or a base config key (base.generations=50)")
+    sweep.add_argument("--out", type=Path, help="sweep directory (default results/<sweep-name>-<timestamp>/)")
+    sweep.add_argument("--executor", choices=("local", "dask"), default="local")
+    sweep.add_argument("--workers", type=_positive_int, default=None, help="worker processes (default: cores)")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
+    sweep.add_argument("--dry-run", action="store_true", help="list the runs and start nothing")
+    sweep.add_argument("--force", action="store_true", help="restart runs whose config the sweep changed")
+
+    analyze = sub.add_parser("analyze", help="tables, figures and hypothesis tests from a sweep's run files")
+    analyze.add_argument("sweep_dir", type=Path)
+
     keys = sub.add_parser("keys", help="list every config key with its meaning, unit and range")
     keys.add_argument("--grep", default="", help="only keys containing this text")
 
@@ -279,7 +293,20 @@ def _cmd_bench(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"run": _cmd_run, "keys": _cmd_keys, "plot": _cmd_plot, "replay": _cmd_replay,
+def _cmd_sweep(args) -> int:
+    from .sweep import run_sweep_command
+    return run_sweep_command(args.sweep_file, args.set, args.out, args.executor, args.workers, args.scheduler,
+                             args.dry_run, args.force, print)
+
+
+def _cmd_analyze(args) -> int:
+    from .analysis import analyze
+    out = analyze(args.sweep_dir)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "analyze": _cmd_analyze, "keys": _cmd_keys, "plot": _cmd_plot, "replay": _cmd_replay,
             "scenario": _cmd_scenario, "bench": _cmd_bench}
 
 

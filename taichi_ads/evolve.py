@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -41,9 +42,17 @@ class Interrupted(Exception):
     """Ctrl-C or SIGTERM arrived; the checkpoint of the last finished generation is on disk."""
 
 
+def _on_main_thread() -> bool:
+    """Python lets only the main thread install signal handlers (a dask worker runs tasks on others)."""
+    return threading.current_thread() is threading.main_thread()
+
+
 @contextlib.contextmanager
 def _interrupts_deferred():
     """Hold SIGINT/SIGTERM while records are written, then raise once they are safe."""
+    if not _on_main_thread():
+        yield
+        return
     pending = []
 
     def hold(signum, frame):
@@ -118,7 +127,7 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
                            best_fitness=state.best_fitness, best_generation=state.best_generation,
                            wall_s=state.wall_s).save(out_dir)
 
-    old_term = signal.signal(signal.SIGTERM, _raise_on_term)
+    old_term = signal.signal(signal.SIGTERM, _raise_on_term) if _on_main_thread() else None
     gen = start_gen
     try:
         for gen in range(start_gen, cfg.generations):
@@ -161,7 +170,8 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
             _write_summary(cfg, name, out_dir, state, threads, arch)
         raise Interrupted from None
     finally:
-        signal.signal(signal.SIGTERM, old_term)
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
     return _write_summary(cfg, name, out_dir, state, threads, arch)
 
 

@@ -1,0 +1,474 @@
+"""Sweeps: many runs of one base config (a grid, named runs, seeds), planned, validated and resumed.
+
+A sweep file holds `base` (a config file, relative to the sweep file, or an inline mapping), `grid`
+(dotted key -> list of values, the cartesian product) and/or `runs` (a list of {name, overrides}),
+`seeds` (a list) or `replicates` (N seeds: base seed + 0..N-1), and an optional `name`.
+Each run is one normal run in DIR/runs/<name>-s<seed>/. Everything is validated before anything
+starts; a re-run on the same DIR skips finished runs and resumes unfinished ones.
+The runs themselves go to an executor (executors.py). Imports config, errors, records; never Taichi.
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+import json
+import os
+import re
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable
+
+import yaml
+
+from . import config as config_mod
+from . import records
+from .config import RunConfig
+from .errors import ConfigError
+
+SWEEP_KEYS = {
+    "name": "sweep name, used for the default output folder (default: the file name)",
+    "base": "the base run config: a config file path (relative to the sweep file) or an inline mapping",
+    "grid": "dotted config key -> list of values; every combination is one configuration",
+    "runs": "list of named configurations: {name: ..., dotted or nested config keys: values}",
+    "seeds": "list of seeds; every configuration runs once per seed",
+    "replicates": "number of seeds, derived from the base seed: seed, seed + 1, ...",
+}
+SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
+MAX_SEED = 2**31 - 1
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One run of a sweep: a configuration (label) with one seed."""
+
+    name: str  # directory name under DIR/runs/: "<label>-s<seed>"
+    label: str  # the configuration's name, shared by its seeds
+    seed: int
+    overrides: dict  # dotted key -> value applied on the base config (grid point and run entry)
+    config: RunConfig  # fully resolved, seed included
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    file: str  # the sweep file (or "<inline>")
+    base: RunConfig  # the base config after `base.*` overrides
+    swept: tuple[str, ...]  # dotted keys that vary between configurations (grid and runs)
+    runs: tuple[SweepRun, ...]
+
+    def resolved(self) -> dict:
+        """What DIR/sweep.yaml holds: the base config and every run with its full overrides."""
+        return {"name": self.name, "file": self.file, "swept": list(self.swept),
+                "base": self.base.to_dict(),
+                "runs": [{"name": r.name, "label": r.label, "seed": r.seed,
+                          "overrides": {**r.overrides, "seed": r.seed}, "config_digest": r.config.digest()}
+                         for r in self.runs]}
+
+
+# ---------------------------------------------------------------- small helpers
+
+
+def _nest(key: str, value: Any) -> dict:
+    out: Any = value
+    for part in reversed(key.split(".")):
+        out = {part: out}
+    return out
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _flatten(data: dict, prefix: str = "") -> dict:
+    """Nested mappings to dotted keys (config leaves are never mappings)."""
+    out = {}
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _slug(value: Any) -> str:
+    if isinstance(value, bool):
+        text = "true" if value else "false"
+    elif value is None:
+        text = "null"
+    elif isinstance(value, dict):
+        return "_".join(f"{k.split('.')[-1]}-{_slug(v)}" for k, v in _flatten(value).items())
+    elif isinstance(value, str) and ("/" in value or value.endswith((".yaml", ".yml"))):
+        text = Path(value).stem  # a scenario path: its file name is the readable part
+    else:
+        text = str(value)
+    return re.sub(r"[^A-Za-z0-9.+-]+", "-", text).strip("-") or "x"
+
+
+def point_name(point: dict) -> str:
+    """`{network.hidden_layers: 2, selection: roulette}` -> `hidden_layers-2_selection-roulette`."""
+    return "_".join(f"{key.split('.')[-1]}-{_slug(v)}" for key, v in point.items())
+
+
+def _hint(key: str, allowed) -> str:
+    close = difflib.get_close_matches(str(key), list(allowed), n=1)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+# ---------------------------------------------------------------- reading and --set
+
+
+def _apply_sets(data: dict, sets: list[str], file: str) -> tuple[dict, list[str]]:
+    """Split `--set` items: sweep keys change `data`; `base.KEY=V` become config overrides."""
+    data = dict(data)
+    base_sets = []
+    config_keys = [k for k, _ in config_mod.describe()]
+    for item in sets:
+        key, value = config_mod.parse_set(item)
+        if key.startswith("base."):
+            raw_key, raw_value = item.split("=", 1)
+            base_sets.append(f"{raw_key.strip()[len('base.'):]}={raw_value}")
+        elif key == "grid" or key.startswith("grid."):
+            if key == "grid":
+                raise ConfigError(f"--set {item}: set one grid key at a time, "
+                                  "e.g. --set grid.selection=[elitist,roulette]")
+            data["grid"] = {**(data.get("grid") or {}), key[len("grid."):]: value}
+        elif key in ("name", "base", "seeds", "replicates"):
+            # a base path typed on the command line is relative to the current folder
+            data[key] = str(Path(value).resolve()) if key == "base" and isinstance(value, str) else value
+            other = {"seeds": "replicates", "replicates": "seeds"}.get(key)
+            if other:
+                data.pop(other, None)  # the command line's choice replaces the file's
+        elif key == "runs":
+            raise ConfigError(f"--set {item}: runs cannot be set from the command line; edit the sweep file")
+        else:
+            tip = f"; did you mean 'base.{key}'?" if key in config_keys else _hint(key, SWEEP_KEYS)
+            raise ConfigError(f"--set {item}: unknown sweep key{tip} (sweep keys: {', '.join(SWEEP_KEYS)}; "
+                              "config keys go as base.KEY=VALUE)", file=file)
+    return data, base_sets
+
+
+def _read_base(data: dict, sweep_dir: Path, file: str) -> tuple[dict, str]:
+    base = data.get("base", {})
+    if isinstance(base, str):
+        path = Path(base).expanduser()
+        path = path if path.is_absolute() else sweep_dir / path
+        return config_mod.read_yaml_mapping(path), str(path)
+    if isinstance(base, dict):
+        return base, file
+    raise ConfigError(f"expected a config file path or a mapping, got {type(base).__name__}", file=file, key="base")
+
+
+def _seeds(data: dict, base_seed: int, file: str) -> list[int]:
+    if "seeds" in data and "replicates" in data:
+        raise ConfigError("give seeds or replicates, not both", file=file, key="replicates")
+    if "seeds" in data:
+        seeds = data["seeds"]
+        if not isinstance(seeds, list) or not seeds:
+            raise ConfigError(f"expected a non-empty list of seeds, got {seeds!r}", file=file, key="seeds")
+        for s in seeds:
+            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s <= MAX_SEED:
+                raise ConfigError(f"{s!r} is not a seed; allowed: integers 0 to {MAX_SEED}", file=file, key="seeds")
+        if len(set(seeds)) != len(seeds):
+            raise ConfigError(f"duplicate seeds in {seeds}", file=file, key="seeds")
+        return list(seeds)
+    n = data.get("replicates", 1)
+    if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 10_000:
+        raise ConfigError(f"expected a whole number of seeds 1 to 10000, got {n!r}", file=file, key="replicates")
+    if base_seed + n - 1 > MAX_SEED:
+        raise ConfigError(f"base seed {base_seed} + {n} replicates passes {MAX_SEED}", file=file, key="replicates")
+    return [base_seed + k for k in range(n)]
+
+
+def _grid_points(data: dict, file: str) -> tuple[list[dict], list[str]]:
+    if "grid" not in data:
+        return [{}], []
+    grid = data["grid"]
+    if not isinstance(grid, dict) or not grid:
+        raise ConfigError("expected a mapping of dotted keys to lists of values; an empty grid has no runs",
+                          file=file, key="grid")
+    for key, values in grid.items():
+        if not isinstance(values, list):
+            raise ConfigError(f"expected a list of values, got {values!r}", file=file, key=f"grid.{key}")
+        if not values:
+            raise ConfigError("empty list: the grid's product has no runs", file=file, key=f"grid.{key}")
+        if key == "seed" or str(key).startswith("seed."):
+            raise ConfigError("sweep seeds with seeds: or replicates:, not the grid", file=file, key="grid.seed")
+    keys = list(grid)
+    points = [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
+    return points, keys
+
+
+def _run_entries(data: dict, file: str) -> list[tuple[str | None, dict]]:
+    if "runs" not in data:
+        return [(None, {})]
+    runs = data["runs"]
+    if not isinstance(runs, list) or not runs:
+        raise ConfigError("expected a non-empty list of {name: ..., keys: values}", file=file, key="runs")
+    out = []
+    for i, entry in enumerate(runs):
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
+            raise ConfigError("each run is a mapping with a name: {name: A, selection: elitist}",
+                              file=file, key=f"runs[{i}]")
+        name = entry["name"]
+        if not SAFE_NAME.match(name):
+            raise ConfigError(f"run name {name!r} must be letters, digits and . _ + - (a folder name)",
+                              file=file, key=f"runs[{i}].name")
+        over = _flatten({k: v for k, v in entry.items() if k != "name"})
+        if "seed" in over:
+            raise ConfigError("sweep seeds with seeds: or replicates:, not per run", file=file, key=f"runs[{i}].seed")
+        out.append((name, over))
+    return out
+
+
+def load_sweep(path: str | Path | None, sets: list[str] = (), data: dict | None = None) -> Sweep:
+    """Read, expand and validate a sweep; every run's config is resolved. Raises ConfigError."""
+    if data is None:
+        path = Path(path)
+        data = config_mod.read_yaml_mapping(path)
+        file, sweep_dir = str(path), path.parent
+    else:
+        file, sweep_dir = str(path or "<inline>"), Path(path).parent if path else Path.cwd()
+    for key in data:
+        if key not in SWEEP_KEYS:
+            tip = "; config keys go under base:" if key in _fields_top() else _hint(key, SWEEP_KEYS)
+            raise ConfigError(f"unknown sweep key{tip} (allowed: {', '.join(SWEEP_KEYS)})", file=file, key=str(key))
+    data, base_sets = _apply_sets(data, list(sets), file)
+    if "grid" not in data and "runs" not in data:
+        raise ConfigError("a sweep needs a grid, a runs list, or both", file=file, key="grid")
+    name = data.get("name", Path(file).stem if path else "sweep")
+    if not isinstance(name, str) or not SAFE_NAME.match(name):
+        raise ConfigError(f"sweep name {name!r} must be letters, digits and . _ + -", file=file, key="name")
+
+    base_data, base_file = _read_base(data, sweep_dir, file)
+    try:
+        base = config_mod.resolve(base_data, base_sets, file=base_file)  # base errors name the base file
+    except ConfigError as exc:
+        for item in base_sets:  # name the --set as the user typed it
+            exc.message = exc.message.replace(f"--set {item}:", f"--set base.{item}:", 1)
+        raise ConfigError(exc.message, file=exc.file, key=exc.key) from None
+    for item in base_sets:
+        k, v = config_mod.parse_set(item)
+        base_data = _merge(base_data, _nest(k, v))
+
+    points, grid_keys = _grid_points(data, file)
+    entries = _run_entries(data, file)
+    for key in grid_keys:  # each grid value alone, so a bad one is named by its own key
+        for value in data["grid"][key]:
+            _resolve_named(base_data, {key: value}, file, f"grid.{key}", f"grid value {value!r}")
+    for run_name, over in entries:
+        both = set(over) & set(grid_keys)
+        if both:
+            raise ConfigError(f"also set by run {run_name!r}; a key is either swept by the grid or set by runs",
+                              file=file, key=f"grid.{sorted(both)[0]}")
+    seeds = _seeds(data, base.seed, file)
+
+    runs, seen = [], {}
+    for (run_name, over), point in itertools.product(entries, points):
+        label = "_".join(p for p in (run_name, point_name(point)) if p) or name
+        overrides = {**over, **point}
+        for seed in seeds:
+            cfg = _resolve_named(base_data, {**overrides, "seed": seed}, file, None, f"run '{label}-s{seed}'")
+            run = SweepRun(name=f"{label}-s{seed}", label=label, seed=seed, overrides=overrides, config=cfg)
+            if run.name in seen:
+                raise ConfigError(f"duplicate run name {run.name!r} (from {seen[run.name]} and {overrides}); "
+                                  "give the runs distinct names", file=file, key="runs" if run_name else "grid")
+            seen[run.name] = overrides
+            runs.append(run)
+    _check_scenarios(runs, file)
+    swept = tuple(dict.fromkeys(k for r in runs for k in r.overrides))
+    return Sweep(name=name, file=file, base=base, swept=swept, runs=tuple(runs))
+
+
+def _fields_top() -> set[str]:
+    return {k.split(".")[0] for k, _ in config_mod.describe()}
+
+
+def _resolve_named(base_data: dict, overrides: dict, file: str, key: str | None, what: str) -> RunConfig:
+    data = base_data
+    for k, v in overrides.items():
+        data = _merge(data, _nest(k, v))
+    try:
+        return config_mod.resolve(data, [], file=file)
+    except ConfigError as exc:
+        raise ConfigError(f"{what}: {exc.message}", file=file, key=key or exc.key) from None
+
+
+def _check_scenarios(runs: list[SweepRun], file: str) -> None:
+    from .errors import ScenarioError
+    from .scenario.store import resolve_scenario_path
+    for ref in dict.fromkeys(r.config.scenario for r in runs):
+        try:
+            resolve_scenario_path(ref)
+        except ScenarioError as exc:
+            raise ConfigError(exc.message, file=file, key="scenario") from None
+
+
+# ---------------------------------------------------------------- planning against DIR
+
+
+@dataclass(frozen=True)
+class Task:
+    """What an executor needs for one run (plain values, picklable)."""
+
+    name: str
+    label: str
+    seed: int
+    config: dict  # RunConfig.to_dict()
+    run_dir: str
+    resume: bool  # continue from run_dir/checkpoint.npz
+
+
+def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
+    """("new" | "done" | "resume" | "restart" | "changed", detail) for one run against its folder."""
+    cfg_path = run_dir / "config.yaml"
+    if not cfg_path.exists():
+        return "new", ""
+    saved = config_mod.resolve(config_mod.read_yaml_mapping(cfg_path), [], file=str(cfg_path))
+    if saved.digest() != run.config.digest():
+        a, b = _flatten(saved.to_dict()), _flatten(run.config.to_dict())
+        diff = [k for k in b if a.get(k) != b[k] and k not in ("generations", "checkpoint_every")]
+        return "changed", "differs in " + ", ".join(f"{k} ({a.get(k)!r} -> {b[k]!r})" for k in diff[:4])
+    summary_path = run_dir / "summary.json"
+    done = json.loads(summary_path.read_text())["generations_done"] if summary_path.exists() else 0
+    if (run_dir / "checkpoint.npz").exists():
+        done = max(done, records.Checkpoint.load(run_dir).generation)
+    if done > run.config.generations:
+        return "changed", f"has {done} generations done, the sweep asks for {run.config.generations}"
+    if done == run.config.generations and summary_path.exists():
+        return "done", f"{done} generations"
+    if (run_dir / "checkpoint.npz").exists():
+        return "resume", f"from generation {done}"
+    return "restart", "no checkpoint yet"
+
+
+def plan(sweep: Sweep, out: Path, force: bool = False) -> list[tuple[SweepRun, str, str]]:
+    """Every run with its status; a changed run is refused (ConfigError) unless `force`."""
+    out_plan = []
+    for run in sweep.runs:
+        run_dir = out / "runs" / run.name
+        status, detail = run_status(run, run_dir)
+        if status == "changed":
+            if not force:
+                raise ConfigError(f"run '{run.name}' was made with another config ({detail}); "
+                                  "use another --out, or --force to start it over", file=str(run_dir / "config.yaml"))
+            status, detail = "restart", f"forced: {detail}"
+        out_plan.append((run, status, detail))
+    return out_plan
+
+
+def plan_lines(sweep: Sweep, out: Path, steps) -> list[str]:
+    lines = [f"sweep {sweep.name}: {len(sweep.runs)} runs -> {out}"]
+    for run, status, detail in steps:
+        over = ", ".join(f"{k}={v}" for k, v in run.overrides.items()) or "(base)"
+        lines.append(f"  {run.name:40s} seed {run.seed:<6d} {status:8s} {detail:24s} {over}")
+    return lines
+
+
+# ---------------------------------------------------------------- the command
+
+
+class Progress:
+    """One line per finished run, with the overall count, failures and ETA."""
+
+    def __init__(self, total: int, print_fn: Callable[[str], None]):
+        self.total, self.print = total, print_fn
+        self.done = self.failed = 0
+        self.started = time.perf_counter()
+
+    def finished(self, task: Task, outcome: dict) -> None:
+        if outcome["ok"]:
+            self.done += 1
+        else:
+            self.failed += 1
+        finished = self.done + self.failed
+        elapsed = time.perf_counter() - self.started
+        left = elapsed / finished * (self.total - finished)
+        tally = f"[{finished}/{self.total} done, {self.failed} failed, ETA {_clock(left)}]"
+        if outcome["ok"]:
+            s = outcome["summary"]
+            best = s["best_fitness"]
+            best_text = f"{best:.1f}" if best is not None else "-"
+            self.print(f"{tally} {task.label} seed {task.seed}: best {best_text}, {outcome['wall_s']:.1f} s")
+        else:
+            self.print(f"{tally} {task.label} seed {task.seed}: FAILED: {outcome['error']}")
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+def default_out(sweep: Sweep) -> Path:
+    return Path("results") / f"{sweep.name}-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def run_sweep_command(path, overrides=(), out=None, executor: str = "local", workers: int | None = None,
+                      scheduler: str | None = None, dry_run: bool = False, force: bool = False,
+                      print_fn: Callable[[str], None] | None = None) -> int:
+    """`taichi-ads sweep`: 0 when every run finished, 1 when any failed, 130 when interrupted.
+
+    Bad input raises ConfigError before anything starts (the CLI prints it and exits 2).
+    """
+    from . import executors
+    print_fn = print_fn or _stderr
+    sweep = load_sweep(path, list(overrides))
+    if executor not in executors.EXECUTORS:
+        raise ConfigError(f"unknown --executor {executor!r}; allowed: {', '.join(executors.EXECUTORS)}")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"--workers {workers}: must be at least 1")
+    if executor == "dask":
+        executors.require_dask()
+    elif scheduler:
+        raise ConfigError("--scheduler needs --executor dask")
+    out = Path(out) if out else default_out(sweep)
+    steps = plan(sweep, out, force)
+    if dry_run:
+        for line in plan_lines(sweep, out, steps):
+            print_fn(line)
+        return 0
+
+    records.write_atomic(out / "sweep.yaml", yaml.safe_dump(sweep.resolved(), sort_keys=False))
+    tasks = []
+    for run, status, _ in steps:
+        run_dir = out / "runs" / run.name
+        if status == "done":
+            continue
+        if status == "restart" and run_dir.exists():
+            shutil.rmtree(run_dir)
+        tasks.append(Task(name=run.name, label=run.label, seed=run.seed, config=run.config.to_dict(),
+                          run_dir=str(run_dir), resume=status == "resume"))
+    n_done = len(steps) - len(tasks)
+    n_resume = sum(t.resume for t in tasks)
+    workers = workers or os.cpu_count() or 1
+    where = f"dask at {scheduler}" if scheduler else f"{executor} x{workers}"
+    print_fn(f"sweep {sweep.name}: {len(steps)} runs ({len(tasks) - n_resume} to start, {n_resume} to resume, "
+             f"{n_done} already done) on {where} -> {out}")
+    progress = Progress(len(tasks), print_fn)
+    failed = 0
+    try:
+        for task, outcome in executors.EXECUTORS[executor](tasks, workers=workers, scheduler=scheduler):
+            failed += not outcome["ok"]
+            progress.finished(task, outcome)
+    except KeyboardInterrupt:
+        print_fn(f"sweep {sweep.name}: interrupted; run the same command with --out {out} to continue")
+        return 130
+    print_fn(f"sweep {sweep.name}: {progress.done + n_done}/{len(steps)} runs done, {failed} failed, "
+             f"{_clock(time.perf_counter() - progress.started)}. Results in {out}")
+    return 1 if failed else 0
+
+
+__all__ = ["Sweep", "SweepRun", "Task", "load_sweep", "plan", "plan_lines", "point_name", "run_status",
+           "run_sweep_command"]
