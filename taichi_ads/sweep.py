@@ -467,6 +467,11 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
         return 130
     print_fn(f"sweep {sweep.name}: {progress.done + n_done}/{len(steps)} runs done, {failed} failed, "
              f"{_clock(time.perf_counter() - progress.started)}. Results in {out}")
+    from .analysis import analyze
+    try:  # the analysis of whatever finished, failed runs or not
+        print_fn(f"sweep {sweep.name}: analysis in {analyze(out)}")
+    except ConfigError as exc:
+        print_fn(f"sweep {sweep.name}: no analysis: {exc.line()}")
     return 1 if failed else 0
 
 

@@ -159,7 +159,10 @@ def test_local_pool_of_two_workers_gives_the_histories_of_plain_runs(tmp_path):
     for sel in ("elitist", "roulette"):
         run_dir = tmp_path / "out" / "runs" / f"selection-{sel}-s0"
         assert history(run_dir) == plain_run(tmp_path, sel, [f"selection={sel}"])
-    assert sum("best" in line for line in lines) == 2 and "2/2 runs done, 0 failed" in lines[-1]
+    assert sum("best" in line for line in lines) == 2 and "2/2 runs done, 0 failed" in lines[-2]
+    assert "analysis in" in lines[-1]  # every sweep ends with its analysis
+    analysis = (tmp_path / "out" / "analysis" / "runs.csv").read_text().splitlines()
+    assert len(analysis) == 3 and "selection" in analysis[0]
     saved = yaml.safe_load((tmp_path / "out" / "sweep.yaml").read_text())
     assert [r["overrides"] for r in saved["runs"]] == [{"selection": "elitist", "seed": 0},
                                                       {"selection": "roulette", "seed": 0}]
@@ -214,7 +217,7 @@ def test_failing_run_is_reported_and_the_others_complete(tmp_path):
     failed = [line for line in lines if "FAILED" in line]
     assert len(failed) == 1 and "scenario-doomed" in failed[0] and "doomed" in failed[0].split("FAILED")[1]
     assert (out / "runs" / "scenario-town-s0" / "summary.json").exists()
-    assert "1/2 runs done, 1 failed" in lines[-1]
+    assert "1/2 runs done, 1 failed" in lines[-2]
 
 
 # ---------------------------------------------------------------- dask
