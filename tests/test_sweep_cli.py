@@ -1,0 +1,115 @@
+"""Sweeps end to end through the `taichi-ads` command: the built-in town, a kill and a resume, and
+a dask scheduler and worker started as separate processes, the way the README tells users."""
+
+import csv
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from .conftest import REPO
+
+BASE = {"population": 20, "generations": 3, "episode": {"max_s": 6}, "record_best": False}
+BIN = Path(sys.executable).parent
+
+
+def cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True,
+                          cwd=REPO, timeout=timeout)
+
+
+def histories(out: Path) -> dict:
+    result = {}
+    for run in sorted((out / "runs").iterdir()):
+        with open(run / "history.csv", newline="") as f:
+            rows = [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
+        result[run.name] = rows
+    return result
+
+
+def write(tmp_path, data, name="sweep.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def test_two_configurations_times_two_seeds_end_to_end(tmp_path):
+    sweep = write(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}, "replicates": 2})
+    out = tmp_path / "out"
+    proc = cli("sweep", str(sweep), "--out", str(out), "--workers", "2")
+    assert proc.returncode == 0, proc.stderr
+    runs = histories(out)
+    assert sorted(runs) == ["selection-elitist-s0", "selection-elitist-s1", "selection-roulette-s0",
+                            "selection-roulette-s1"]
+    assert all(len(rows) == 3 for rows in runs.values())
+    report = (out / "analysis" / "report.md").read_text()
+    for h in ("H1", "H2", "H3"):
+        assert h in report
+    table = (out / "analysis" / "table.md").read_text()
+    assert "Elitist" in table and "Roulette" in table
+
+
+def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
+    sweep = write(tmp_path, {"base": {**BASE, "generations": 6},
+                             "grid": {"selection": ["elitist", "roulette", "tournament", "tournament_random"]}})
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(sweep), "--out", str(out),
+                             "--workers", "1"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and not list((out / "runs").glob("*/summary.json")):
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=120)
+    finished = {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/summary.json")
+                if yaml.safe_load(p.read_text())["generations_done"] == 6}
+    assert 1 <= len(finished) < 4
+    again = cli("sweep", str(sweep), "--out", str(out), "--workers", "1")
+    assert again.returncode == 0, again.stderr
+    after = {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/summary.json")}
+    assert len(after) == 4
+    assert all(after[name] == mtime for name, mtime in finished.items())  # finished runs were not redone
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_dask_scheduler_and_worker_started_from_the_command_line(tmp_path):
+    pytest.importorskip("distributed", reason="the [distributed] extra (in [dev]) is not installed")
+    sweep = write(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}})
+    local = tmp_path / "local"
+    assert cli("sweep", str(sweep), "--out", str(local), "--workers", "2").returncode == 0
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                               "--no-dashboard"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)]
+    try:
+        procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "2", "--nthreads", "1",
+                                       "--no-dashboard"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL))
+        from distributed import Client
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=120)
+        remote = tmp_path / "remote"
+        proc = cli("sweep", str(sweep), "--out", str(remote), "--executor", "dask", "--scheduler", address)
+        assert proc.returncode == 0, proc.stderr
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    assert histories(remote) == histories(local)
