@@ -5,6 +5,7 @@ These need the shared OSM files: they skip with a reason on a user's clone and f
 """
 
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -231,14 +232,20 @@ def test_fetch_bbox_against_a_loopback_server_then_run(tmp_path, shared_osm_dir,
     assert scenario.route_length_m > 300
 
 
-def test_via_point_far_from_any_road_names_it_and_the_road(tmp_path, shared_osm_dir, capsys):
-    spec = tmp_path / "far.yaml"
-    spec.write_text(f"name: far\nkind: osm\nsource: {shared_osm_dir / 'san_diego_utc.osm'}\n"
-                    "route:\n  via: [[32.8724177, -117.2141305], [32.9000, -117.1000], [32.8724177, -117.2141305]]\n")
+def build_error(tmp_path, capsys, name: str, yaml_text: str) -> tuple[str, Path]:
+    """Build a scenario file that must fail: exit 2, one line naming the file, no traceback."""
+    spec = tmp_path / f"{name}.yaml"
+    spec.write_text(yaml_text)
     code = main(["scenario", "build", str(spec)])
     err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err
-    assert "via point 1" in err and "m from the nearest road" in err and str(spec) in err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "Traceback" not in err and str(spec) in err
+    return err, spec
+
+
+def test_via_point_far_from_any_road_names_it_and_the_road(tmp_path, shared_osm_dir, capsys):
+    err, _ = build_error(tmp_path, capsys, "far", f"name: far\nkind: osm\nsource: {shared_osm_dir / 'san_diego_utc.osm'}\n"
+                         "route:\n  via: [[32.8724177, -117.2141305], [32.9000, -117.1000], [32.8724177, -117.2141305]]\n")
+    assert "via point 1" in err and "m from the nearest road" in err
 
 
 def test_truncated_extract_is_one_line_and_leaves_no_cache_entry(tmp_path, shared_osm_dir, capsys):
@@ -252,11 +259,8 @@ def test_truncated_extract_is_one_line_and_leaves_no_cache_entry(tmp_path, share
 
 
 def test_missing_extract_says_how_to_get_it(tmp_path, capsys):
-    spec = tmp_path / "nowhere.yaml"
-    spec.write_text("name: nowhere\nkind: osm\nsource: nowhere.osm\n")
-    code = main(["scenario", "build", str(spec)])
-    err = capsys.readouterr().err
-    assert code == 2 and "scenario fetch nowhere" in err and len(err.strip().splitlines()) == 1
+    err, _ = build_error(tmp_path, capsys, "nowhere", "name: nowhere\nkind: osm\nsource: nowhere.osm\n")
+    assert "scenario fetch nowhere" in err
 
 
 @pytest.mark.slow
@@ -284,12 +288,10 @@ def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, se
 
 
 def test_spawn_far_from_any_road_is_one_line(tmp_path, shared_osm_dir, capsys):
-    spec = tmp_path / "farspawn.yaml"
-    spec.write_text(f"name: farspawn\nkind: osm\nsource: {shared_osm_dir / 'san_diego_utc.osm'}\n"
-                    "spawn: {lat: 32.9000, lon: -117.1000, heading_deg: 0}\nroute: explore\n")
-    code = main(["scenario", "build", str(spec)])
-    err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1 and "spawn" in err and str(spec) in err
+    err, _ = build_error(tmp_path, capsys, "farspawn", f"name: farspawn\nkind: osm\nsource: "
+                         f"{shared_osm_dir / 'san_diego_utc.osm'}\n"
+                         "spawn: {lat: 32.9000, lon: -117.1000, heading_deg: 0}\nroute: explore\n")
+    assert "spawn" in err
 
 
 def test_export_writes_the_road_surface_and_extruded_buildings(tmp_path, capsys):
