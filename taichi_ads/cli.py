@@ -254,7 +254,6 @@ def _cmd_fetch(args) -> int:
             raise UserError("--bbox needs --name NAME for the new scenario")
         bbox = fetch.parse_bbox(args.bbox)
         extract = cache_dir() / f"{args.new_name}.osm"
-        fetch.check_endpoint(endpoint)
         info = fetch.fetch_bbox(bbox, extract, endpoint=endpoint)
         spec_path = fetch.write_scenario_file(args.new_name, extract, cache_dir(), bbox=bbox)
         name = args.new_name

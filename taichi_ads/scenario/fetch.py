@@ -28,6 +28,7 @@ import yaml
 
 from .. import __version__
 from ..errors import ScenarioError
+from ..records import write_atomic
 
 DEFAULT_ENDPOINT = "https://overpass-api.de/api/interpreter"  # public; never contacted by the tests
 MAX_BBOX_AREA_DEG2 = 0.25  # largest bbox [square degrees]: about 50 x 50 km, already a big download
@@ -190,17 +191,6 @@ def _try_once(opener, request, timeout_s, out, digest) -> int:
         raise _TryFailed(f"bad HTTP response ({e.__class__.__name__})") from None
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: int = 4,
                backoff_s: float = 2.0, timeout_s: float = 180, opener=None, sleep=time.sleep) -> dict:
     """Download the bbox's roads and buildings to `dest_path` (OSM XML) and `dest_path + '.json'`.
@@ -259,7 +249,7 @@ def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: in
             "bytes": n_bytes, "sha256": digest.hexdigest(), "credits": OSM_CREDITS}
     sidecar = Path(str(dest) + ".json")
     try:
-        _write_text_atomic(sidecar, json.dumps(meta, indent=2, ensure_ascii=False) + "\n")
+        write_atomic(sidecar, json.dumps(meta, indent=2, ensure_ascii=False) + "\n")
     except OSError as e:
         raise ScenarioError(f"cannot write the download's record ({e.strerror})", file=str(sidecar)) from None
     return {**meta, "path": str(dest), "tries": attempt}
@@ -285,7 +275,7 @@ def write_scenario_file(name: str, extract_path, dest_dir, *, bbox=None) -> Path
     text = header + yaml.safe_dump(spec, sort_keys=False, allow_unicode=True)
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
-        _write_text_atomic(dest, text)
+        write_atomic(dest, text)
     except OSError as e:
         raise ScenarioError(f"cannot write the scenario file ({e.strerror})", file=str(dest)) from None
     return dest

@@ -10,10 +10,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
-import tempfile
 from pathlib import Path
 
 from ..errors import ScenarioError
+from ..records import write_atomic
 from . import cities
 from .core import Scenario
 from .paths import SCENARIO_DIR, cache_dir
@@ -80,18 +80,6 @@ def build_scenario_file(path) -> Scenario:
     return dataclasses.replace(scenario, metadata=meta)
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def load_scenario(ref, use_cache: bool = True) -> Scenario:
     """The `Scenario` for a name or path, from the cache when the file is unchanged.
 
@@ -117,7 +105,7 @@ def load_scenario(ref, use_cache: bool = True) -> Scenario:
     scenario = build_scenario_file(path)
     if use_cache:
         try:
-            _write_atomic(entry, scenario.to_npz_bytes())
+            write_atomic(entry, scenario.to_npz_bytes())
         except OSError:
             pass
     return scenario
