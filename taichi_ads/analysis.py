@@ -47,7 +47,7 @@ PARAM_LABELS = {
     "network_size": "network size [hidden neurons = layers x neurons]",
 }
 METRICS = ("final_max_fitness", "best_max_fitness", "final_median_fitness", "final_mean_fitness",
-           "final_diversity", "best_generation", "car_steps", "wall_s")
+           "final_diversity", "final_distinct_progress", "best_generation", "car_steps", "wall_s")
 
 
 # ---------------------------------------------------------------- loading
@@ -72,6 +72,7 @@ class Run:
             "final_median_fitness": float(h["median_fitness"][-1]),
             "final_mean_fitness": float(h["mean_fitness"][-1]),
             "final_diversity": float(h["diversity"][-1]),
+            "final_distinct_progress": float(h["distinct_progress"][-1]),  # NaN for runs that predate it
             "best_generation": int(h["generation"][best]),
             "car_steps": int(h["car_steps"].sum()),
             "wall_s": float(h["wall_s"].sum()),
@@ -298,10 +299,12 @@ def h1_network_size(rows: list[dict], size: np.ndarray) -> Finding:
     return Finding(title, text, True, res)
 
 
-H2_TESTS = (("mutation_chance", "final_mean_fitness", -1), ("mutation_chance", "final_diversity", +1),
-            ("mutation_rate", "final_mean_fitness", -1), ("mutation_rate", "final_diversity", +1))
+H2_OUTCOMES = (("final_mean_fitness", -1), ("final_diversity", +1), ("final_distinct_progress", +1))
+H2_TESTS = tuple((factor, outcome, sign) for factor in ("mutation_chance", "mutation_rate")
+                 for outcome, sign in H2_OUTCOMES)
 OUTCOME_WORDS = {"final_mean_fitness": "final mean population fitness",
-                 "final_diversity": "final genome diversity (exploration)"}
+                 "final_diversity": "final genome diversity (exploration in weights)",
+                 "final_distinct_progress": "final distinct route progress (exploration in behaviour)"}
 
 
 def h2_mutation(rows: list[dict]) -> Finding:
@@ -309,8 +312,9 @@ def h2_mutation(rows: list[dict]) -> Finding:
     title = "H2: mutation, mean population fitness and exploration"
     results, lines, skipped = [], [], []
     for factor, outcome, sign in H2_TESTS:
-        x = [r[factor] for r in rows]
-        res, why = _spearman(x, [r[outcome] for r in rows], PARAM_LABELS[factor].split(" [")[0])
+        have = [r for r in rows if not np.isnan(r[outcome])]  # runs from before a measure existed lack it
+        res, why = _spearman([r[factor] for r in have], [r[outcome] for r in have],
+                             PARAM_LABELS[factor].split(" [")[0])
         if res is None:
             skipped.append(f"{factor} vs {OUTCOME_WORDS[outcome]}: {why}")
         else:
@@ -320,12 +324,14 @@ def h2_mutation(rows: list[dict]) -> Finding:
             res["p_holm"] = float(p_adj)
     if not results:
         return Finding(title, "The Spearman tests of mutation chance and rate against the final mean population "
-                              "fitness and the final genome diversity could not be run: "
+                              "fitness, genome diversity and distinct route progress could not be run: "
                               + "; ".join(skipped) + ".", False, {"tests": []})
     text = ("Test: Spearman rank correlation of each mutation parameter (chance, rate; percent) against the final "
-            "generation's mean fitness and against its genome diversity, one value per run; p-values Holm-"
-            f"corrected over the {len(results)} test(s) that ran. H2 predicts rho < 0 for mean fitness and "
-            "rho > 0 for diversity. ")
+            "generation's mean fitness and against two measures of exploration: its genome diversity (mean "
+            "standard deviation of the weights) and its distinct route progress (how many different "
+            f"{records.PROGRESS_BIN_M:g} m stretches of the route its cars ended in), one value per run; "
+            f"p-values Holm-corrected over the {len(results)} test(s) that ran. H2 predicts rho < 0 for mean "
+            "fitness and rho > 0 for both exploration measures. ")
     for res in results:
         word = f"{res['factor']} vs {OUTCOME_WORDS[res['outcome']]}"
         if res["p_holm"] < ALPHA:
@@ -386,8 +392,25 @@ def h3_selection_diversity(rows: list[dict]) -> Finding:
     else:
         text += (f"Verdict: no evidence at alpha {ALPHA} that final diversity differs by selection method; "
                  f"this does not show that the methods are equal.")
-    return Finding(title, text, True, {"H": float(kw.statistic), "p": float(kw.pvalue), "epsilon2": eps2,
-                                       "n": n, "pairs": pairs})
+    values = {"H": float(kw.statistic), "p": float(kw.pvalue), "epsilon2": eps2, "n": n, "pairs": pairs}
+    if "tournament_random" in used:
+        text += " " + _h3_without_resets(used, values)
+    return Finding(title, text, True, values)
+
+
+def _h3_without_resets(used: dict[str, np.ndarray], values: dict) -> str:
+    """tournament_random's diversity is partly injected: its reset cars are fresh uniform genomes."""
+    text = ("Caveat: tournament_random replaces its worst cars with fresh random genomes every generation, so "
+            "part of its diversity is put there by construction rather than kept by selection. ")
+    rest = {s: g for s, g in used.items() if s != "tournament_random"}
+    if len(rest) < 2 or len(np.unique(np.concatenate(list(rest.values())))) < 2:
+        return text + "Too few other methods remain to repeat the test without it."
+    kw = stats.kruskal(*rest.values())
+    n = sum(len(g) for g in rest.values())
+    values["without_tournament_random"] = {"H": float(kw.statistic), "p": float(kw.pvalue), "n": n}
+    found = "still differs" if kw.pvalue < ALPHA else "no longer differs detectably"
+    return (text + f"Without it, the Kruskal-Wallis test over {', '.join(rest)} (n = {n}) gives H = "
+                   f"{kw.statistic:.3f}, {_fmt_p(kw.pvalue)}: diversity {found} among the other methods.")
 
 
 # ---------------------------------------------------------------- tables
@@ -597,6 +620,28 @@ def fig_boxplots(rows: list[dict], unit: str, out: Path) -> Path:
     return _save(fig, out / "boxplots_by_selection.png")
 
 
+def fig_exploration(rows: list[dict], factors: list[str], out: Path) -> Path:
+    """H2's exploration measures against each varied mutation parameter, one dot per run."""
+    outcomes = (("final_diversity", "final genome diversity [mean std of weights]"),
+                ("final_distinct_progress", f"final distinct route progress [{records.PROGRESS_BIN_M:g} m stretches]"))
+    fig, axes = plt.subplots(len(outcomes), len(factors), figsize=(max(7.0, 5.5 * len(factors)), 7.5), dpi=110,
+                             squeeze=False)
+    for col, factor in enumerate(factors):
+        for row, (metric, ylabel) in enumerate(outcomes):
+            ax = axes[row][col]
+            for s in SELECTIONS:
+                pts = [(r[factor], r[metric]) for r in rows if r["selection"] == s and not np.isnan(r[metric])]
+                if pts:
+                    x, y = np.array(pts).T
+                    ax.scatter(x, y, s=16, alpha=0.7, color=SELECTION_COLORS[s], label=f"{s} (n = {len(x)})")
+            ax.set_xlabel(PARAM_LABELS[factor])
+            ax.set_ylabel(ylabel, fontsize=9)
+            ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle("Exploration against mutation (H2):\ngenome diversity and distinct route progress per run")
+    return _save(fig, out / "exploration_by_mutation.png")
+
+
 # ---------------------------------------------------------------- the command
 
 def analyze(sweep_dir: Path) -> Path:
@@ -639,6 +684,9 @@ def analyze(sweep_dir: Path) -> Path:
             path, fits[key] = fig_regression(data, key, unit, out)
             figures.append((f"Max fitness vs {PARAM_LABELS[key].split(' [')[0]}", path))
     figures.append(("Box plots by selection method", fig_boxplots(data, unit, out)))
+    mutation = [k for k in ("mutation_chance", "mutation_rate") if k in sweep.varying]
+    if mutation:
+        figures.append(("Exploration against mutation", fig_exploration(data, mutation, out)))
 
     size = np.array([r.params["network.hidden_layers"] * r.params["network.neurons_per_layer"]
                      for r in sweep.runs], float)

@@ -135,6 +135,7 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
             sim.reset()
             stats = sim.run(pop.current)
             fitness = sim.fitness()
+            route_progress = sim.progress()
             with _interrupts_deferred():
                 pop.set_fitness(fitness)
                 diversity = pop.diversity()
@@ -153,7 +154,7 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
                 wall = time.perf_counter() - t0
                 state.wall_s += wall
                 row = records.generation_row(gen, fitness, stats["alive_at_end"], diversity,
-                                             stats["sim_steps"], stats["car_steps"], wall)
+                                             stats["sim_steps"], stats["car_steps"], wall, route_progress)
                 state.history.append(row)
                 records.write_atomic(out_dir / "history.csv", records.history_csv(state.history))
                 done = gen + 1

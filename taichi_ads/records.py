@@ -18,8 +18,11 @@ import numpy as np
 
 HISTORY_COLUMNS = (
     "generation", "max_fitness", "median_fitness", "mean_fitness", "min_fitness", "std_fitness",
-    "alive_at_end", "diversity", "sim_steps", "car_steps", "wall_s",
+    "alive_at_end", "diversity", "sim_steps", "car_steps", "wall_s", "distinct_progress",
 )
+# Columns added after the first release: runs written before them read as NaN there.
+LATER_COLUMNS = ("distinct_progress",)
+PROGRESS_BIN_M = 10.0  # distinct_progress counts the 10 m stretches of route where cars ended
 TIMING_COLUMNS = ("wall_s",)
 _UMASK = os.umask(0)
 os.umask(_UMASK)
@@ -50,9 +53,17 @@ def npz_bytes(**arrays) -> bytes:
     return buf.getvalue()
 
 
+def distinct_progress(progress: np.ndarray) -> int:
+    """How many different 10 m stretches of the route the cars ended in: exploration in behaviour,
+    where genome diversity measures it in weights (many genomes can crash at the same corner)."""
+    p = np.asarray(progress, dtype=np.float64)
+    return int(len(np.unique(np.floor(p / PROGRESS_BIN_M))))
+
+
 def generation_row(generation: int, fitness: np.ndarray, alive_at_end: int, diversity: float,
-                   sim_steps: int, car_steps: int, wall_s: float) -> dict:
-    """One history row from the generation's fitness array (median is the true median)."""
+                   sim_steps: int, car_steps: int, wall_s: float, progress: np.ndarray | None = None) -> dict:
+    """One history row from the generation's fitness array (median is the true median) and the
+    cars' final route progress in metres (the fitness itself when not given)."""
     f = np.asarray(fitness, dtype=np.float64)
     return {
         "generation": int(generation),
@@ -63,6 +74,7 @@ def generation_row(generation: int, fitness: np.ndarray, alive_at_end: int, dive
         "std_fitness": float(f.std()),
         "alive_at_end": int(alive_at_end),
         "diversity": float(diversity),
+        "distinct_progress": distinct_progress(f if progress is None else progress),
         "sim_steps": int(sim_steps),
         "car_steps": int(car_steps),
         "wall_s": float(wall_s),
@@ -81,8 +93,12 @@ def history_csv(rows: list[dict]) -> str:
 def read_history(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
-    ints = {"generation", "alive_at_end", "sim_steps", "car_steps"}
-    return [{k: (int(v) if k in ints else float(v)) for k, v in r.items()} for r in rows]
+    ints = {"generation", "alive_at_end", "sim_steps", "car_steps", "distinct_progress"}
+    out = []
+    for r in rows:
+        row = {k: (int(v) if k in ints and v != "" else float(v or "nan")) for k, v in r.items()}
+        out.append({**{k: float("nan") for k in LATER_COLUMNS}, **row})
+    return out
 
 
 @dataclass

@@ -2,8 +2,9 @@
 
 The main sweep crosses neurons {2, 4, 8} x mutation rate {2, 4} x selection {tournament, elitist,
 roulette} x seeds {1, 2}. Max fitness is 10 x neurons plus a small seed/selection offset (H1 planted),
-diversity depends on the selection method only (H3 planted), and nothing depends on the mutation rate
-(H2: no effect). Every history peaks at generation 1, so best and final values differ.
+diversity depends on the selection method only (H3 planted), distinct route progress rises with the
+mutation rate (H2's exploration planted) and neither fitness nor diversity depends on it (H2: no
+effect). Every history peaks at generation 1, so best and final values differ.
 """
 
 import csv
@@ -32,8 +33,13 @@ def final_diversity(seed, selection):
     return DIVERSITY[selection] + 0.01 * seed
 
 
-def write_run(root, name, seed, overrides, best, diversity, generations_written=4):
-    """One run directory: resolved config.yaml, history.csv, summary.json."""
+def distinct_progress(rate, seed):
+    return 3 * rate + seed
+
+
+def write_run(root, name, seed, overrides, best, diversity, generations_written=4, distinct=None):
+    """One run directory: resolved config.yaml, history.csv, summary.json; without `distinct`, a
+    history written before the distinct_progress column existed."""
     d = root / "runs" / f"{name}-s{seed}"
     d.mkdir(parents=True)
     sets = [f"{k}={v}" for k, v in overrides.items()]
@@ -46,6 +52,8 @@ def write_run(root, name, seed, overrides, best, diversity, generations_written=
                      "min_fitness": 0.1 * top, "std_fitness": 0.2 * top, "alive_at_end": 2,
                      "diversity": diversity * DIV_SHAPE[g], "sim_steps": 100 + g, "car_steps": 400 + g,
                      "wall_s": 0.25})
+        if distinct is not None:
+            rows[-1]["distinct_progress"] = distinct + (generations_written - 1 - g)
     (d / "history.csv").write_text(records.history_csv(rows))
     (d / "summary.json").write_text(json.dumps({"config_name": name, "seed": seed,
                                                 "generations_done": generations_written, "generations": 4}))
@@ -60,7 +68,8 @@ def sweep(tmp_path_factory):
         name = f"n{neurons}-r{rate}-{sel}"
         overrides = {"network.neurons_per_layer": neurons, "mutation_rate": rate, "selection": sel}
         for seed in (1, 2):
-            write_run(root, name, seed, overrides, best_fitness(neurons, seed, sel), final_diversity(seed, sel))
+            write_run(root, name, seed, overrides, best_fitness(neurons, seed, sel), final_diversity(seed, sel),
+                      distinct=distinct_progress(rate, seed))
             listing.append({"name": name, "seed": seed, "overrides": overrides, "dir": f"runs/{name}-s{seed}"})
     (root / "sweep.yaml").write_text(yaml.safe_dump({"runs": listing}, sort_keys=False))
     write_run(root, "broken", 1, {}, 50.0, 0.2, generations_written=2)  # unlisted and incomplete
@@ -159,11 +168,39 @@ def test_h2_no_effect_of_mutation_rate_says_no_evidence(sweep):
     report = (out / "report.md").read_text()
     h2 = report.split("### H2")[1].split("### H3")[0]
     assert "mutation_rate vs final mean population fitness: n = 36, rho = 0.000" in h2
-    assert "mutation_rate vs final genome diversity (exploration): n = 36, rho = 0.000" in h2
+    assert "mutation_rate vs final genome diversity (exploration in weights): n = 36, rho = 0.000" in h2
     assert h2.count("no evidence at alpha 0.05 of an association") == 2
     assert "mutation_chance vs final mean population fitness: mutation possibility does not vary; " \
            "the test could not be run" in h2
     assert "H2 is not supported" in h2
+
+
+def test_h2_planted_exploration_effect_is_significant_after_holm(sweep):
+    root, out = sweep
+    data = [{**r.params, **r.metrics()} for r in analysis.load_sweep(root).runs]
+    tests = {(t["factor"], t["outcome"]): t for t in analysis.h2_mutation(data).values["tests"]}
+    assert len(tests) == 3  # mutation chance does not vary: its three tests cannot run
+    rates = [d["mutation_rate"] for d in data]
+    assert [d["final_distinct_progress"] for d in data] == [distinct_progress(d["mutation_rate"], d["seed"])
+                                                            for d in data]
+    ref = stats.spearmanr(rates, [d["final_distinct_progress"] for d in data])
+    t = tests[("mutation_rate", "final_distinct_progress")]
+    assert t["rho"] == pytest.approx(ref.statistic) and t["rho"] > 0.8
+    assert t["p_holm"] == pytest.approx(min(1.0, 3 * ref.pvalue)) and t["p_holm"] < 1e-4  # the smallest of 3
+    h2 = (out / "report.md").read_text().split("### H2")[1].split("### H3")[0]
+    assert "mutation_rate vs final distinct route progress (exploration in behaviour): n = 36" in h2
+    assert "evidence for H2's direction" in h2
+
+
+def test_h2_leaves_out_runs_recorded_before_distinct_progress(tmp_path):
+    for i, chance in enumerate((10, 20, 30, 40, 50, 60, 70)):
+        write_run(tmp_path, f"c{chance}", 1, {"mutation_chance": chance}, 20.0 + i, 0.1 * (i + 1),
+                  distinct=(i if i < 5 else None))
+    data = [{**r.params, **r.metrics()} for r in analysis.load_sweep(tmp_path).runs]
+    assert sum(np.isnan(d["final_distinct_progress"]) for d in data) == 2
+    tests = {t["outcome"]: t for t in analysis.h2_mutation(data).values["tests"]}
+    assert tests["final_diversity"]["n"] == 7
+    assert tests["final_distinct_progress"]["n"] == 5 and tests["final_distinct_progress"]["rho"] == pytest.approx(1)
 
 
 def test_h3_selection_diversity_with_holm_corrected_pairs(sweep):
@@ -216,7 +253,8 @@ def test_figures_are_nontrivial_pngs_linked_from_report(sweep):
     root, out = sweep
     report = (out / "report.md").read_text()
     names = ["fitness_curves.png", "fitness_curves_2.png", "diversity_by_selection.png", "correlation.png",
-             "regression_neurons_per_layer.png", "regression_mutation_rate.png", "boxplots_by_selection.png"]
+             "regression_neurons_per_layer.png", "regression_mutation_rate.png", "boxplots_by_selection.png",
+             "exploration_by_mutation.png"]
     for name in names:
         path = out / name
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -280,3 +318,24 @@ def test_sweep_yaml_with_run_labels_names_configurations_in_listed_order(tmp_pat
     assert sorted({r["name"] for r in rows}) == ["alpha", "zeta"] and len(rows) == 5
     assert [r["configuration"] for r in read_csv(out / "table.csv")] == ["zeta", "alpha"]
     assert "`runs/alpha-s3`: not started (listed in sweep.yaml)" in (out / "report.md").read_text()
+
+
+def test_h3_flags_tournament_random_and_repeats_the_test_without_it():
+    # Only tournament_random differs: the full test finds it, the test without it must not.
+    rng = np.random.default_rng(4)
+    data = [{"selection": sel, "final_diversity": float(base + rng.normal(0, 0.01))}
+            for sel, base in (("tournament", 0.2), ("elitist", 0.2), ("roulette", 0.2), ("tournament_random", 0.9))
+            for _ in range(5)]
+    finding = analysis.h3_selection_diversity(data)
+    assert finding.values["p"] < 0.01
+    rest = [[d["final_diversity"] for d in data if d["selection"] == s] for s in ("tournament", "elitist", "roulette")]
+    ref = stats.kruskal(*rest)
+    assert finding.values["without_tournament_random"] == pytest.approx({"H": ref.statistic, "p": ref.pvalue, "n": 15})
+    assert "fresh random genomes every generation" in finding.text
+    assert ("no longer differs detectably" in finding.text) == (ref.pvalue >= 0.05)
+
+
+def test_h3_without_tournament_random_has_no_caveat(sweep):
+    root, out = sweep
+    h3 = (out / "report.md").read_text().split("### H3")[1]
+    assert "tournament_random" not in h3

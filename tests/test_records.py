@@ -32,6 +32,21 @@ def test_history_csv_round_trips(tmp_path):
     assert records.read_history(tmp_path / "history.csv") == rows
 
 
+def test_distinct_progress_counts_the_10_m_stretches_cars_ended_in():
+    progress = np.array([0.0, 3.0, 9.99, 10.0, 25.0, 29.0, -0.5], np.float32)  # stretches 0 0 0 1 2 2 -1
+    assert records.distinct_progress(progress) == 4
+    row = records.generation_row(0, np.array([5.0, 5.0]), 2, 0.1, 5, 9, 0.01, progress=np.array([1.0, 50.0]))
+    assert row["distinct_progress"] == 2  # from the progress given, not the (equal) fitness
+
+
+def test_history_written_before_distinct_progress_reads_it_as_nan(tmp_path):
+    old = [c for c in records.HISTORY_COLUMNS if c != "distinct_progress"]
+    (tmp_path / "history.csv").write_text(",".join(old) + "\n" + ",".join("1" for _ in old) + "\n")
+    (row,) = records.read_history(tmp_path / "history.csv")
+    assert set(row) == set(records.HISTORY_COLUMNS) and np.isnan(row["distinct_progress"])
+    assert row["max_fitness"] == 1.0
+
+
 def test_checkpoint_round_trips(tmp_path):
     ck = records.Checkpoint(generation=4, genomes=np.random.default_rng(0).random((5, 3), dtype=np.float32),
                             fitness=np.arange(5, dtype=np.float32), config_digest="abc",

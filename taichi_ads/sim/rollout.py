@@ -210,6 +210,10 @@ class Rollout:
         """(n_cars,) f32 fitness of the last run, maximised: the one bulk read per generation."""
         return self.fitness_fields.fitness.to_numpy()
 
+    def progress(self) -> np.ndarray:
+        """(n_cars,) f32 signed route progress of the last run [m], whatever the fitness formula."""
+        return self.fitness_fields.progress.to_numpy()
+
     def frozen(self) -> np.ndarray:
         """(n_cars,) i32 frozen reason: 0 driving, 1 collided, 2 stalled, 3 timed out."""
         return self.vehicles.frozen.to_numpy()
