@@ -252,6 +252,8 @@ def _cmd_fetch(args) -> int:
     if args.bbox:
         if not args.new_name:
             raise UserError("--bbox needs --name NAME for the new scenario")
+        fetch.check_scenario_name(args.new_name)
+        store.check_unshadowed(args.new_name)
         bbox = fetch.parse_bbox(args.bbox)
         extract = cache_dir() / f"{args.new_name}.osm"
         info = fetch.fetch_bbox(bbox, extract, endpoint=endpoint)

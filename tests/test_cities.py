@@ -232,6 +232,18 @@ def test_fetch_bbox_against_a_loopback_server_then_run(tmp_path, shared_osm_dir,
     assert scenario.route_length_m > 300
 
 
+@pytest.mark.parametrize("name, taken", [("tampa", "name"), ("san_diego_utc", "extract file san_diego_utc.osm"),
+                                         ("a b", "not a usable scenario name")])
+def test_fetch_bbox_refuses_names_a_shipped_scenario_would_shadow(tmp_path, serve, direct_http, capsys, name, taken):
+    server = serve(["ok"])
+    code = main(["scenario", "fetch", "--bbox", "32.8548,-117.2361,32.8764,-117.2052", "--name", name,
+                 "--endpoint", server.endpoint])
+    err = capsys.readouterr().err
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "--name" in err and taken in err, err
+    assert server.requests == []  # refused before anything was downloaded
+    assert not (tmp_path / "cache").exists() or not list((tmp_path / "cache").iterdir())
+
+
 def build_error(tmp_path, capsys, name: str, yaml_text: str) -> tuple[str, Path]:
     """Build a scenario file that must fail: exit 2, one line naming the file, no traceback."""
     spec = tmp_path / f"{name}.yaml"

@@ -255,15 +255,21 @@ def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: in
     return {**meta, "path": str(dest), "tries": attempt}
 
 
+def check_scenario_name(name: str) -> str:
+    """A name usable as NAME.yaml and NAME.osm in the cache (checked before anything is downloaded)."""
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", str(name)) or str(name).endswith((".yaml", ".yml")):
+        raise ScenarioError(f"{name!r} is not a usable scenario name; allowed: letters, digits, "
+                            "'_', '-', '.', starting with a letter or digit", key="--name")
+    return str(name)
+
+
 def write_scenario_file(name: str, extract_path, dest_dir, *, bbox=None) -> Path:
     """Write DEST_DIR/NAME.yaml: a `kind: osm` scenario over a fetched extract in the same folder.
 
     Auto spawn and an explore route, because a place fetched by bbox has no hand-picked route.
     `bbox` (south, west, north, east), if given, is written as the crop box.
     """
-    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", str(name)) or str(name).endswith((".yaml", ".yml")):
-        raise ScenarioError(f"{name!r} is not a usable scenario name; allowed: letters, digits, "
-                            "'_', '-', '.', starting with a letter or digit", key="--name")
+    check_scenario_name(name)
     spec = {"name": str(name), "kind": "osm", "source": Path(extract_path).name}
     if bbox is not None:
         south, west, north, east = check_bbox(bbox)

@@ -45,6 +45,18 @@ def describe_scenarios() -> list[dict]:
     return out
 
 
+def check_unshadowed(name: str) -> None:
+    """Refuse a new fetched scenario that a shipped one would hide (names resolve to scenarios/
+    first) or whose NAME.osm would overwrite a shipped scenario's extract in the cache."""
+    for path in sorted(SCENARIO_DIR.glob("*.yaml")):
+        source = read_spec(path).get("source")
+        if name == path.stem or (isinstance(source, str) and f"{name}.osm" == Path(source).name):
+            what = "name" if name == path.stem else f"extract file {name}.osm"
+            raise ScenarioError(f"{name!r} is taken: the shipped scenario {path.stem!r} uses that {what}; "
+                                f"choose another name (or `taichi-ads scenario fetch {path.stem}` for that city)",
+                                key="--name")
+
+
 def resolve_scenario_path(ref) -> Path:
     """A bare name means scenarios/<name>.yaml, else <cache>/<name>.yaml; anything else is a path."""
     ref = str(ref)
