@@ -97,16 +97,6 @@ class Sweep:
         return {n: sorted(rs, key=lambda r: r.seed) for n, rs in out.items() if rs}
 
 
-def _flatten(d: dict, prefix: str = "") -> dict[str, Any]:
-    out = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
 def _natural(s: str):
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
 
@@ -174,10 +164,10 @@ def load_sweep(sweep_dir: Path) -> Sweep:
             continue
         name, seed = _split_name(d.name)
         seed = int(entry.get("seed", seed if seed is not None else cfg.seed))
-        for k in _flatten(entry.get("overrides") or {}):
+        for k in config.flatten(entry.get("overrides") or {}):
             if k not in override_keys:
                 override_keys.append(k)
-        runs.append(Run(str(entry.get("name", name)), seed, d, cfg, _flatten(cfg.to_dict()), history))
+        runs.append(Run(str(entry.get("name", name)), seed, d, cfg, config.flatten(cfg.to_dict()), history))
     present = {d.relative_to(root).as_posix() for d in dirs}
     skipped += [(rel, "not started (listed in sweep.yaml)") for rel in listed if rel not in present]
     if not runs:

@@ -243,11 +243,12 @@ def _build(cls, data: Any, prefix: str, file: str | None):
     return cls(**kwargs)
 
 
-def _merge(base: dict, over: dict) -> dict:
+def merge(base: dict, over: dict) -> dict:
+    """`over` laid on `base`, nested mappings merged key by key (neither is changed)."""
     out = dict(base)
     for k, v in over.items():
         if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
+            out[k] = merge(out[k], v)
         else:
             out[k] = v
     return out
@@ -282,10 +283,22 @@ def parse_set(item: str) -> tuple[str, Any]:
     return key, value
 
 
-def _nest(key: str, value: Any) -> dict:
+def nest(key: str, value: Any) -> dict:
+    """A dotted key and its value as nested mappings: nest("a.b", 1) == {"a": {"b": 1}}."""
     out: Any = value
     for part in reversed(key.split(".")):
         out = {part: out}
+    return out
+
+
+def flatten(data: dict, prefix: str = "") -> dict:
+    """Nested mappings to dotted keys, the inverse of `nest` (config leaves are never mappings)."""
+    out = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
     return out
 
 
@@ -320,14 +333,14 @@ def resolve(data: dict, overrides: list[str] = (), file: str | None = None) -> R
     for item in overrides:
         key, value = parse_set(item)
         try:
-            _build(RunConfig, _nest(key, value), "", None)  # validate alone, to name the --set in errors
+            _build(RunConfig, nest(key, value), "", None)  # validate alone, to name the --set in errors
         except ConfigError as exc:
             raise ConfigError(f"--set {item}: {exc.message}", key=exc.key) from None
-        data = _merge(data, _nest(key, value))
+        data = merge(data, nest(key, value))
     preset = data.get("preset")
     if preset is not None:
         _check_value(_fields(RunConfig)["preset"], preset, "preset", file)
-        data = _merge(PRESETS[preset], {k: v for k, v in data.items() if k != "preset"})
+        data = merge(PRESETS[preset], {k: v for k, v in data.items() if k != "preset"})
     cfg = _build(RunConfig, data, "", file)
     cfg = dataclasses.replace(cfg, preset=None)  # resolved: every value is explicit now
     _cross_checks(cfg, file)

@@ -72,40 +72,13 @@ class Sweep:
 
 # ---------------------------------------------------------------- small helpers
 
-
-def _nest(key: str, value: Any) -> dict:
-    out: Any = value
-    for part in reversed(key.split(".")):
-        out = {part: out}
-    return out
-
-
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
-def _flatten(data: dict, prefix: str = "") -> dict:
-    """Nested mappings to dotted keys (config leaves are never mappings)."""
-    out = {}
-    for k, v in data.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
-
-
 def _slug(value: Any) -> str:
     if isinstance(value, bool):
         text = "true" if value else "false"
     elif value is None:
         text = "null"
     elif isinstance(value, dict):
-        return "_".join(f"{k.split('.')[-1]}-{_slug(v)}" for k, v in _flatten(value).items())
+        return "_".join(f"{k.split('.')[-1]}-{_slug(v)}" for k, v in config_mod.flatten(value).items())
     elif isinstance(value, str) and ("/" in value or value.endswith((".yaml", ".yml"))):
         text = Path(value).stem  # a scenario path: its file name is the readable part
     else:
@@ -222,7 +195,7 @@ def _run_entries(data: dict, file: str) -> list[tuple[str | None, dict]]:
         if not SAFE_NAME.match(name):
             raise ConfigError(f"run name {name!r} must be letters, digits and . _ + - (a folder name)",
                               file=file, key=f"runs[{i}].name")
-        over = _flatten({k: v for k, v in entry.items() if k != "name"})
+        over = config_mod.flatten({k: v for k, v in entry.items() if k != "name"})
         if "seed" in over:
             raise ConfigError("sweep seeds with seeds: or replicates:, not per run", file=file, key=f"runs[{i}].seed")
         out.append((name, over))
@@ -257,7 +230,7 @@ def load_sweep(path: str | Path | None, sets: list[str] = (), data: dict | None 
         raise ConfigError(exc.message, file=exc.file, key=exc.key) from None
     for item in base_sets:
         k, v = config_mod.parse_set(item)
-        base_data = _merge(base_data, _nest(k, v))
+        base_data = config_mod.merge(base_data, config_mod.nest(k, v))
 
     points, grid_keys = _grid_points(data, file)
     entries = _run_entries(data, file)
@@ -295,7 +268,7 @@ def _fields_top() -> set[str]:
 def _resolve_named(base_data: dict, overrides: dict, file: str, key: str | None, what: str) -> RunConfig:
     data = base_data
     for k, v in overrides.items():
-        data = _merge(data, _nest(k, v))
+        data = config_mod.merge(data, config_mod.nest(k, v))
     try:
         return config_mod.resolve(data, [], file=file)
     except ConfigError as exc:
@@ -334,7 +307,7 @@ def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
         return "new", ""
     saved = config_mod.resolve(config_mod.read_yaml_mapping(cfg_path), [], file=str(cfg_path))
     if saved.digest() != run.config.digest():
-        a, b = _flatten(saved.to_dict()), _flatten(run.config.to_dict())
+        a, b = config_mod.flatten(saved.to_dict()), config_mod.flatten(run.config.to_dict())
         diff = [k for k in b if a.get(k) != b[k] and k not in ("generations", "checkpoint_every")]
         return "changed", "differs in " + ", ".join(f"{k} ({a.get(k)!r} -> {b[k]!r})" for k in diff[:4])
     summary_path = run_dir / "summary.json"
