@@ -1,6 +1,6 @@
 """The generation loop: evaluate every car, record, breed, checkpoint. The only module that joins sim/ and ga/.
 
-One generation reads as a recipe: reset -> run -> fitness (the one bulk read) -> records -> breed.
+One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed.
 A checkpoint holds the bred population, so a resumed run repeats the uninterrupted one exactly.
 """
 
@@ -135,7 +135,7 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
             sim.reset()
             stats = sim.run(pop.current)
             fitness = sim.fitness()
-            route_progress = sim.progress()
+            route_progress = sim.progress()  # before trajectory() below drives car 0 again
             with _interrupts_deferred():
                 pop.set_fitness(fitness)
                 diversity = pop.diversity()
@@ -153,8 +153,8 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
                 breed(pop, cfg, gen)
                 wall = time.perf_counter() - t0
                 state.wall_s += wall
-                row = records.generation_row(gen, fitness, stats["alive_at_end"], diversity,
-                                             stats["sim_steps"], stats["car_steps"], wall, route_progress)
+                row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
+                                             stats["sim_steps"], stats["car_steps"], wall)
                 state.history.append(row)
                 records.write_atomic(out_dir / "history.csv", records.history_csv(state.history))
                 done = gen + 1

@@ -60,10 +60,10 @@ def distinct_progress(progress: np.ndarray) -> int:
     return int(len(np.unique(np.floor(p / PROGRESS_BIN_M))))
 
 
-def generation_row(generation: int, fitness: np.ndarray, alive_at_end: int, diversity: float,
-                   sim_steps: int, car_steps: int, wall_s: float, progress: np.ndarray | None = None) -> dict:
+def generation_row(generation: int, fitness: np.ndarray, progress: np.ndarray, alive_at_end: int,
+                   diversity: float, sim_steps: int, car_steps: int, wall_s: float) -> dict:
     """One history row from the generation's fitness array (median is the true median) and the
-    cars' final route progress in metres (the fitness itself when not given)."""
+    cars' final route progress in metres (not the fitness: the 'seed' formula differs from it)."""
     f = np.asarray(fitness, dtype=np.float64)
     return {
         "generation": int(generation),
@@ -74,7 +74,7 @@ def generation_row(generation: int, fitness: np.ndarray, alive_at_end: int, dive
         "std_fitness": float(f.std()),
         "alive_at_end": int(alive_at_end),
         "diversity": float(diversity),
-        "distinct_progress": distinct_progress(f if progress is None else progress),
+        "distinct_progress": distinct_progress(progress),
         "sim_steps": int(sim_steps),
         "car_steps": int(car_steps),
         "wall_s": float(wall_s),
@@ -94,11 +94,14 @@ def read_history(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         rows = list(csv.DictReader(f))
     ints = {"generation", "alive_at_end", "sim_steps", "car_steps", "distinct_progress"}
-    out = []
-    for r in rows:
-        row = {k: (int(v) if k in ints and v != "" else float(v or "nan")) for k, v in r.items()}
-        out.append({**{k: float("nan") for k in LATER_COLUMNS}, **row})
-    return out
+    absent = {k: float("nan") for k in LATER_COLUMNS}  # a file from before them, or a run resumed across them
+
+    def cell(k: str, v: str):
+        if v == "" and k in absent:
+            return absent[k]
+        return int(v) if k in ints else float(v)
+
+    return [{**absent, **{k: cell(k, v) for k, v in r.items()}} for r in rows]
 
 
 @dataclass

@@ -59,6 +59,14 @@ def test_history_has_the_documented_columns(tmp_path):
         assert (out / name).exists(), name
 
 
+def test_recording_the_best_trajectory_leaves_the_history_alone(tmp_path):
+    # The replay drives car 0 again; every history column (distinct_progress too) is read before it.
+    _, plain, _ = run_in_process(tmp_path, "plain", TINY)
+    _, recorded, _ = run_in_process(tmp_path, "recorded", TINY[:-1] + ["record_best=true"])
+    assert (recorded / "trajectories").is_dir()
+    assert history_without_timing(recorded) == history_without_timing(plain)
+
+
 def test_same_seed_same_history_with_one_and_two_threads(tmp_path):
     sets = [a for s in TINY + ["selection=roulette"] for a in ("--set", s)]
     for threads in ("1", "2"):

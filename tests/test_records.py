@@ -21,13 +21,14 @@ def test_atomic_write_leaves_old_file_when_writing_fails(tmp_path, monkeypatch):
 
 
 def test_generation_row_uses_the_true_median():
-    row = records.generation_row(3, np.array([1, 2, 3, 100], np.float32), 2, 0.5, 10, 40, 0.1)
+    row = records.generation_row(3, np.array([1, 2, 3, 100], np.float32), np.zeros(4), 2, 0.5, 10, 40, 0.1)
     assert row["median_fitness"] == 2.5 and row["max_fitness"] == 100 and row["min_fitness"] == 1
     assert row["mean_fitness"] == pytest.approx(26.5)
 
 
 def test_history_csv_round_trips(tmp_path):
-    rows = [records.generation_row(g, np.array([g, g + 1.25]), 1, 0.1, 5, 9, 0.01) for g in range(3)]
+    rows = [records.generation_row(g, np.array([g, g + 1.25]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01)
+            for g in range(3)]
     records.write_atomic(tmp_path / "history.csv", records.history_csv(rows))
     assert records.read_history(tmp_path / "history.csv") == rows
 
@@ -35,7 +36,7 @@ def test_history_csv_round_trips(tmp_path):
 def test_distinct_progress_counts_the_10_m_stretches_cars_ended_in():
     progress = np.array([0.0, 3.0, 9.99, 10.0, 25.0, 29.0, -0.5], np.float32)  # stretches 0 0 0 1 2 2 -1
     assert records.distinct_progress(progress) == 4
-    row = records.generation_row(0, np.array([5.0, 5.0]), 2, 0.1, 5, 9, 0.01, progress=np.array([1.0, 50.0]))
+    row = records.generation_row(0, np.array([5.0, 5.0]), np.array([1.0, 50.0]), 2, 0.1, 5, 9, 0.01)
     assert row["distinct_progress"] == 2  # from the progress given, not the (equal) fitness
 
 

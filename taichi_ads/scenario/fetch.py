@@ -255,12 +255,11 @@ def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: in
     return {**meta, "path": str(dest), "tries": attempt}
 
 
-def check_scenario_name(name: str) -> str:
+def check_scenario_name(name: str) -> None:
     """A name usable as NAME.yaml and NAME.osm in the cache (checked before anything is downloaded)."""
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", str(name)) or str(name).endswith((".yaml", ".yml")):
         raise ScenarioError(f"{name!r} is not a usable scenario name; allowed: letters, digits, "
                             "'_', '-', '.', starting with a letter or digit", key="--name")
-    return str(name)
 
 
 def write_scenario_file(name: str, extract_path, dest_dir, *, bbox=None) -> Path:

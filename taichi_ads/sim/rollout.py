@@ -207,7 +207,7 @@ class Rollout:
             self._log_pose(i, 0)
 
     def fitness(self) -> np.ndarray:
-        """(n_cars,) f32 fitness of the last run, maximised: the one bulk read per generation."""
+        """(n_cars,) f32 fitness of the last run, maximised (read in bulk, once per generation)."""
         return self.fitness_fields.fitness.to_numpy()
 
     def progress(self) -> np.ndarray:
