@@ -1,9 +1,9 @@
 """Sweep analysis: runs.csv, the thesis-style table, figures and the hypothesis tests in report.md.
 
-Everything is read from the run files a sweep leaves (config.yaml, history.csv, optionally
-DIR/sweep.yaml); nothing is re-simulated. Output is deterministic: bootstrap resamples come from a
-seeded NumPy Generator and nothing time-dependent is written. Never imports Taichi; uses matplotlib,
-scipy.stats, `records` and `config`.
+Everything is read from the run files a sweep leaves (config.yaml and history.csv through RunDir,
+optionally DIR/sweep.yaml); nothing is re-simulated. Output is deterministic: bootstrap resamples
+come from a seeded NumPy Generator and nothing time-dependent is written. Never imports Taichi;
+uses matplotlib, scipy.stats, `rundir`, `records` and `config`.
 """
 
 from __future__ import annotations
@@ -24,8 +24,9 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 from scipy import stats  # noqa: E402
 
-from . import config, records  # noqa: E402
+from . import config, generalisation, records  # noqa: E402
 from .errors import ConfigError  # noqa: E402
+from .rundir import RunDir  # noqa: E402
 
 ALPHA = 0.05
 BOOT_SEED = 0  # every bootstrap starts a fresh Generator from this seed, so outputs repeat
@@ -120,24 +121,15 @@ def _listed_run(entry: dict) -> tuple[str, dict]:
 
 def _read_run(d: Path) -> tuple[config.RunConfig, dict[str, np.ndarray]]:
     """Config and history of one run directory; ValueError with the reason when it is not complete."""
-    if not (d / "config.yaml").exists():
-        raise ValueError("no config.yaml")
     try:
-        data = yaml.safe_load((d / "config.yaml").read_text())
-        cfg = config.resolve(data if isinstance(data, dict) else {}, file=str(d / "config.yaml"))
-    except (ConfigError, yaml.YAMLError) as exc:
-        raise ValueError(f"config.yaml unusable: {' '.join(str(exc).split())}") from None
-    if not (d / "history.csv").exists():
-        raise ValueError("no history.csv")
-    try:
-        rows = records.read_history(d / "history.csv")
-    except (ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"history.csv unreadable: {exc}") from None
+        run = RunDir(d)
+        cfg, rows = run.config(), run.history()
+    except ConfigError as exc:  # the reason names the file inside the run, not the whole path again
+        where = Path(exc.file).name if exc.file and Path(exc.file) != d else None
+        raise ValueError(ConfigError(exc.message, file=where, key=exc.key).line()) from None
     gens = [r.get("generation") for r in rows]
     if gens != list(range(len(rows))) or len(rows) != cfg.generations:
         raise ValueError(f"history.csv has {len(rows)} of {cfg.generations} generations")
-    if any(set(records.HISTORY_COLUMNS) - set(r) for r in rows):
-        raise ValueError("history.csv lacks columns")
     return cfg, {k: np.array([r[k] for r in rows]) for k in records.HISTORY_COLUMNS}
 
 
@@ -681,12 +673,31 @@ def analyze(sweep_dir: Path) -> Path:
     size = np.array([r.params["network.hidden_layers"] * r.params["network.neurons_per_layer"]
                      for r in sweep.runs], float)
     findings = [h1_network_size(data, size), h2_mutation(data), h3_selection_diversity(data)]
-    report = _report(sweep, rows, table_md, figures, fits, findings, constant, notes)
+    transfer = _generalisation(sweep, out)
+    report = _report(sweep, rows, table_md, figures, fits, findings, constant, notes, transfer)
     records.write_atomic(out / "report.md", report)
     return out
 
 
-def _report(sweep, rows, table_md, figures, fits, findings, constant, notes) -> str:
+def _generalisation(sweep: Sweep, out: Path) -> list[str]:
+    """The train x test matrix when the runs hold eval.csv (a sweep with an `eval` block): report lines."""
+    try:
+        m = generalisation.read_matrix([(r.name, r.dir) for r in sweep.runs], sweep.order, bootstrap_ci)
+    except ValueError as exc:
+        return ["## Generalisation", "", f"Not computed: an eval.csv is unreadable ({exc}).", ""]
+    if m is None:
+        return []
+    records.write_atomic(out / "generalisation.csv", _csv(generalisation.table_rows(m)))
+    fig = generalisation.figure(m, out / "generalisation.png", _save)
+    return ["## Generalisation: trained on x tested on", "",
+            "Each run's best driver (best.npz) drove every test scenario from evenly spread spawns; a cell "
+            "is its mean route progress in metres over the spawns, averaged over seeds, with a 95 % "
+            f"percentile bootstrap CI where there are several seeds ({N_BOOT} resamples). "
+            "Per cell values: `generalisation.csv`.", "",
+            generalisation.table_md(m), f"![Generalisation]({fig.name})", ""]
+
+
+def _report(sweep, rows, table_md, figures, fits, findings, constant, notes, transfer=()) -> str:
     n_cfg = len(sweep.configs())
     seeds = sorted({len(rs) for rs in sweep.configs().values()})
     lines = [f"# Sweep analysis: {sweep.root.name}", "",
@@ -718,4 +729,5 @@ def _report(sweep, rows, table_md, figures, fits, findings, constant, notes) -> 
             lines += ["| pair | U | p | Holm p | rank-biserial r |", "| --- | --- | --- | --- | --- |"]
             lines += [f"| {p['a']} vs {p['b']} | {p['U']:g} | {_p4(p['p'])} | {_p4(p['p_holm'])} | "
                       f"{p['rank_biserial']:.3f} |" for p in f.values["pairs"]] + [""]
+    lines += list(transfer)
     return "\n".join(lines).rstrip() + "\n"

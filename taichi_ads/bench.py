@@ -16,8 +16,8 @@ import taichi as ti
 from .config import RunConfig
 from .ga.population import PopulationFields
 from .scenario.core import Scenario
+from .sim.episodes import EpisodeSet
 from .sim.policy import genome_size
-from .sim.rollout import Rollout
 
 
 def _cpu_name() -> str:
@@ -37,33 +37,42 @@ def machine_info(threads: int | None, arch: str) -> dict:
             "taichi": ".".join(map(str, ti.__version__)), "platform": platform.platform()}
 
 
-def bench_population(cfg: RunConfig, scenario: Scenario, n_cars: int, steps: int, repeats: int = 3) -> dict:
-    """Best of `repeats` timed runs after one warm-up (compile) run."""
-    pop = PopulationFields(n_cars, genome_size(cfg.layer_sizes))
+def _drive_all(sim: EpisodeSet, genomes, steps: int) -> dict:
+    total = {"collisions": 0}
+    for ro in sim.rollouts:
+        total["collisions"] += ro.run(genomes, keep_driving=True, max_steps=steps)["collisions"]
+    return total
+
+
+def bench_population(cfg: RunConfig, scenarios: list[Scenario], n_genomes: int, steps: int, spawns: int = 1,
+                     repeats: int = 3) -> dict:
+    """Best of `repeats` timed runs after one warm-up (compile) run. Each genome drives every
+    (scenario, spawn) episode, so the cars are n_genomes x scenarios x spawns."""
+    if n_genomes < 2:
+        raise ValueError("bench needs a population of at least 2")
+    pop = PopulationFields(n_genomes, genome_size(cfg.layer_sizes))
     pop.init_random(cfg.seed, cfg.network.init_range)
-    sim = Rollout(cfg, scenario, n_cars)
-    sim.reset()
-    sim.run(pop.current, keep_driving=True, max_steps=min(steps, 50))  # compile
+    sim = EpisodeSet(cfg, [(sc.name, sc) for sc in scenarios], n_genomes, spawns)
+    _drive_all(sim, pop.current, min(steps, 50))  # compile
     best = np.inf
     collisions = 0
     for _ in range(repeats):
-        sim.reset()
         ti.sync()
         t0 = time.perf_counter()
-        stats = sim.run(pop.current, keep_driving=True, max_steps=steps)
+        collisions = _drive_all(sim, pop.current, steps)["collisions"]
         ti.sync()
         best = min(best, time.perf_counter() - t0)
-        collisions = stats["collisions"]
-    return {"population": n_cars, "car_steps_per_s": n_cars * steps / best, "steps": steps,
+    return {"population": n_genomes, "episodes": sim.n_episodes, "cars": sim.n_cars,
+            "car_steps_per_s": sim.n_cars * steps / best, "steps": steps,
             "seconds": best, "rays": cfg.sensors.count, "layers": list(cfg.layer_sizes),
-            "collisions": int(collisions), "scenario": scenario.name}
+            "collisions": int(collisions), "scenario": "+".join(sc.name for sc in scenarios)}
 
 
-def run_bench(cfg: RunConfig, scenario: Scenario, populations: list[int], steps: int,
-              threads: int | None, arch: str) -> dict:
+def run_bench(cfg: RunConfig, scenarios: list[Scenario], populations: list[int], steps: int,
+              threads: int | None, arch: str, spawns: int = 1) -> dict:
     results = []
     for n in populations:
-        r = bench_population(cfg, scenario, n, steps)
+        r = bench_population(cfg, scenarios, n, steps, spawns)
         r["threads"] = threads or os.cpu_count()
         results.append(r)
     return {"results": results, "machine": machine_info(threads, arch)}
@@ -73,8 +82,9 @@ def format_table(report: dict) -> str:
     m = report["machine"]
     lines = [f"taichi-ads bench on {m['cpu']} ({m['cores']} cores, {m['threads']} threads, {m['arch']}), "
              f"Taichi {m['taichi']}",
-             f"{'population':>10} {'steps':>6} {'rays':>4} {'seconds':>8} {'car-steps/s':>14} {'collisions':>10}"]
+             f"{'population':>10} {'episodes':>8} {'cars':>7} {'steps':>6} {'rays':>4} {'seconds':>8} "
+             f"{'car-steps/s':>14} {'collisions':>10}"]
     for r in report["results"]:
-        lines.append(f"{r['population']:>10} {r['steps']:>6} {r['rays']:>4} {r['seconds']:>8.3f} "
-                     f"{r['car_steps_per_s']:>14,.0f} {r['collisions']:>10}")
+        lines.append(f"{r['population']:>10} {r['episodes']:>8} {r['cars']:>7} {r['steps']:>6} {r['rays']:>4} "
+                     f"{r['seconds']:>8.3f} {r['car_steps_per_s']:>14,.0f} {r['collisions']:>10}")
     return "\n".join(lines)

@@ -8,6 +8,7 @@ Taichi is imported only by the subcommands that simulate, so bad input fails fas
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -56,7 +57,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="run directory (default results/<config-name>-<timestamp>/)")
     run.add_argument("--resume", type=Path, metavar="DIR", help="continue the stopped run in DIR")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--init-from", type=Path, metavar="RUN_DIR",
+                     help="generation 0 from a saved run: its population, or its best driver and mutated copies")
     _add_backend(run)
+
+    ev = sub.add_parser("eval", help="drive a run's saved drivers on any scenarios and spawns; write a CSV")
+    ev.add_argument("run_dir", type=Path)
+    ev.add_argument("--scenario", action="append", default=[], metavar="S",
+                    help="a scenario name, file or OSM path; repeatable (default: the run's own)")
+    ev.add_argument("--drivers", default="best", help="best (best.npz), all or top:K (the checkpoint's population)")
+    ev.add_argument("--spawns", type=int, default=1, help="start poses spread along each route (1-64)")
+    ev.add_argument("--out", type=Path, help="CSV path (default RUN_DIR/eval.csv)")
+    ev.add_argument("--plot", type=Path, metavar="FILE.png", help="draw route progress per driver and scenario")
+    _add_backend(ev)
 
     sweep = sub.add_parser("sweep", help="run many configurations and seeds, locally or on a Dask cluster")
     sweep.add_argument("sweep_file", type=Path)
@@ -103,7 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="simulator speed in car-steps per second (no GA)")
     bench.add_argument("--population", type=_positive_int, nargs="+", default=[20, 1024, 4096])
     bench.add_argument("--steps", type=_positive_int, default=2000, help="physics steps per population")
-    bench.add_argument("--scenario", default="town")
+    bench.add_argument("--scenario", action="append", default=None,
+                       help="scenario(s) every genome drives; repeatable (default: town)")
+    bench.add_argument("--spawns", type=_positive_int, default=1,
+                       help="episodes per scenario: cars = population x scenarios x spawns")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a config key of the default config")
@@ -115,33 +131,43 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args) -> int:
+    from .rundir import RunDir
     if args.resume and args.config:
         raise UserError("give either CONFIG or --resume DIR, not both")
+    if args.resume and args.init_from:
+        raise UserError("--init-from starts a new run; a resumed run keeps its own population")
+    init = None
     if args.resume:
-        from .evolve import load_for_resume
-        run_dir = args.resume
-        if not run_dir.is_dir():
-            raise UserError("no such run directory", file=str(run_dir))
-        cfg = load_for_resume(run_dir, args.set)
-        name = _saved_name(run_dir)
+        run = RunDir(args.resume)
+        cfg = run.resume_config(args.set)
+        name, run_dir = run.name(), run.path
     else:
         cfg, name = config_mod.load(args.config, args.set)
+        if args.init_from:
+            cfg = dataclasses.replace(cfg, init_from=config_mod.InitFromConfig(run=str(args.init_from)))
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         run_dir = args.out or Path("results") / f"{name}-{stamp}"
+        if cfg.init_from.run is not None:
+            from .evaluate import initial_population
+            init = initial_population(cfg, cfg.init_from.run)
+            cfg = init.cfg
     from .scenario.store import load_scenario
-    load_scenario(cfg.scenario)  # bad scenario: fail before starting Taichi
+    for ref in cfg.scenarios:
+        load_scenario(ref)  # bad scenario: fail before starting Taichi
 
-    from .evolve import Interrupted, evolve, prepare_run_dir
+    from .evolve import Interrupted, evolve
     if not args.resume:
-        prepare_run_dir(cfg, run_dir)
-        (run_dir / "name.txt").write_text(name + "\n")
+        RunDir.create(run_dir, cfg, name)
     from . import runtime
     runtime.init(args.arch, args.threads)
     progress = None if args.quiet else _progress_printer()
     print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
+    if init is not None:
+        print(f"taichi-ads: {init.message}", file=sys.stderr)
     try:
         summary = evolve(cfg, name, run_dir, resume=bool(args.resume), progress=progress,
-                         threads=args.threads, arch=args.arch)
+                         threads=args.threads, arch=args.arch,
+                         initial_genomes=init.genomes if init else None, initial_driver=init.best if init else None)
     except Interrupted:
         print(f"taichi-ads: interrupted; checkpoint saved. Continue with: taichi-ads run --resume {run_dir}",
               file=sys.stderr)
@@ -152,9 +178,40 @@ def _cmd_run(args) -> int:
     return EXIT_OK
 
 
+def _cmd_eval(args) -> int:
+    from . import evaluate, records
+    from .rundir import RunDir
+    from .scenario.store import load_scenario
+    run = RunDir(args.run_dir)
+    cfg = run.config()
+    evaluate.check_spawns(args.spawns)
+    genomes = evaluate.saved_drivers(run, args.drivers)
+    refs = args.scenario or list(cfg.scenarios)
+    labels = [config_mod.scenario_label(r) for r in refs]
+    for lab in labels:
+        if labels.count(lab) > 1:
+            raise UserError(f"--scenario: two scenarios are both named {lab!r} in eval.csv (a path counts by "
+                            "its file stem)", key="--scenario")
+    for ref in refs:
+        load_scenario(ref)  # unknown scenario: one line before Taichi starts
+    out = args.out or run.file("eval.csv")
+    from . import runtime
+    runtime.init(args.arch, args.threads)
+    t0 = time.perf_counter()
+    rows = evaluate.evaluate(cfg, genomes, refs, args.spawns)
+    records.write_atomic(out, evaluate.eval_csv(rows))
+    print(evaluate.summary_table(rows), end="")
+    print(f"wrote {out} ({len(genomes)} drivers x {len(refs)} scenarios x {args.spawns} spawns in "
+          f"{time.perf_counter() - t0:.1f} s)")
+    if args.plot:
+        from .plots import plot_eval
+        print(f"wrote {plot_eval(out, args.plot)}")
+    return EXIT_OK
+
+
 def _saved_name(run_dir: Path) -> str:
-    p = run_dir / "name.txt"
-    return p.read_text().strip() if p.exists() else run_dir.name
+    from .rundir import RunDir
+    return RunDir(run_dir).name()
 
 
 def _clock(seconds: float) -> str:
@@ -200,10 +257,10 @@ def _cmd_plot(args) -> int:
 
 def _cmd_replay(args) -> int:
     from .plots import plot_replay
+    from .rundir import RunDir
     from .scenario.store import load_scenario
-    cfg_path = args.run_dir / "config.yaml"
-    cfg = config_mod.resolve(config_mod.read_yaml_mapping(cfg_path), file=str(cfg_path))
-    out = plot_replay(args.run_dir, load_scenario(cfg.scenario), args.out or args.run_dir / "replay.png",
+    run = RunDir(args.run_dir)
+    out = plot_replay(run.path, load_scenario(run.config().scenarios[0]), args.out or run.file("replay.png"),
                       args.generation)
     print(f"wrote {out}")
     return EXIT_OK
@@ -241,6 +298,8 @@ def _cmd_scenario(args) -> int:
         print(f"{scenario.name}: {road}{len(scenario.walls)} wall segments, {len(scenario.faces)} triangles, "
               f"route {scenario.route_length_m:.0f} m ({len(scenario.route)} waypoints, "
               f"{'loop' if scenario.route_closed else 'open'}), built in {took:.2f} s")
+        if scenario.metadata.get("route_note"):
+            print(f"route: {scenario.metadata['route_note']}")
     return EXIT_OK
 
 
@@ -280,12 +339,17 @@ def _cmd_fetch(args) -> int:
 
 def _cmd_bench(args) -> int:
     from . import runtime
-    cfg = config_mod.resolve({"scenario": args.scenario}, args.set)
+    cfg = config_mod.resolve({"scenario": args.scenario or ["town"]}, args.set)
+    from .evaluate import check_spawns
     from .scenario.store import load_scenario
-    scenario = load_scenario(cfg.scenario)
+    check_spawns(args.spawns)
+    if min(args.population) < 2:
+        raise UserError("--population: each size must be at least 2")
+    scenarios = [load_scenario(ref) for ref in cfg.scenarios]
     runtime.init(args.arch, args.threads)
     from .bench import run_bench, format_table
-    report = run_bench(cfg, scenario, args.population, args.steps, threads=args.threads, arch=args.arch)
+    report = run_bench(cfg, scenarios, args.population, args.steps, threads=args.threads, arch=args.arch,
+                       spawns=args.spawns)
     if args.json:
         import json
         print(json.dumps(report))
@@ -307,7 +371,7 @@ def _cmd_analyze(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"run": _cmd_run, "sweep": _cmd_sweep, "analyze": _cmd_analyze, "keys": _cmd_keys, "plot": _cmd_plot, "replay": _cmd_replay,
+COMMANDS = {"run": _cmd_run, "eval": _cmd_eval, "sweep": _cmd_sweep, "analyze": _cmd_analyze, "keys": _cmd_keys, "plot": _cmd_plot, "replay": _cmd_replay,
             "scenario": _cmd_scenario, "bench": _cmd_bench}
 
 

@@ -24,6 +24,12 @@ CONFIG_DIR = PACKAGE_ROOT / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
 
 
+def scenario_label(ref: str) -> str:
+    """A scenario's name in records: a shipped or fetched name as given, a path's file stem."""
+    name = Path(str(ref)).name
+    return name.split(".")[0] if ("/" in str(ref) or "." in name) else str(ref)
+
+
 def option(default, doc: str, *, lo=None, hi=None, choices=None):
     """A config field with its doc, inclusive range and allowed values."""
     return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices})
@@ -69,6 +75,9 @@ class EpisodeConfig:
     chunk_steps: int = option(
         250, "physics steps per kernel launch; the host checks 'all frozen' between launches (1-100000)",
         lo=1, hi=100000)
+    spawns: int = option(
+        1, "start poses per scenario spread evenly along its route; every genome drives each (1-64)",
+        lo=1, hi=64)
 
 
 @dataclass(frozen=True)
@@ -98,11 +107,21 @@ class VehicleConfig:
 
 
 @dataclass(frozen=True)
+class InitFromConfig:
+    """Generation 0 from a saved run's drivers (`run --init-from DIR`) instead of random genomes."""
+
+    run: str | None = option(None, "run directory whose drivers start this run (null: random genomes)")
+    genomes_sha256: str | None = option(
+        None, "digest of the source's genomes, checked before use so a changed source is refused")
+
+
+@dataclass(frozen=True)
 class RunConfig:
     """One experiment: a population evolving on one scenario."""
 
     preset: str | None = option(None, "apply a named preset before the file's own keys", choices=(None, "thesis"))
-    scenario: str = option("town", "scenario name under scenarios/ or a path to a scenario file")
+    scenario: str | list = option(
+        "town", "scenario name or path, or a list of them: every genome drives each (at most 16)")
     seed: int = option(0, "random seed (0 to 2^31-1)", lo=0, hi=2**31 - 1)
     generations: int = option(50, "generations to evolve (1-1000000)", lo=1, hi=1_000_000)
     population: int = option(100, "cars per generation (2-100000)", lo=2, hi=100_000)
@@ -125,8 +144,21 @@ class RunConfig:
     vehicle: VehicleConfig = section(VehicleConfig)
     fitness: str = option("route", "fitness: metres of route progress, or the thesis's waypoint formula",
                           choices=("route", "seed"))
+    fitness_aggregate: str = option(
+        "mean", "a genome's fitness over its (scenario, spawn) episodes", choices=("mean", "min"))
+    init_from: InitFromConfig = section(InitFromConfig)
     checkpoint_every: int = option(1, "write a checkpoint every N generations (1-1000000)", lo=1, hi=1_000_000)
     record_best: bool = option(True, "store the best car's trajectory each generation for replays")
+
+    @property
+    def scenarios(self) -> tuple[str, ...]:
+        """The scenarios every genome drives, in order (one, or the list given)."""
+        return (self.scenario,) if isinstance(self.scenario, str) else tuple(self.scenario)
+
+    @property
+    def n_episodes(self) -> int:
+        """Episodes per genome and generation: scenarios x spawns."""
+        return len(self.scenarios) * self.episode.spawns
 
     @property
     def n_inputs(self) -> int:
@@ -151,8 +183,20 @@ class RunConfig:
         d = self.to_dict()
         d.pop("generations")  # a resumed run may extend its length
         d.pop("checkpoint_every")
+        for key, default in LATER_DEFAULTS.items():  # so runs made before these keys still resume
+            head, _, leaf = key.rpartition(".")
+            part = d[head] if head else d
+            if part.get(leaf) == default:
+                part.pop(leaf)
+        if d["init_from"] == {}:
+            d.pop("init_from")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
+
+# Keys added after runs were first recorded, with their defaults: left out of the digest at the default.
+LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
+                  "init_from.genomes_sha256": None}
+MAX_SCENARIOS = 16
 
 # The thesis's behaviour (its options screen and code), applied by `preset: thesis`.
 PRESETS: dict[str, dict] = {
@@ -186,7 +230,7 @@ def _allowed_text(f: dataclasses.Field) -> str:
         return "allowed: " + ", ".join("null" if c is None else str(c) for c in m["choices"])
     if m.get("lo") is not None:
         return f"allowed: {m['lo']} to {m['hi']}"
-    return m.get("doc", "")
+    return ""
 
 
 def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -> Any:
@@ -195,11 +239,28 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
     m = f.metadata
 
     def bad(what: str):
-        raise ConfigError(f"{what}; {_allowed_text(f)} ({m.get('doc', '')})", file=file, key=key)
+        allowed = _allowed_text(f)
+        raise ConfigError(f"{what}; {allowed + ' ' if allowed else ''}({m.get('doc', '')})", file=file, key=key)
 
     if m.get("choices"):
         if value not in m["choices"] or isinstance(value, bool):
             bad(f"unknown value {value!r}")
+        return value
+    if kind == "str | list":  # one name, or a list of distinct names
+        names = value if isinstance(value, list) else [value]
+        if not names or len(names) > MAX_SCENARIOS:
+            bad(f"expected a name or a list of 1 to {MAX_SCENARIOS} names, got {len(names)} entries")
+        for v in names:
+            if not isinstance(v, str) or not v:
+                bad(f"expected a non-empty string, got {v!r}")
+        labels = [scenario_label(v) for v in names]
+        if len(set(labels)) < len(labels):
+            twice = next(x for x in labels if labels.count(x) > 1)
+            bad(f"two entries are both named {twice!r} in the records (a path counts by its file stem)")
+        return names[0] if len(names) == 1 else list(names)
+    if kind == "str | None":
+        if value is not None and (not isinstance(value, str) or not value):
+            bad(f"expected a non-empty string or null, got {value!r}")
         return value
     if kind == "bool":
         if not isinstance(value, bool):

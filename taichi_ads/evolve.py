@@ -16,15 +16,15 @@ from typing import Callable
 
 import numpy as np
 
-from . import config as config_mod
 from . import records
-from .config import RunConfig
+from .config import RunConfig, scenario_label
 from .errors import ConfigError
-from .ga import breed
+from .ga import breed, seed_from_driver
 from .ga.population import PopulationFields
+from .rundir import RunDir
 from .scenario.store import load_scenario
+from .sim.episodes import EpisodeSet, aggregate
 from .sim.policy import genome_size
-from .sim.rollout import Rollout
 
 
 @dataclass
@@ -36,6 +36,7 @@ class RunState:
     best_fitness: float = -np.inf
     best_generation: int = -1
     wall_s: float = 0.0
+    episode_history: list[dict] = field(default_factory=list)  # rows of history_by_episode.csv
 
 
 class Interrupted(Exception):
@@ -72,52 +73,42 @@ def _raise_on_term(signum, frame):
     raise KeyboardInterrupt
 
 
-def prepare_run_dir(cfg: RunConfig, out_dir: Path) -> None:
-    """A new run directory holding the resolved config; refuses to overwrite another run."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if (out_dir / "checkpoint.npz").exists() or (out_dir / "history.csv").exists():
-        raise ConfigError("already holds a run; use --resume DIR to continue it, or another --out",
-                          file=str(out_dir))
-    records.write_atomic(out_dir / "config.yaml", config_mod.dump(cfg))
-
-
-def load_for_resume(run_dir: Path, overrides: list[str]) -> RunConfig:
-    """The saved config of a stopped run, with `--set` overrides (only more generations change it)."""
-    path = run_dir / "config.yaml"
-    if not (run_dir / "checkpoint.npz").exists():
-        raise ConfigError("no checkpoint.npz to resume from", file=str(run_dir))
-    data = config_mod.read_yaml_mapping(path)
-    cfg = config_mod.resolve(data, overrides, file=str(path))
-    saved = config_mod.resolve(data, [], file=str(path))
-    if cfg.digest() != saved.digest():
-        raise ConfigError("--resume accepts only generations= and checkpoint_every= overrides; "
-                          "start a new run to change anything else", file=str(path))
-    records.write_atomic(path, config_mod.dump(cfg))
-    return cfg
-
-
 def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
            progress: Callable[[dict, RunConfig, float], None] | None = None,
-           threads: int | None = None, arch: str = "cpu") -> dict:
-    """Run (or continue) an evolution in `out_dir`; returns the summary written to summary.json."""
+           threads: int | None = None, arch: str = "cpu", initial_genomes: np.ndarray | None = None,
+           initial_driver: np.ndarray | None = None) -> dict:
+    """Run (or continue) an evolution in `out_dir`; returns the summary written to summary.json.
+
+    A new run's generation 0 (`--init-from`): initial_genomes (population, n_weights) as they are, or
+    initial_driver (n_weights,) unchanged plus mutated copies; else random genomes.
+    """
     out_dir = Path(out_dir)
-    scenario = load_scenario(cfg.scenario)
     n_weights = genome_size(cfg.layer_sizes)
     pop = PopulationFields(cfg.population, n_weights)
-    sim = Rollout(cfg, scenario, cfg.population)
+    sim = EpisodeSet(cfg, [(scenario_label(ref), load_scenario(ref)) for ref in cfg.scenarios],
+                     cfg.population, cfg.episode.spawns)
+    by_episode = sim.n_episodes > 1
 
     state = RunState()
     start_gen = 0
     if resume:
-        ckpt = records.Checkpoint.load(out_dir)
+        ckpt = RunDir(out_dir).checkpoint()
         if ckpt.config_digest != cfg.digest() or ckpt.genomes.shape != (cfg.population, n_weights):
             raise ConfigError("the checkpoint belongs to a different config", file=str(out_dir / "checkpoint.npz"))
         pop.load_genomes(ckpt.genomes)
         state = RunState(history=ckpt.history, best_genome=ckpt.best_genome, best_fitness=ckpt.best_fitness,
-                         best_generation=ckpt.best_generation, wall_s=ckpt.wall_s)
+                         best_generation=ckpt.best_generation, wall_s=ckpt.wall_s,
+                         episode_history=list(ckpt.episode_history or []))
         start_gen = ckpt.generation
+    elif initial_genomes is not None:
+        pop.load_genomes(initial_genomes)
+    elif initial_driver is not None:
+        seed_from_driver(pop, cfg, initial_driver)
     else:
         pop.init_random(cfg.seed, cfg.network.init_range)
+    evaluated = np.zeros((cfg.population, n_weights), np.float32)  # the genomes `fitness` belongs to
+    if resume and ckpt.evaluated_genomes is not None:
+        evaluated = ckpt.evaluated_genomes
 
     def checkpoint(generation: int) -> None:
         records.Checkpoint(generation=generation, genomes=pop.genomes_numpy(), fitness=pop.fitness.to_numpy(),
@@ -125,31 +116,33 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
                            best_genome=state.best_genome if state.best_genome is not None
                            else np.zeros(n_weights, np.float32),
                            best_fitness=state.best_fitness, best_generation=state.best_generation,
-                           wall_s=state.wall_s).save(out_dir)
+                           wall_s=state.wall_s, evaluated_genomes=evaluated,
+                           episode_history=state.episode_history if by_episode else None).save(out_dir)
 
     old_term = signal.signal(signal.SIGTERM, _raise_on_term) if _on_main_thread() else None
     gen = start_gen
     try:
         for gen in range(start_gen, cfg.generations):
             t0 = time.perf_counter()
-            sim.reset()
             stats = sim.run(pop.current)
-            fitness = sim.fitness()
-            route_progress = sim.progress()  # before trajectory() below drives car 0 again
+            episodes = sim.results()  # before trajectory() below drives car 0 again
+            fitness = aggregate(episodes["fitness"], cfg.fitness_aggregate)
+            route_progress = aggregate(episodes["progress_m"], "mean")
             with _interrupts_deferred():
                 pop.set_fitness(fitness)
                 diversity = pop.diversity()
+                evaluated = pop.genomes_numpy()
                 best_i = int(np.lexsort((np.arange(len(fitness)), -fitness))[0])
                 improved = fitness[best_i] > state.best_fitness
                 if improved or cfg.record_best:
-                    best_genome = pop.genomes_numpy()[best_i].copy()
+                    best_genome = evaluated[best_i].copy()
                 if improved:
                     state.best_genome = best_genome
                     state.best_fitness = float(fitness[best_i])
                     state.best_generation = gen
                     records.save_best(out_dir, best_genome, state.best_fitness, gen, cfg.layer_sizes)
-                if cfg.record_best:
-                    records.save_trajectory(out_dir, gen, sim.trajectory(best_genome))
+                if cfg.record_best:  # the first episode: the first scenario from its own spawn
+                    records.save_trajectory(out_dir, gen, sim.rollouts[0].trajectory(best_genome))
                 breed(pop, cfg, gen)
                 wall = time.perf_counter() - t0
                 state.wall_s += wall
@@ -157,6 +150,11 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
                                              stats["sim_steps"], stats["car_steps"], wall)
                 state.history.append(row)
                 records.write_atomic(out_dir / "history.csv", records.history_csv(state.history))
+                if by_episode:
+                    state.episode_history += records.episode_rows(gen, sim.labels, episodes["fitness"],
+                                                                  episodes["progress_m"])
+                    records.write_atomic(out_dir / "history_by_episode.csv",
+                                         records.episode_history_csv(state.episode_history))
                 done = gen + 1
                 if done % cfg.checkpoint_every == 0 or done == cfg.generations:
                     checkpoint(done)

@@ -23,6 +23,7 @@ from typing import Iterator
 
 from . import records
 from .errors import ConfigError, UserError
+from .rundir import RunDir
 
 INSTALL_DASK = "pip install 'taichi-ads[distributed]'"
 
@@ -44,15 +45,24 @@ def execute(task, threads: int | None) -> dict:
         cfg = config_mod.resolve(task.config, [])
         run_dir = Path(task.run_dir)
         if task.resume:
-            cfg = evolve_mod.load_for_resume(
-                run_dir, [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"])
+            cfg = RunDir(run_dir).resume_config(
+                [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"])
         else:
-            evolve_mod.prepare_run_dir(cfg, run_dir)
-            records.write_atomic(run_dir / "name.txt", task.label + "\n")
+            RunDir.create(run_dir, cfg, task.label)
         summary = evolve_mod.evolve(cfg, task.label, run_dir, resume=task.resume, threads=threads)
+        if task.eval:
+            _evaluate_best(run_dir, task.eval)
         return {"ok": True, "summary": summary, "wall_s": time.perf_counter() - t0}
     except Exception as exc:  # reported as this run's failure; the sweep goes on
         return {"ok": False, "error": _error_line(exc), "wall_s": time.perf_counter() - t0}
+
+
+def _evaluate_best(run_dir: Path, spec: dict) -> None:
+    """The finished run's best driver on the sweep's test scenarios: its eval.csv."""
+    from . import evaluate
+    run = RunDir(run_dir)
+    rows = evaluate.evaluate(run.config(), evaluate.saved_drivers(run, "best"), spec["scenarios"], spec["spawns"])
+    records.write_atomic(run.file("eval.csv"), evaluate.eval_csv(rows))
 
 
 # ---------------------------------------------------------------- local

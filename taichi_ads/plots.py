@@ -1,7 +1,9 @@
-"""Matplotlib figures drawn from record files only (history.csv, trajectories/). Never imports Taichi."""
+"""Matplotlib figures drawn from record files only (history.csv, trajectories/, read through RunDir).
+Never imports Taichi."""
 
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import matplotlib
@@ -12,18 +14,24 @@ import numpy as np  # noqa: E402
 
 from . import records  # noqa: E402
 from .errors import ConfigError  # noqa: E402
+from .rundir import RunDir  # noqa: E402
 
 OSM_CREDIT = "© OpenStreetMap contributors"
 
 
+def _save(fig, out: Path) -> None:
+    """The figure as PNG, written atomically (a killed plot never leaves half an image)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    records.write_atomic(Path(out), buf.getvalue())
+
+
 def _history(run_dir: Path) -> dict[str, np.ndarray]:
-    path = Path(run_dir) / "history.csv"
-    if not path.exists():
-        raise ConfigError("no history.csv: not a run directory, or the run has not finished a generation",
-                          file=str(run_dir))
-    rows = records.read_history(path)
+    run = RunDir(run_dir)
+    rows = run.history()
     if not rows:
-        raise ConfigError("history.csv has no generations yet", file=str(path))
+        raise ConfigError("has no generations yet", file=str(run.file("history.csv")))
     return {k: np.array([r[k] for r in rows]) for k in records.HISTORY_COLUMNS}
 
 
@@ -43,8 +51,7 @@ def plot_fitness(run_dir: Path, out: Path | None = None) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left")
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    _save(fig, out)
     return out
 
 
@@ -59,14 +66,13 @@ def plot_diversity(run_dir: Path, out: Path | None = None) -> Path:
     ax.set_title(f"Population diversity: {Path(run_dir).name}")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    _save(fig, out)
     return out
 
 
 def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | None = None) -> Path:
     """The best car's path of chosen generations drawn over the scenario's roads."""
-    trajs = records.load_trajectories(run_dir)
+    trajs = RunDir(run_dir).trajectories()
     if not trajs:
         raise ConfigError("no trajectories recorded (record_best was false?)", file=str(run_dir))
     chosen = generations or sorted({min(trajs), max(trajs), *sorted(trajs)[:: max(1, len(trajs) // 4)]})
@@ -92,6 +98,55 @@ def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | Non
     if credit:
         fig.text(0.01, 0.01, credit, fontsize=7, color="0.4")
     fig.tight_layout()
-    fig.savefig(out)
-    plt.close(fig)
+    _save(fig, out)
+    return out
+
+
+def plot_eval(eval_csv: Path, out: Path) -> Path:
+    """Route progress per driver and scenario: one driver as bars per spawn, several as a heatmap
+    of the mean over spawns (driver rank down, scenario across), values written in the cells."""
+    try:
+        rows = records.read_eval(Path(eval_csv))
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"unreadable: {' '.join(str(exc).split())}", file=str(eval_csv)) from None
+    if not rows:
+        raise ConfigError("holds no rows", file=str(eval_csv))
+    scen = list(dict.fromkeys(r["scenario"] for r in rows))
+    drivers = sorted({r["driver"] for r in rows})
+    spawns = sorted({r["spawn"] for r in rows})
+    prog = np.full((len(drivers), len(scen), len(spawns)), np.nan)
+    for r in rows:
+        prog[drivers.index(r["driver"]), scen.index(r["scenario"]), spawns.index(r["spawn"])] = r["progress_m"]
+    out = Path(out)
+    if len(drivers) == 1:
+        fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(scen) * max(1, len(spawns)) ** 0.5 + 2), 4), dpi=120)
+        width = 0.8 / len(spawns)
+        for k in range(len(spawns)):
+            x = np.arange(len(scen)) + (k - (len(spawns) - 1) / 2) * width
+            ax.bar(x, prog[0, :, k], width * 0.95, label=f"spawn {spawns[k]}")
+        ax.set_xticks(np.arange(len(scen)), scen)
+        ax.set_ylabel("route progress [m]")
+        ax.set_title("the best driver on each scenario and spawn")
+        top = np.nanmax(prog)
+        if np.isfinite(top) and top > 0:
+            ax.set_ylim(top=1.2 * top)  # room for the legend above the bars
+        if len(spawns) > 1:
+            ax.legend(loc="upper right", fontsize=8, ncol=min(4, len(spawns)))
+        ax.grid(axis="y", alpha=0.3)
+    else:
+        mean = np.nanmean(prog, axis=2)
+        fig, ax = plt.subplots(figsize=(2.0 + 1.4 * len(scen), 1.5 + 0.35 * len(drivers)), dpi=120)
+        im = ax.imshow(mean, aspect="auto", cmap="viridis")
+        ax.set_xticks(np.arange(len(scen)), scen)
+        ax.set_yticks(np.arange(len(drivers)), [str(d) for d in drivers])
+        ax.set_ylabel("driver rank (0 = best)")
+        ax.set_title(f"mean route progress over {len(spawns)} spawn(s) [m]")
+        if len(drivers) * len(scen) <= 200:
+            hi = np.nanmax(mean)
+            for (d, c), v in np.ndenumerate(mean):
+                ax.text(c, d, f"{v:.0f}", ha="center", va="center", fontsize=7,
+                        color="black" if v > 0.6 * hi else "white")
+        fig.colorbar(im, ax=ax, label="m")
+    fig.tight_layout()
+    _save(fig, out)
     return out

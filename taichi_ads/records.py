@@ -10,7 +10,10 @@ import csv
 import io
 import json
 import os
+import re
 import tempfile
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -81,27 +84,66 @@ def generation_row(generation: int, fitness: np.ndarray, progress: np.ndarray, a
     }
 
 
-def history_csv(rows: list[dict]) -> str:
+def rows_csv(rows: list[dict], columns: tuple[str, ...]) -> str:
+    """CSV text of record rows; floats as repr, so reading them back gives the same bits."""
     out = io.StringIO()
-    w = csv.DictWriter(out, fieldnames=HISTORY_COLUMNS, lineterminator="\n")
+    w = csv.DictWriter(out, fieldnames=columns, lineterminator="\n")
     w.writeheader()
     for r in rows:
         w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
     return out.getvalue()
 
 
+def history_csv(rows: list[dict]) -> str:
+    return rows_csv(rows, HISTORY_COLUMNS)
+
+
 def read_history(path: Path) -> list[dict]:
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    """The rows of a history.csv; ValueError naming the line and column of a damaged one."""
     ints = {"generation", "alive_at_end", "sim_steps", "car_steps", "distinct_progress"}
     absent = {k: float("nan") for k in LATER_COLUMNS}  # a file from before them, or a run resumed across them
 
-    def cell(k: str, v: str):
+    def cell(k: str, v: str, line: int):
         if v == "" and k in absent:
             return absent[k]
-        return int(v) if k in ints else float(v)
+        try:
+            return int(v) if k in ints else float(v)
+        except ValueError:
+            kind = "a whole number" if k in ints else "a number"
+            raise ValueError(f"line {line}: column {k} is {v!r}, expected {kind}") from None
 
-    return [{**absent, **{k: cell(k, v) for k, v in r.items()}} for r in rows]
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None:
+            raise ValueError("empty file, expected a header line")
+        unknown = [c for c in header if c not in HISTORY_COLUMNS]
+        missing = [c for c in HISTORY_COLUMNS if c not in header and c not in LATER_COLUMNS]
+        if unknown or missing or len(set(header)) != len(header):
+            what = (f"unknown column {unknown[0]!r}" if unknown else f"no column {missing[0]}" if missing
+                    else "a column twice")
+            raise ValueError(f"line 1: the header has {what}")
+        rows = []
+        for cells in reader:
+            if not cells:
+                continue  # a blank line, as csv.DictReader skips them
+            if len(cells) != len(header):
+                raise ValueError(f"line {reader.line_num}: {len(cells)} cells, the header has {len(header)}")
+            rows.append({**absent, **{k: cell(k, v, reader.line_num) for k, v in zip(header, cells)}})
+    return rows
+
+
+def read_npz(path: Path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """Every array of an .npz, read now; ValueError saying what is wrong with a damaged file."""
+    try:
+        with np.load(path) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (EOFError, ValueError, zipfile.BadZipFile, zlib.error) as exc:
+        raise ValueError(f"not a complete .npz file (truncated or overwritten?): {type(exc).__name__}") from None
+    missing = [k for k in required if k not in arrays]
+    if missing:
+        raise ValueError(f"lacks {', '.join(missing)}")
+    return arrays
 
 
 @dataclass
@@ -117,21 +159,51 @@ class Checkpoint:
     best_fitness: float
     best_generation: int
     wall_s: float  # wall time spent so far
+    # (population, n_weights) f32, the genomes `fitness` belongs to (before breeding); None in older checkpoints
+    evaluated_genomes: np.ndarray | None = None
+    episode_history: list[dict] | None = None  # rows of history_by_episode.csv, runs of several episodes
+
+    KEYS = ("generation", "genomes", "fitness", "config_digest", "history", "best_genome", "best_fitness",
+            "best_generation", "wall_s")  # evaluated_genomes is optional: checkpoints before it lack it
 
     def save(self, run_dir: Path) -> None:
+        extra = {} if self.evaluated_genomes is None else {"evaluated_genomes": self.evaluated_genomes}
+        if self.episode_history is not None:
+            extra["episode_history"] = np.array(json.dumps(self.episode_history))
         write_atomic(Path(run_dir) / "checkpoint.npz", npz_bytes(
             generation=np.int64(self.generation), genomes=self.genomes, fitness=self.fitness,
             config_digest=np.array(self.config_digest), history=np.array(json.dumps(self.history)),
             best_genome=self.best_genome, best_fitness=np.float64(self.best_fitness),
-            best_generation=np.int64(self.best_generation), wall_s=np.float64(self.wall_s)))
+            best_generation=np.int64(self.best_generation), wall_s=np.float64(self.wall_s), **extra))
 
     @classmethod
     def load(cls, run_dir: Path) -> "Checkpoint":
-        with np.load(Path(run_dir) / "checkpoint.npz") as z:
-            return cls(generation=int(z["generation"]), genomes=z["genomes"], fitness=z["fitness"],
-                       config_digest=str(z["config_digest"]), history=json.loads(str(z["history"])),
-                       best_genome=z["best_genome"], best_fitness=float(z["best_fitness"]),
-                       best_generation=int(z["best_generation"]), wall_s=float(z["wall_s"]))
+        z = read_npz(Path(run_dir) / "checkpoint.npz", cls.KEYS)
+        return cls(generation=int(z["generation"]), genomes=z["genomes"], fitness=z["fitness"],
+                   config_digest=str(z["config_digest"]), history=json.loads(str(z["history"])),
+                   best_genome=z["best_genome"], best_fitness=float(z["best_fitness"]),
+                   best_generation=int(z["best_generation"]), wall_s=float(z["wall_s"]),
+                   evaluated_genomes=z.get("evaluated_genomes"),
+                   episode_history=json.loads(str(z["episode_history"])) if "episode_history" in z else None)
+
+
+@dataclass
+class Best:
+    """The best genome of a run and what it takes to drive it again (`eval`, `--init-from`)."""
+
+    genome: np.ndarray  # (n_weights,) f32
+    fitness: float
+    generation: int  # the generation it was evaluated in
+    layer_sizes: tuple[int, ...]  # network widths from inputs to outputs
+
+    KEYS = ("genome", "fitness", "generation", "layer_sizes")
+
+    @classmethod
+    def load(cls, run_dir: Path) -> "Best":
+        """The inverse of `save_best`."""
+        z = read_npz(Path(run_dir) / "best.npz", cls.KEYS)
+        return cls(genome=np.asarray(z["genome"], dtype=np.float32), fitness=float(z["fitness"]),
+                   generation=int(z["generation"]), layer_sizes=tuple(int(n) for n in z["layer_sizes"]))
 
 
 def save_best(run_dir: Path, genome: np.ndarray, fitness: float, generation: int,
@@ -152,12 +224,53 @@ def _npy_bytes(a: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def load_trajectories(run_dir: Path) -> dict[int, np.ndarray]:
+def trajectory_paths(run_dir: Path) -> dict[int, Path]:
+    """generation -> its trajectory file, in generation order ({} when none were recorded)."""
     folder = Path(run_dir) / "trajectories"
     if not folder.is_dir():
         return {}
-    return {int(p.stem.split("_")[1]): np.load(p) for p in sorted(folder.glob("gen_*.npy"))}
+    found = {int(m.group(1)): p for p in folder.iterdir() if (m := re.fullmatch(r"gen_(\d+)\.npy", p.name))}
+    return dict(sorted(found.items()))
+
+
+def load_trajectories(run_dir: Path) -> dict[int, np.ndarray]:
+    return {gen: np.load(p) for gen, p in trajectory_paths(run_dir).items()}
 
 
 def write_summary(run_dir: Path, summary: dict) -> None:
     write_atomic(Path(run_dir) / "summary.json", json.dumps(summary, indent=2) + "\n")
+
+
+EPISODE_COLUMNS = ("generation", "scenario", "spawn", "max_fitness", "mean_fitness", "max_progress_m",
+                   "mean_progress_m")
+
+
+def episode_rows(generation: int, labels: list[tuple[str, int]], fitness: np.ndarray,
+                 progress: np.ndarray) -> list[dict]:
+    """history_by_episode.csv rows of one generation: per (scenario, spawn), from (n, E) arrays."""
+    f = np.asarray(fitness, dtype=np.float64)
+    p = np.asarray(progress, dtype=np.float64)
+    return [{"generation": int(generation), "scenario": name, "spawn": int(k),
+             "max_fitness": float(f[:, e].max()), "mean_fitness": float(f[:, e].mean()),
+             "max_progress_m": float(p[:, e].max()), "mean_progress_m": float(p[:, e].mean())}
+            for e, (name, k) in enumerate(labels)]
+
+
+def episode_history_csv(rows: list[dict]) -> str:
+    return rows_csv(rows, EPISODE_COLUMNS)
+
+
+EVAL_COLUMNS = ("driver", "scenario", "spawn", "fitness", "progress_m", "distance_m", "time_s", "end", "collisions")
+
+
+def read_eval(path: Path) -> list[dict]:
+    """eval.csv rows with numbers as numbers; ValueError saying what is wrong with a damaged one."""
+    ints, floats = ("driver", "spawn", "collisions"), ("fitness", "progress_m", "distance_m", "time_s")
+    with open(path, newline="") as f:
+        reader = csv.DictReader(f)
+        if tuple(reader.fieldnames or ()) != EVAL_COLUMNS:
+            raise ValueError(f"expected the columns {','.join(EVAL_COLUMNS)}")
+        try:
+            return [{**r, **{k: int(r[k]) for k in ints}, **{k: float(r[k]) for k in floats}} for r in reader]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"line {reader.line_num}: {exc}") from None

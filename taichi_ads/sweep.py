@@ -5,14 +5,13 @@ A sweep file holds `base` (a config file, relative to the sweep file, or an inli
 `seeds` (a list) or `replicates` (N seeds: base seed + 0..N-1), and an optional `name`.
 Each run is one normal run in DIR/runs/<name>-s<seed>/. Everything is validated before anything
 starts; a re-run on the same DIR skips finished runs and resumes unfinished ones.
-The runs themselves go to an executor (executors.py). Imports config, errors, records; never Taichi.
+The runs themselves go to an executor (executors.py). Imports config, errors, records, rundir; never Taichi.
 """
 
 from __future__ import annotations
 
 import difflib
 import itertools
-import json
 import os
 import re
 import shutil
@@ -29,6 +28,7 @@ from . import config as config_mod
 from . import records
 from .config import RunConfig
 from .errors import ConfigError
+from .rundir import RunDir
 
 SWEEP_KEYS = {
     "name": "sweep name, used for the default output folder (default: the file name)",
@@ -37,7 +37,10 @@ SWEEP_KEYS = {
     "runs": "list of named configurations: {name: ..., dotted or nested config keys: values}",
     "seeds": "list of seeds; every configuration runs once per seed",
     "replicates": "number of seeds, derived from the base seed: seed, seed + 1, ...",
+    "eval": "after each run, drive its best driver elsewhere: {scenarios: [names or paths], spawns: K}; "
+            "writes the run's eval.csv, and the analysis a train x test matrix",
 }
+EVAL_KEYS = ("scenarios", "spawns")
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
 MAX_SEED = 2**31 - 1
 
@@ -60,11 +63,12 @@ class Sweep:
     base: RunConfig  # the base config after `base.*` overrides
     swept: tuple[str, ...]  # dotted keys that vary between configurations (grid and runs)
     runs: tuple[SweepRun, ...]
+    eval: dict | None = None  # {"scenarios": [...], "spawns": K}: each run's best driven there afterwards
 
     def resolved(self) -> dict:
         """What DIR/sweep.yaml holds: the base config and every run with its full overrides."""
         return {"name": self.name, "file": self.file, "swept": list(self.swept),
-                "base": self.base.to_dict(),
+                "base": self.base.to_dict(), "eval": self.eval,
                 "runs": [{"name": r.name, "label": r.label, "seed": r.seed,
                           "overrides": {**r.overrides, "seed": r.seed}, "config_digest": r.config.digest()}
                          for r in self.runs]}
@@ -258,7 +262,39 @@ def load_sweep(path: str | Path | None, sets: list[str] = (), data: dict | None 
             runs.append(run)
     _check_scenarios(runs, file)
     swept = tuple(dict.fromkeys(k for r in runs for k in r.overrides))
-    return Sweep(name=name, file=file, base=base, swept=swept, runs=tuple(runs))
+    return Sweep(name=name, file=file, base=base, swept=swept, runs=tuple(runs), eval=_eval_spec(data, file))
+
+
+def _eval_spec(data: dict, file: str) -> dict | None:
+    """The sweep's `eval` block, validated: test scenarios (they must resolve) and spawns 1-64."""
+    if "eval" not in data:
+        return None
+    spec = data["eval"]
+    if not isinstance(spec, dict):
+        raise ConfigError("expected {scenarios: [names or paths], spawns: K}", file=file, key="eval")
+    for k in spec:
+        if k not in EVAL_KEYS:
+            raise ConfigError(f"unknown key{_hint(k, EVAL_KEYS)} (allowed: {', '.join(EVAL_KEYS)})",
+                              file=file, key=f"eval.{k}")
+    scen = spec.get("scenarios")
+    if not isinstance(scen, list) or not scen or not all(isinstance(s, str) and s for s in scen):
+        raise ConfigError(f"expected a non-empty list of scenario names or paths, got {scen!r}",
+                          file=file, key="eval.scenarios")
+    labels = [config_mod.scenario_label(x) for x in scen]
+    if len(set(labels)) < len(labels):
+        raise ConfigError("two scenarios would share a name in eval.csv (a path counts by its file stem)",
+                          file=file, key="eval.scenarios")
+    spawns = spec.get("spawns", 1)
+    if isinstance(spawns, bool) or not isinstance(spawns, int) or not 1 <= spawns <= 64:
+        raise ConfigError(f"expected a whole number 1 to 64, got {spawns!r}", file=file, key="eval.spawns")
+    from .errors import ScenarioError
+    from .scenario.store import resolve_scenario_path
+    for ref in scen:
+        try:
+            resolve_scenario_path(ref)
+        except ScenarioError as exc:
+            raise ConfigError(exc.message, file=file, key="eval.scenarios") from None
+    return {"scenarios": list(scen), "spawns": spawns}
 
 
 def _fields_top() -> set[str]:
@@ -278,7 +314,7 @@ def _resolve_named(base_data: dict, overrides: dict, file: str, key: str | None,
 def _check_scenarios(runs: list[SweepRun], file: str) -> None:
     from .errors import ScenarioError
     from .scenario.store import resolve_scenario_path
-    for ref in dict.fromkeys(r.config.scenario for r in runs):
+    for ref in dict.fromkeys(ref for r in runs for ref in r.config.scenarios):
         try:
             resolve_scenario_path(ref)
         except ScenarioError as exc:
@@ -298,27 +334,29 @@ class Task:
     config: dict  # RunConfig.to_dict()
     run_dir: str
     resume: bool  # continue from run_dir/checkpoint.npz
+    eval: dict | None = None  # the sweep's eval block: drive the best driver there once the run is done
 
 
 def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
     """("new" | "done" | "resume" | "restart" | "changed", detail) for one run against its folder."""
-    cfg_path = run_dir / "config.yaml"
-    if not cfg_path.exists():
+    try:
+        folder = RunDir(run_dir)
+    except ConfigError:  # no folder, or one without config.yaml: nothing was started there
         return "new", ""
-    saved = config_mod.resolve(config_mod.read_yaml_mapping(cfg_path), [], file=str(cfg_path))
+    saved = folder.config()
     if saved.digest() != run.config.digest():
         a, b = config_mod.flatten(saved.to_dict()), config_mod.flatten(run.config.to_dict())
         diff = [k for k in b if a.get(k) != b[k] and k not in ("generations", "checkpoint_every")]
         return "changed", "differs in " + ", ".join(f"{k} ({a.get(k)!r} -> {b[k]!r})" for k in diff[:4])
-    summary_path = run_dir / "summary.json"
-    done = json.loads(summary_path.read_text())["generations_done"] if summary_path.exists() else 0
-    if (run_dir / "checkpoint.npz").exists():
-        done = max(done, records.Checkpoint.load(run_dir).generation)
+    finished = folder.has("summary.json")
+    done = folder.summary()["generations_done"] if finished else 0
+    if folder.has("checkpoint.npz"):
+        done = max(done, folder.checkpoint().generation)
     if done > run.config.generations:
         return "changed", f"has {done} generations done, the sweep asks for {run.config.generations}"
-    if done == run.config.generations and summary_path.exists():
+    if done == run.config.generations and finished:
         return "done", f"{done} generations"
-    if (run_dir / "checkpoint.npz").exists():
+    if folder.has("checkpoint.npz"):
         return "resume", f"from generation {done}"
     return "restart", "no checkpoint yet"
 
@@ -329,6 +367,8 @@ def plan(sweep: Sweep, out: Path, force: bool = False) -> list[tuple[SweepRun, s
     for run in sweep.runs:
         run_dir = out / "runs" / run.name
         status, detail = run_status(run, run_dir)
+        if status == "done" and sweep.eval and not (run_dir / "eval.csv").exists():
+            status, detail = "resume", "evaluation still to do"
         if status == "changed":
             if not force:
                 raise ConfigError(f"run '{run.name}' was made with another config ({detail}); "
@@ -422,7 +462,7 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
         if status == "restart" and run_dir.exists():
             shutil.rmtree(run_dir)
         tasks.append(Task(name=run.name, label=run.label, seed=run.seed, config=run.config.to_dict(),
-                          run_dir=str(run_dir), resume=status == "resume"))
+                          run_dir=str(run_dir), resume=status == "resume", eval=sweep.eval))
     n_done = len(steps) - len(tasks)
     n_resume = sum(t.resume for t in tasks)
     workers = workers or os.cpu_count() or 1

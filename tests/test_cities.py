@@ -14,7 +14,8 @@ from shapely.ops import unary_union
 
 from taichi_ads import config, records
 from taichi_ads.cli import main
-from taichi_ads.evolve import evolve, prepare_run_dir
+from taichi_ads.evolve import evolve
+from taichi_ads.rundir import RunDir
 from taichi_ads.scenario import store
 from taichi_ads.scenario.city import buffer_ways, city_parts
 from taichi_ads.scenario.osm import read_osm
@@ -117,7 +118,7 @@ def test_a_20_car_5_generation_run_completes(tmp_path, shared_osm_dir, name):
     cfg = config.resolve({"scenario": str(shared_osm_dir / name), "population": 20, "generations": 5,
                           "record_best": False})
     out = tmp_path / "run"
-    prepare_run_dir(cfg, out)
+    RunDir.create(out, cfg, out.name)
     summary = evolve(cfg, name, out)
     rows = records.read_history(out / "history.csv")
     assert summary["generations_done"] == 5 and len(rows) == 5
@@ -279,7 +280,7 @@ def test_missing_extract_says_how_to_get_it(tmp_path, capsys):
 def test_default_config_learns_on_tampa(tmp_path):
     cfg, _ = config.load(config.DEFAULT_CONFIG, ["scenario=tampa", "generations=50", "record_best=false"])
     out = tmp_path / "tampa"
-    prepare_run_dir(cfg, out)
+    RunDir.create(out, cfg, out.name)
     evolve(cfg, "tampa", out)
     rows = records.read_history(out / "history.csv")
     assert rows[0]["max_fitness"] > 0

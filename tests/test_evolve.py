@@ -1,7 +1,6 @@
 """Whole runs: reproducibility across thread counts, resume, interrupts, every GA option, learning."""
 
 import csv
-import os
 import signal
 import subprocess
 import sys
@@ -11,7 +10,8 @@ import numpy as np
 import pytest
 
 from taichi_ads import config, records
-from taichi_ads.evolve import evolve, load_for_resume, prepare_run_dir
+from taichi_ads.evolve import evolve
+from taichi_ads.rundir import RunDir
 
 from .conftest import REPO
 
@@ -36,7 +36,7 @@ def cli(*args, **kw):
 def run_in_process(tmp_path, name, overrides, config_file=None):
     cfg = config.load(config_file, overrides)[0] if config_file else config.resolve({}, overrides)
     out = tmp_path / name
-    prepare_run_dir(cfg, out)
+    RunDir.create(out, cfg, name)
     summary = evolve(cfg, name, out)
     return cfg, out, summary
 
@@ -87,7 +87,7 @@ def test_resume_equals_uninterrupted(tmp_path):
     base = ["population=20", "episode.max_s=8", "record_best=false"]
     _, full, _ = run_in_process(tmp_path, "full", base + ["generations=10"])
     _, part, _ = run_in_process(tmp_path, "part", base + ["generations=4"])
-    cfg = load_for_resume(part, ["generations=10"])
+    cfg = RunDir(part).resume_config(["generations=10"])
     evolve(cfg, "part", part, resume=True)
     assert history_without_timing(full) == history_without_timing(part)
     a = np.load(full / "checkpoint.npz")["genomes"]

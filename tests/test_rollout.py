@@ -1,5 +1,6 @@
 """The fused rollout: freezing rules, collision geometry, route progress, counts and determinism."""
 
+import dataclasses
 import json
 import math
 import os
@@ -13,11 +14,11 @@ import pytest
 import taichi as ti
 from shapely.geometry import MultiLineString, Polygon
 
-from taichi_ads.sim.fitness import FitnessFields
+from taichi_ads.sim.fitness import ROUTE_END_M, FitnessFields
 from taichi_ads.sim.policy import genome_size, layer_offsets
 from taichi_ads.sim.rollout import Rollout
 from taichi_ads.sim.track import TrackFields
-from taichi_ads.sim.vehicles import COLLIDED, STALLED, TIMED_OUT
+from taichi_ads.sim.vehicles import COLLIDED, ROUTE_END, STALLED, TIMED_OUT
 
 from . import sim_helpers as H
 
@@ -52,16 +53,34 @@ def ring_run():
     return cfg, sc, ro, g
 
 
+def _corridor_route_past_wall(length_m):
+    """The corridor, its route running 5 m past the end wall, so the wall comes first."""
+    sc = H.corridor(length_m)
+    route = np.array([[x, 0.0, 0.0] for x in np.linspace(0.0, length_m + 5.0, 8)])
+    return dataclasses.replace(sc, route=route)
+
+
 def test_driving_straight_into_a_wall_freezes_by_collision():
     cfg = H.cfg()
-    ro = Rollout(cfg, H.corridor(60.0), 2)
+    ro = Rollout(cfg, _corridor_route_past_wall(60.0), 2)
     info = ro.run(to_field(constant_genomes(cfg, 2, steer=0.0, accel=0.9)))
     assert info["collisions"] == 2 and info["alive_at_end"] == 0
     assert np.all(ro.frozen() == COLLIDED)
     x = ro.vehicles.x.to_numpy()
     assert np.all(x < 60.0) and np.all(x > 60.0 - cfg.vehicle.length_m / 2 - 1.0)  # nose at the end wall
-    route_end = H.corridor(60.0).route[-1, 0]  # 55 m: progress stops where the route ends
-    assert x.min() > route_end and ro.fitness() == pytest.approx(route_end, abs=1e-4)
+    assert ro.fitness() == pytest.approx(x, abs=1e-3)  # progress is the distance along +x
+
+
+def test_reaching_an_open_routes_end_freezes_with_route_end():
+    cfg = H.cfg()
+    sc = H.corridor(60.0)  # the route ends at x = 55 m, 5 m before the end wall
+    ro = Rollout(cfg, sc, 2)
+    info = ro.run(to_field(constant_genomes(cfg, 2, steer=0.0, accel=0.9)))
+    route_end = sc.route[-1, 0]
+    assert np.all(ro.frozen() == ROUTE_END) and info["collisions"] == 0 and info["alive_at_end"] == 2
+    assert np.all(ro.fitness() >= route_end - ROUTE_END_M) and np.all(ro.fitness() <= route_end)
+    ep = ro.episodes()
+    assert ep["distance_m"] == pytest.approx(ro.vehicles.x.to_numpy().reshape(2, 1), abs=1e-3)
 
 
 @ti.data_oriented
@@ -121,7 +140,7 @@ class ProgressProbe:
     @ti.kernel
     def _run(self, n: ti.i32):
         for _ in range(1):
-            self.fit.reset_car(self.track, 0, self.track.spawn[0], self.track.spawn[1])
+            self.fit.reset_car(self.track, 0, self.track.spawn[0], self.track.spawn[1], self.track.spawn_segment)
             for t in range(n):
                 self.fit.update(self.track, 0, self.pos[t, 0], self.pos[t, 1])
                 self.out[t, 0], self.out[t, 1] = self.fit.progress[0], self.fit.fitness[0]

@@ -8,6 +8,7 @@ import yaml
 
 from taichi_ads import config, evolve as evolve_mod, records
 from taichi_ads.errors import ConfigError
+from taichi_ads.rundir import RunDir
 from taichi_ads.sweep import load_sweep, point_name, run_sweep_command
 
 from .conftest import REPO
@@ -34,7 +35,7 @@ def plain_run(tmp_path, name, overrides):
     """The same config as a sweep run would get, as a single run in this process."""
     cfg = config.resolve(BASE, overrides)
     out = tmp_path / "plain" / name
-    evolve_mod.prepare_run_dir(cfg, out)
+    RunDir.create(out, cfg, out.name)
     evolve_mod.evolve(cfg, name, out)
     return history(out)
 

@@ -13,6 +13,7 @@ import taichi as ti
 from ..config import RunConfig
 
 WINDOW = 3  # segments searched either side of the current one
+ROUTE_END_M = 1.0  # a car this close to an open route's end has driven all of it [m]
 
 
 @ti.data_oriented
@@ -98,9 +99,10 @@ class FitnessFields:
     # ------------------------------------------------------------ per car
 
     @ti.func
-    def reset_car(self, track: ti.template(), i, x, y):
-        self.segment[i] = track.spawn_segment
-        _, s = self._nearest_in_window(track, track.spawn_segment, x, y)
+    def reset_car(self, track: ti.template(), i, x, y, spawn_segment):
+        """Car i starting at (x, y) near route segment `spawn_segment`: progress 0 from there."""
+        self.segment[i] = spawn_segment
+        _, s = self._nearest_in_window(track, spawn_segment, x, y)
         self.laps[i] = 0
         self.s_now[i], self.s_start[i] = s, s
         self.progress[i], self.window_progress[i], self.window_steps[i] = 0.0, 0.0, 0
@@ -126,6 +128,14 @@ class FitnessFields:
             self.fitness[i] = self._seed_value(track, i, x, y) - self.offset[i]
         else:
             self.fitness[i] = p
+
+    @ti.func
+    def at_route_end(self, track: ti.template(), i):
+        """True once car i is within ROUTE_END_M of an open route's last waypoint (never on a loop)."""
+        out = False
+        if ti.static(not track.route_closed):
+            out = self.s_now[i] >= track.route_length_m - ROUTE_END_M
+        return out
 
     @ti.func
     def stalled(self, i):

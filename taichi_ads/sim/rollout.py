@@ -4,6 +4,9 @@ One launch advances every car (outer loop, parallel) by up to `episode.chunk_ste
 (inner loop, serial per car): sense -> act -> integrate -> collide -> fitness -> stall. A car's
 computation reads only its own state, so results do not depend on the thread count or on the
 other cars. The host checks 'all frozen' between launches through a 0-D counter.
+
+A car is one episode: slot i drives genome i // K from start pose i % K of the K spawn poses, so
+every genome drives every spawn in the same launch and, K = 1, slot i is genome i.
 Composes `sim.*`; never imports `ga/`.
 """
 
@@ -17,7 +20,8 @@ from .fitness import FitnessFields
 from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import TrackFields
-from .vehicles import COLLIDED, DRIVING, STALLED, TIMED_OUT, VehicleFields
+from ..scenario.spawns import SpawnSet
+from .vehicles import COLLIDED, DRIVING, ROUTE_END, STALLED, TIMED_OUT, VehicleFields
 
 SPEED_SCALE_MPS = 30.0  # normalised speed input = vx / 30 m/s
 NAV_TURNS = 3  # navigator inputs: turn angles of the next 3 route segments
@@ -28,11 +32,18 @@ CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)
 class Rollout:
     """Track, cars, sensors, policy and fitness for `n_cars` cars; all fields allocated here."""
 
-    def __init__(self, cfg: RunConfig, scenario: Scenario, n_cars: int, track=None):
+    def __init__(self, cfg: RunConfig, scenario: Scenario, n_genomes: int, track=None,
+                 spawns: SpawnSet | None = None):
         self.cfg = cfg
         self.scenario = scenario
-        self.n_cars = int(n_cars)
         self.track = track if track is not None else TrackFields(scenario)
+        if spawns is None:  # the scenario's own spawn only
+            spawns = SpawnSet(np.asarray(scenario.spawns[:1], np.float64),
+                              np.array([self.track.spawn_segment], np.int32), np.array([self.track.spawn_s]))
+        self.spawn_set = spawns
+        self.n_spawns = len(spawns.poses)
+        self.n_genomes = int(n_genomes)
+        self.n_cars = self.n_genomes * self.n_spawns
         self.vehicles = VehicleFields(cfg, self.n_cars)
         self.sensors = SensorFields(cfg, self.n_cars)
         self.policy = PolicyFields(cfg, self.n_cars)
@@ -49,6 +60,10 @@ class Rollout:
         self.collisions = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) wall contacts begun [-]
         self.touching = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) 1 while in contact with a wall
         self.alive = ti.field(ti.i32, shape=())  # 0-D cars still driving after the last launch
+        self.spawn_pose = ti.Vector.field(4, ti.f32, shape=self.n_spawns)  # (K,) x, y, z [m], heading [rad]
+        self.spawn_segment = ti.field(ti.i32, shape=self.n_spawns)  # (K,) route segment of each pose
+        self.spawn_pose.from_numpy(np.asarray(spawns.poses, np.float32))
+        self.spawn_segment.from_numpy(np.asarray(spawns.segments, np.int32))
         self.summary = ti.field(ti.i64, shape=4)  # (4,) longest car steps, car-steps, alive, collisions
         # Taichi 1.7's CPU range-for hands out blocks of >= 512 iterations whatever loop_config says,
         # so 20 cars would run on one thread. Spacing cars CAR_STRIDE iterations apart puts each in
@@ -63,13 +78,15 @@ class Rollout:
 
     @ti.kernel
     def _reset(self):
-        x0, y0, z0, h0 = self.track.spawn
         for i in range(self.n_cars):
+            k = i % self.n_spawns
+            p = self.spawn_pose[k]
+            x0, y0, z0, h0 = p[0], p[1], p[2], p[3]
             self.vehicles.place(i, x0, y0, z0, h0)
             z, gx, gy = self.track.surface_height_and_grad(x0, y0, z0)
             self.vehicles.z[i] = z
             self.vehicles.slope_x[i], self.vehicles.slope_y[i] = gx, gy
-            self.fitness_fields.reset_car(self.track, i, x0, y0)
+            self.fitness_fields.reset_car(self.track, i, x0, y0, self.spawn_segment[k])
             self.collisions[i], self.touching[i] = 0, 0
         self.alive[None] = self.n_cars
 
@@ -120,6 +137,8 @@ class Rollout:
         if keep_driving == 0:
             if hit:
                 v.frozen[i] = COLLIDED
+            elif self.fitness_fields.at_route_end(tr, i):
+                v.frozen[i] = ROUTE_END
             elif stalled:
                 v.frozen[i] = STALLED
             elif v.steps[i] >= max_steps:
@@ -128,7 +147,7 @@ class Rollout:
     @ti.kernel
     def _copy_genomes(self, src: ti.template()):
         for i, j in self.genomes:
-            self.genomes[i, j] = src[i, j]
+            self.genomes[i, j] = src[i // self.n_spawns, j]
 
     @ti.kernel
     def _put_replay_genome(self):
@@ -159,24 +178,24 @@ class Rollout:
             fz = self.vehicles.frozen[i]
             ti.atomic_max(self.summary[0], ti.cast(self.vehicles.steps[i], ti.i64))
             ti.atomic_add(self.summary[1], ti.cast(self.vehicles.steps[i], ti.i64))
-            if fz == DRIVING or fz == TIMED_OUT:
+            if fz == DRIVING or fz == TIMED_OUT or fz == ROUTE_END:
                 ti.atomic_add(self.summary[2], 1)
             ti.atomic_add(self.summary[3], ti.cast(self.collisions[i], ti.i64))
 
     # ------------------------------------------------------------ host API
 
     def reset(self) -> None:
-        """Every car at scenario.spawns[0] (z from the surface), at rest, unfrozen, progress 0."""
+        """Every car at its spawn pose (z from the surface), at rest, unfrozen, progress 0."""
         self._reset()
 
     def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None) -> dict:
         """Reset, then drive until every car is frozen or `max_steps` (default cfg.max_steps).
 
-        genomes: a Taichi f32 field (>= n_cars, n_weights); car i drives row i.
+        genomes: a Taichi f32 field (>= n_genomes, n_weights); car i drives row i // n_spawns.
         keep_driving: benchmark mode, collisions are counted but nothing freezes; runs max_steps.
         """
-        if genomes.shape[0] < self.n_cars or genomes.shape[1] != self.n_weights:
-            raise ValueError(f"genomes must be (>= {self.n_cars}, {self.n_weights}), got {genomes.shape}")
+        if genomes.shape[0] < self.n_genomes or genomes.shape[1] != self.n_weights:
+            raise ValueError(f"genomes must be (>= {self.n_genomes}, {self.n_weights}), got {genomes.shape}")
         self._copy_genomes(genomes)
         return self._drive(self.n_cars, keep_driving, max_steps, record=False)
 
@@ -215,8 +234,17 @@ class Rollout:
         return self.fitness_fields.progress.to_numpy()
 
     def frozen(self) -> np.ndarray:
-        """(n_cars,) i32 frozen reason: 0 driving, 1 collided, 2 stalled, 3 timed out."""
+        """(n_cars,) i32 frozen reason, a `vehicles.END_NAMES` code."""
         return self.vehicles.frozen.to_numpy()
+
+    def episodes(self) -> dict[str, np.ndarray]:
+        """Per car of the last run, each (n_genomes, n_spawns): fitness, progress_m, distance_m,
+        steps, end (END_NAMES code) and collisions: the bulk reads `eval` and per-episode records use."""
+        shape = (self.n_genomes, self.n_spawns)
+        return {"fitness": self.fitness().reshape(shape), "progress_m": self.progress().reshape(shape),
+                "distance_m": self.vehicles.odometer.to_numpy().reshape(shape),
+                "steps": self.vehicles.steps.to_numpy().reshape(shape),
+                "end": self.frozen().reshape(shape), "collisions": self.collisions.to_numpy().reshape(shape)}
 
     def trajectory(self, genome_row: np.ndarray) -> np.ndarray:
         """(T + 1, 5) x, y, z, heading, forward speed of one car driving `genome_row` alone, the

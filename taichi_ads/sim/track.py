@@ -11,6 +11,7 @@ import numpy as np
 import taichi as ti
 
 from ..scenario.core import Scenario
+from ..scenario.spawns import project_on_route
 
 _BIG = 1e30
 _EDGE_TOL_M = 1e-3  # a point this close outside a triangle edge still counts as on it [m]
@@ -32,16 +33,6 @@ def _route_arrays(sc: Scenario):
             d = ang[(k + 1) % nseg] - ang[k]
             turn[k] = (d + np.pi) % (2.0 * np.pi) - np.pi
     return a, vec, length, turn / np.pi
-
-
-def project_on_route(sc: Scenario, x: float, y: float) -> tuple[int, float]:
-    """(segment, arc length) of the nearest route point to (x, y): the NumPy reference, O(n)."""
-    a, vec, length, _ = _route_arrays(sc)
-    p = np.array([x, y])
-    t = np.clip(((p - a) * vec).sum(1) / np.maximum(length**2, 1e-12), 0.0, 1.0)
-    d2 = ((a + t[:, None] * vec - p) ** 2).sum(1)
-    k = int(np.argmin(d2))
-    return k, float(sc.route_s[k] + t[k] * length[k])
 
 
 @ti.func

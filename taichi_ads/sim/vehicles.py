@@ -16,8 +16,10 @@ from ..config import RunConfig
 G_MPS2 = 9.81
 BRAKE_ABOVE_MPS = 0.1  # accelerate < 0 brakes above this forward speed, reverses below [m/s]
 
-# frozen reasons (0 = still driving)
-DRIVING, COLLIDED, STALLED, TIMED_OUT = 0, 1, 2, 3
+# frozen reasons (0 = still driving); END_NAMES are the words records and `eval` use
+DRIVING, COLLIDED, STALLED, TIMED_OUT, ROUTE_END = 0, 1, 2, 3, 4
+END_NAMES = {DRIVING: "driving", COLLIDED: "collided", STALLED: "stalled", TIMED_OUT: "timed_out",
+             ROUTE_END: "route_end"}
 
 
 @ti.data_oriented
@@ -25,7 +27,7 @@ class VehicleFields:
     """Per-car pose, velocities, steer angle, frozen reason and step count."""
 
     STATE = ("x", "y", "z", "heading", "vx", "vy", "yaw_rate", "steer", "slope_x", "slope_y",
-             "frozen", "steps")
+             "frozen", "steps", "odometer")
 
     def __init__(self, cfg: RunConfig, n_cars: int):
         v = cfg.vehicle
@@ -62,8 +64,9 @@ class VehicleFields:
         self.steer = ti.field(ti.f32, shape=n_cars)  # (n_cars,) front-wheel steer angle [rad]
         self.slope_x = ti.field(ti.f32, shape=n_cars)  # (n_cars,) road dz/dx under the car [-]
         self.slope_y = ti.field(ti.f32, shape=n_cars)  # (n_cars,) road dz/dy under the car [-]
-        self.frozen = ti.field(ti.i32, shape=n_cars)  # (n_cars,) 0 driving, 1 collided, 2 stalled, 3 timed out
+        self.frozen = ti.field(ti.i32, shape=n_cars)  # (n_cars,) END_NAMES code: 0 driving, 1 collided, ...
         self.steps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) physics steps driven [-]
+        self.odometer = ti.field(ti.f32, shape=n_cars)  # (n_cars,) distance driven, on or off the route [m]
 
     # ------------------------------------------------------------ state
 
@@ -82,6 +85,7 @@ class VehicleFields:
         self.vx[i], self.vy[i], self.yaw_rate[i], self.steer[i] = 0.0, 0.0, 0.0, 0.0
         self.slope_x[i], self.slope_y[i] = 0.0, 0.0
         self.frozen[i], self.steps[i] = 0, 0
+        self.odometer[i] = 0.0
 
     @ti.func
     def grade_sin(self, i):
@@ -180,7 +184,9 @@ class VehicleFields:
         elif h < -math.pi:
             h += 2.0 * math.pi
         ch, sh = ti.cos(h), ti.sin(h)
-        self.x[i] += (vx_new * ch - vy_new * sh) * dt
-        self.y[i] += (vx_new * sh + vy_new * ch) * dt
+        dx, dy = (vx_new * ch - vy_new * sh) * dt, (vx_new * sh + vy_new * ch) * dt
+        self.x[i] += dx
+        self.y[i] += dy
+        self.odometer[i] += ti.sqrt(dx * dx + dy * dy)
         self.heading[i] = h
         self.vx[i], self.vy[i], self.yaw_rate[i], self.steer[i] = vx_new, vy_new, r_new, delta

@@ -1,0 +1,165 @@
+"""`taichi-ads eval` and `run --init-from`: saved drivers driven anywhere, or starting a new run.
+
+A run's drivers are driven with the run's own vehicle, sensors, network, inputs, episode rules and
+fitness formula; every driver is a car of one batch per scenario (an `EpisodeSet`), so K spawns x
+D drivers cost one population-wide simulation. Joins `rundir`, `scenario` and `sim`; never `ga/`
+except to make generation 0 of an --init-from run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+from pathlib import Path
+
+import numpy as np
+
+from . import records
+from .config import InitFromConfig, RunConfig
+from .errors import ConfigError, UserError
+from .rundir import RunDir
+from .scenario.spawns import MAX_SPAWNS
+
+END_ORDER = ("route_end", "timed_out", "stalled", "collided")
+
+
+# ---------------------------------------------------------------- choosing drivers
+
+def parse_drivers(text: str) -> tuple[str, int | None]:
+    """'best' | 'all' | 'top:K' -> (kind, K); bad text is a one-line error."""
+    if text in ("best", "all"):
+        return text, None
+    if text.startswith("top:"):
+        try:
+            k = int(text[4:])
+        except ValueError:
+            k = 0
+        if k >= 1:
+            return "top", k
+        raise UserError(f"--drivers {text}: K must be a whole number of at least 1", key="--drivers")
+    raise UserError(f"--drivers {text!r}: allowed: best, all, top:K", key="--drivers")
+
+
+def saved_drivers(run: RunDir, which: str) -> np.ndarray:
+    """(D, n_weights) f32 genomes, best first: best.npz, or the checkpoint's last evaluated
+    population ranked by its fitness (ties to the lower slot)."""
+    kind, k = parse_drivers(which)
+    cfg = run.config()
+    if kind == "best":
+        best = run.best()
+        if tuple(best.layer_sizes) != tuple(cfg.layer_sizes):
+            raise ConfigError(f"holds a network of layer sizes {best.layer_sizes}, config.yaml says "
+                              f"{cfg.layer_sizes}", file=str(run.file("best.npz")))
+        return best.genome.reshape(1, -1)
+    ckpt = run.checkpoint()
+    if ckpt.evaluated_genomes is None:
+        raise ConfigError("holds no evaluated population (written before `eval` existed); use --drivers best",
+                          file=str(run.file("checkpoint.npz")))
+    n = len(ckpt.fitness)
+    if kind == "top" and k > n:
+        raise UserError(f"--drivers top:{k}: the run's population is {n}", key="--drivers")
+    order = np.lexsort((np.arange(n), -np.asarray(ckpt.fitness, np.float64)))
+    return np.asarray(ckpt.evaluated_genomes, np.float32)[order[: (n if kind == "all" else k)]]
+
+
+def check_spawns(k: int) -> int:
+    if not 1 <= k <= MAX_SPAWNS:
+        raise UserError(f"--spawns {k}: allowed: 1 to {MAX_SPAWNS}", key="--spawns")
+    return k
+
+
+# ---------------------------------------------------------------- driving them
+
+def evaluate(cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spawns: int) -> list[dict]:
+    """One row per (driver, scenario, spawn), in that order; needs Taichi initialised."""
+    from .config import scenario_label
+    from .scenario.store import load_scenario
+    import taichi as ti
+
+    from .sim.episodes import EpisodeSet
+    from .sim.vehicles import END_NAMES
+
+    genomes = np.asarray(genomes, np.float32)
+    n = len(genomes)
+    scenarios = [(scenario_label(ref), load_scenario(ref)) for ref in scenario_refs]
+    sim = EpisodeSet(cfg, scenarios, n, spawns)
+    field = ti.field(ti.f32, shape=genomes.shape)  # (D, n_weights) f32 the drivers' weights
+    field.from_numpy(genomes)
+    sim.run(field)
+    res = sim.results()
+    rows = []
+    for d in range(n):
+        for e, (name, k) in enumerate(sim.labels):
+            rows.append({"driver": d, "scenario": name, "spawn": k, "fitness": float(res["fitness"][d, e]),
+                         "progress_m": float(res["progress_m"][d, e]),
+                         "distance_m": float(res["distance_m"][d, e]),
+                         "time_s": float(res["steps"][d, e] * cfg.episode.dt_s),
+                         "end": END_NAMES[int(res["end"][d, e])], "collisions": int(res["collisions"][d, e])})
+    return rows
+
+
+def eval_csv(rows: list[dict]) -> str:
+    return records.rows_csv(rows, records.EVAL_COLUMNS)
+
+
+def summary_table(rows: list[dict]) -> str:
+    """Per scenario: drivers, mean / median / max route progress, and how the episodes ended."""
+    out = io.StringIO()
+    out.write(f"{'scenario':16s} {'drivers':>7s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s}  ends\n")
+    for name in dict.fromkeys(r["scenario"] for r in rows):
+        part = [r for r in rows if r["scenario"] == name]
+        p = np.array([r["progress_m"] for r in part])
+        ends = ", ".join(f"{e} {sum(r['end'] == e for r in part)}" for e in END_ORDER
+                         if any(r["end"] == e for r in part))
+        out.write(f"{name:16s} {len({r['driver'] for r in part}):7d} {len(part):8d} {p.mean():8.1f} "
+                  f"{np.median(p):8.1f} {p.max():8.1f}  {ends}\n")
+    return out.getvalue()
+
+
+# ---------------------------------------------------------------- --init-from
+
+def genomes_digest(genomes: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(genomes, np.float32).tobytes()).hexdigest()[:32]
+
+
+@dataclasses.dataclass
+class InitialPopulation:
+    """Generation 0 taken from a saved run, and what to say about it."""
+
+    cfg: RunConfig  # the new run's config with init_from filled in
+    genomes: np.ndarray | None  # (population, n_weights) when the source's population is used whole
+    best: np.ndarray | None  # the source's best driver, when copies of it are to be mutated
+    message: str
+
+
+def initial_population(cfg: RunConfig, source: str | Path) -> InitialPopulation:
+    """The source run's checkpoint population when the population size matches, with its best driver
+    in slot 0 when not already among them; else its best driver plus mutated copies. The network
+    shape must match; a digest in cfg.init_from (a re-run) must match the source's genomes."""
+    src = RunDir(source)
+    src_cfg = src.config()
+    if tuple(src_cfg.layer_sizes) != tuple(cfg.layer_sizes):
+        raise ConfigError(f"the network shapes differ: the source's layer sizes are {src_cfg.layer_sizes}, "
+                          f"this run's {cfg.layer_sizes} (inputs, hidden layers, outputs must match)",
+                          file=str(src.path), key="init_from")
+    best = src.best().genome
+    whole = None
+    if src.has("checkpoint.npz") and src_cfg.population == cfg.population:
+        whole = np.array(src.checkpoint().genomes, np.float32)
+        if not np.any(np.all(whole == best, axis=1)):
+            whole[0] = best
+    material = whole if whole is not None else best.reshape(1, -1)
+    digest = genomes_digest(material)
+    if cfg.init_from.genomes_sha256 not in (None, digest):
+        raise ConfigError("the source run's drivers changed since this config was made from them "
+                          f"(digest {digest}, config says {cfg.init_from.genomes_sha256})",
+                          file=str(src.path), key="init_from.genomes_sha256")
+    new_cfg = dataclasses.replace(cfg, init_from=InitFromConfig(run=str(src.path.resolve()), genomes_sha256=digest))
+    if whole is not None:
+        msg = f"generation 0 is the checkpoint population of {src.path} ({len(whole)} drivers)"
+    else:
+        msg = (f"generation 0 is the best driver of {src.path} unchanged plus {cfg.population - 1} copies "
+               f"mutated with this run's mutation settings")
+    return InitialPopulation(new_cfg, whole, None if whole is not None else best, msg)
+

@@ -1,0 +1,203 @@
+"""The run directory: the one place that knows its files, reads and validates them, and says what a
+resume may change. Every problem is a ConfigError naming the file, so the CLI prints one line.
+
+Imports config, errors and records; never Taichi (plot, analyze and sweep planning use it).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import zipfile
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+from . import config as config_mod
+from . import records
+from .config import RunConfig
+from .errors import ConfigError
+
+# What reading a damaged record can raise: a bad cell or JSON (ValueError, UnicodeDecodeError too), a
+# value of the wrong shape (TypeError), a truncated or overwritten .npz/.npy, a folder where a file belongs.
+_DAMAGED = (ValueError, TypeError, KeyError, EOFError, csv.Error, zipfile.BadZipFile, zlib.error,
+            IsADirectoryError)
+
+
+class RunDir:
+    """A run directory: every file in it, read and validated, one-line errors naming the file."""
+
+    FILES: dict[str, str] = {
+        "config.yaml": "the resolved run config, every key explicit (written first: it marks a run directory)",
+        "name.txt": "the run's name: its config file's stem, or its label in a sweep",
+        "history.csv": "one row per generation: fitness statistics, diversity, alive cars, speed",
+        "history_by_episode.csv": "one row per generation and episode (scenario, spawn): fitness and progress",
+        "checkpoint.npz": "what a resume needs: the bred population, the last fitness, the history, the best so far",
+        "best.npz": "the best genome so far, with its fitness, generation and layer sizes",
+        "summary.json": "the outcome: best fitness, generations done, speed, config digest (written last)",
+        "trajectories/": "gen_NNNNNN.npy: the best car's path of each generation, (T, 5) x, y, z, heading, speed",
+        "eval.csv": "`taichi-ads eval`: the best genome driven again, one row per episode",
+    }
+    _RESUMABLE = ("generations", "checkpoint_every")  # the only keys a resume may change
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        if not self.path.is_dir():
+            raise ConfigError("no such run directory", file=str(self.path))
+        if not self.has("config.yaml"):
+            raise ConfigError("holds no run (no config.yaml)", file=str(self.path))
+        self._config: RunConfig | None = None
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
+
+    def has(self, name: str) -> bool:
+        return self.file(name).exists()
+
+    def file(self, name: str) -> Path:
+        return self.path / name
+
+    def _require(self, name: str, why: str = "") -> Path:
+        path = self.file(name)
+        if not path.exists():
+            raise ConfigError(f"not found{why}", file=str(path))
+        return path
+
+    # ------------------------------------------------------------ reading
+
+    def config(self) -> RunConfig:
+        """The saved config, resolved (read once: a run never changes it behind our back)."""
+        if self._config is None:
+            self._config = self._resolve([])
+        return self._config
+
+    def _resolve(self, overrides: list[str]) -> RunConfig:
+        path = self.file("config.yaml")
+        try:
+            return config_mod.resolve(config_mod.read_yaml_mapping(path), overrides, file=str(path))
+        except ConfigError as exc:
+            if exc.file is None and not overrides:
+                raise ConfigError(exc.message, file=str(path), key=exc.key) from None
+            raise
+
+    def name(self) -> str:
+        if self.has("name.txt"):
+            text = self.file("name.txt").read_text(encoding="utf-8", errors="replace").strip()
+            if text:
+                return text
+        return self.path.name
+
+    def history(self) -> list[dict]:
+        path = self._require("history.csv", ": the run has not finished a generation yet")
+        try:
+            return records.read_history(path)
+        except _DAMAGED as exc:
+            raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
+
+    def checkpoint(self) -> records.Checkpoint:
+        path = self._require("checkpoint.npz")
+        try:
+            ck = records.Checkpoint.load(self.path)
+        except _DAMAGED as exc:
+            raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
+        problem = _checkpoint_problem(ck)
+        if problem is None and ck.genomes.shape[0] != self.config().population:
+            problem = f"holds {ck.genomes.shape[0]} genomes, config.yaml says population {self.config().population}"
+        if problem:
+            raise ConfigError(f"unusable: {problem}", file=str(path))
+        return ck
+
+    def best(self) -> records.Best:
+        path = self._require("best.npz", ": the run has not finished a generation yet")
+        try:
+            best = records.Best.load(self.path)
+        except _DAMAGED as exc:
+            raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
+        if best.genome.ndim != 1 or len(best.layer_sizes) < 2 or min(best.layer_sizes) < 1:
+            raise ConfigError(f"unusable: genome of shape {best.genome.shape}, layer sizes {best.layer_sizes}",
+                              file=str(path))
+        return best
+
+    def summary(self) -> dict:
+        path = self._require("summary.json")
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except _DAMAGED as exc:
+            raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"expected a JSON object, got {type(data).__name__}", file=str(path))
+        done = data.get("generations_done")
+        if isinstance(done, bool) or not isinstance(done, int) or done < 0:
+            raise ConfigError(f"expected a whole number, got {done!r}", file=str(path), key="generations_done")
+        return data
+
+    def trajectories(self) -> dict[int, np.ndarray]:
+        """generation -> the best car's (T, 5) path; {} when record_best was off."""
+        out = {}
+        for gen, path in records.trajectory_paths(self.path).items():
+            try:
+                t = np.load(path)
+            except (*_DAMAGED, OSError) as exc:
+                raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
+            if t.ndim != 2 or t.shape[0] < 1 or t.shape[1] < 2:
+                raise ConfigError(f"unusable: expected (steps, 5) positions, got shape {t.shape}", file=str(path))
+            out[gen] = t
+        return out
+
+    # ------------------------------------------------------------ resuming and creating
+
+    def resume_config(self, overrides: list[str]) -> RunConfig:
+        """The saved config with `--set` overrides, saved back: a resume may run longer or checkpoint
+        differently, nothing else (the checkpoint's genomes belong to the rest), and never shorter
+        than the generations already done (they cannot be undone)."""
+        if not self.has("checkpoint.npz"):
+            raise ConfigError("no checkpoint.npz to resume from", file=str(self.path))
+        path = self.file("config.yaml")
+        saved = self.config()
+        cfg = self._resolve(overrides)
+        if cfg.digest() != saved.digest():
+            raise ConfigError(f"--resume accepts only {' and '.join(k + '=' for k in self._RESUMABLE)} overrides; "
+                              "start a new run to change anything else", file=str(path))
+        done = self.checkpoint().generation
+        if cfg.generations < done:
+            raise ConfigError(f"{cfg.generations} is fewer than the {done} generations already done; "
+                              f"resume with generations={done} or more", file=str(path), key="generations")
+        records.write_atomic(path, config_mod.dump(cfg))
+        self._config = cfg
+        return cfg
+
+    @classmethod
+    def create(cls, path: str | Path, cfg: RunConfig, name: str) -> "RunDir":
+        """A new run directory holding the resolved config and the name; never over another run."""
+        path = Path(path)
+        if path.exists() and not path.is_dir():
+            raise ConfigError("is a file, expected a run directory", file=str(path))
+        path.mkdir(parents=True, exist_ok=True)
+        if (path / "checkpoint.npz").exists() or (path / "history.csv").exists():
+            raise ConfigError("already holds a run; use --resume DIR to continue it, or another --out",
+                              file=str(path))
+        records.write_atomic(path / "config.yaml", config_mod.dump(cfg))
+        records.write_atomic(path / "name.txt", name + "\n")
+        return cls(path)
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)  # KeyError quotes itself
+    return " ".join(text.split()) or type(exc).__name__
+
+
+def _checkpoint_problem(ck: records.Checkpoint) -> str | None:
+    """What makes a checkpoint that loaded unusable (shapes that disagree), or None."""
+    g = ck.genomes
+    if g.ndim != 2 or g.shape[0] < 1:
+        return f"genomes of shape {g.shape}, expected (population, weights)"
+    if ck.fitness.shape != (g.shape[0],):
+        return f"fitness of shape {ck.fitness.shape} for {g.shape[0]} genomes"
+    if ck.best_genome.shape != (g.shape[1],):
+        return f"best_genome of shape {ck.best_genome.shape} for genomes of {g.shape[1]} weights"
+    if ck.evaluated_genomes is not None and ck.evaluated_genomes.shape != g.shape:
+        return f"evaluated_genomes of shape {ck.evaluated_genomes.shape}, genomes {g.shape}"
+    if ck.generation < 0 or not isinstance(ck.history, list) or not all(isinstance(r, dict) for r in ck.history):
+        return "generation or history malformed"
+    return None

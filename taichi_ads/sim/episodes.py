@@ -1,0 +1,66 @@
+"""`EpisodeSet`: every genome on every (scenario, spawn) episode of a generation or an evaluation.
+
+One `Rollout` per scenario holds n_genomes x K cars (slot = genome x K + spawn), so all spawns of a
+scenario drive in the same fused launches. Per-episode results come back as (n_genomes, E) arrays,
+episodes ordered scenario-major then spawn; a genome's fitness is their mean or min. A car's
+computation reads only its own state, so each episode's result equals that episode driven alone.
+Composes `sim.rollout`; never imports `ga/`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import RunConfig
+from ..scenario.core import Scenario
+from ..scenario.spawns import route_spawns
+from .rollout import Rollout
+
+RESULT_KEYS = ("fitness", "progress_m", "distance_m", "steps", "end", "collisions")
+
+
+def aggregate(values: np.ndarray, how: str) -> np.ndarray:
+    """(n, E) per-episode values to (n,) f32: their mean (in f64, then rounded once) or min.
+
+    With one episode both return the values unchanged, bit for bit.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    out = v.min(axis=1) if how == "min" else v.mean(axis=1)
+    return out.astype(np.float32)
+
+
+class EpisodeSet:
+    """The scenarios and spawns one population drives, one Rollout per scenario."""
+
+    def __init__(self, cfg: RunConfig, scenarios: list[tuple[str, Scenario]], n_genomes: int, n_spawns: int):
+        self.cfg = cfg
+        self.n_genomes = int(n_genomes)
+        self.n_spawns = int(n_spawns)
+        self.names = [name for name, _ in scenarios]
+        self.spawn_sets = [route_spawns(sc, self.n_spawns) for _, sc in scenarios]
+        self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp)
+                         for (_, sc), sp in zip(scenarios, self.spawn_sets)]
+        self.labels = [(name, k) for name in self.names for k in range(self.n_spawns)]  # (scenario, spawn)
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.labels)
+
+    @property
+    def n_cars(self) -> int:
+        return self.n_genomes * self.n_episodes
+
+    def run(self, genomes) -> dict:
+        """Drive every episode; stats summed over scenarios (sim_steps: the longest)."""
+        total = {"sim_steps": 0, "car_steps": 0, "alive_at_end": 0, "collisions": 0}
+        for ro in self.rollouts:
+            info = ro.run(genomes)
+            total["sim_steps"] = max(total["sim_steps"], info["sim_steps"])
+            for k in ("car_steps", "alive_at_end", "collisions"):
+                total[k] += info[k]
+        return total
+
+    def results(self) -> dict[str, np.ndarray]:
+        """Each of RESULT_KEYS as (n_genomes, E), episodes in `labels` order (bulk reads)."""
+        parts = [ro.episodes() for ro in self.rollouts]
+        return {k: np.concatenate([p[k] for p in parts], axis=1) for k in RESULT_KEYS}
