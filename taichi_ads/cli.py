@@ -234,7 +234,7 @@ def _progress_printer():
         rate = row["car_steps"] / row["wall_s"] if row["wall_s"] > 0 else 0.0
         console.print(
             f"gen {gen:>4}/{cfg.generations}  best {row['max_fitness']:8.1f}  median {row['median_fitness']:8.1f}"
-            f"  alive {row['alive_at_end']:>5}/{cfg.population}  {rate / 1e6:6.2f} M car-steps/s"
+            f"  alive {row['alive_at_end']:>5}/{cfg.population * cfg.n_episodes}  {rate / 1e6:6.2f} M car-steps/s"
             f"  elapsed {_clock(elapsed)}  left {_clock(left)}")
 
     return show

@@ -63,6 +63,33 @@ class SensorConfig:
 
 
 @dataclass(frozen=True)
+class NavigatorConfig:
+    """Route inputs: which way the route goes next, so a driver can learn to turn at junctions."""
+
+    kind: str = option(
+        "none", "none: rays and speed only (the thesis); turns: the signed turn angles of the next 3 "
+        "route segments / pi; route: bearings to route points ahead and the offset from the route",
+        choices=("none", "turns", "route"))
+    lookahead_m: tuple = option(
+        (10.0, 25.0, 50.0), "route: distances ahead along the route [m] whose bearings (car frame, / pi) "
+        "are inputs; 1 to 8 values of 1-500 m")
+    offset_scale_m: float = option(
+        5.0, "route: the signed offset from the route (left positive) / this, clipped to [-1, 1], is an "
+        "input; 0 leaves it out (0-100 m)", lo=0.0, hi=100.0)
+
+    @property
+    def n_inputs(self) -> int:
+        if self.kind == "turns":
+            return NAV_TURNS
+        if self.kind == "route":
+            return len(self.lookahead_m) + (1 if self.offset_scale_m > 0 else 0)
+        return 0
+
+
+NAV_DEFAULTS = {"kind": "none", "lookahead_m": (10.0, 25.0, 50.0), "offset_scale_m": 5.0}
+
+
+@dataclass(frozen=True)
 class EpisodeConfig:
     """One generation's drive: time step and the rules that freeze a car."""
 
@@ -139,7 +166,7 @@ class RunConfig:
     network: NetworkConfig = section(NetworkConfig)
     sensors: SensorConfig = section(SensorConfig)
     normalize_inputs: bool = option(True, "inputs scaled: distances / ray length, speed / 30 m/s (true|false)")
-    navigator: bool = option(False, "add 3 inputs: signed turn angles of the next 3 route segments / pi")
+    navigator: NavigatorConfig = section(NavigatorConfig)
     episode: EpisodeConfig = section(EpisodeConfig)
     vehicle: VehicleConfig = section(VehicleConfig)
     fitness: str = option("route", "fitness: metres of route progress, or the thesis's waypoint formula",
@@ -162,8 +189,8 @@ class RunConfig:
 
     @property
     def n_inputs(self) -> int:
-        """Network inputs: one per ray, the speed, and 3 navigator angles when enabled."""
-        return self.sensors.count + 1 + (3 if self.navigator else 0)
+        """Network inputs: one per ray, the speed, then the navigator's route inputs."""
+        return self.sensors.count + 1 + self.navigator.n_inputs
 
     @property
     def layer_sizes(self) -> tuple[int, ...]:
@@ -190,6 +217,9 @@ class RunConfig:
                 part.pop(leaf)
         if d["init_from"] == {}:
             d.pop("init_from")
+        nav = d["navigator"]  # before the block, navigator was true (turns) or false (none)
+        if nav["kind"] in ("none", "turns") and nav == {**NAV_DEFAULTS, "kind": nav["kind"]}:
+            d["navigator"] = nav["kind"] == "turns"
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -197,6 +227,8 @@ class RunConfig:
 LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
                   "init_from.genomes_sha256": None}
 MAX_SCENARIOS = 16
+NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
+MAX_LOOKAHEADS = 8
 
 # The thesis's behaviour (its options screen and code), applied by `preset: thesis`.
 PRESETS: dict[str, dict] = {
@@ -211,7 +243,7 @@ PRESETS: dict[str, dict] = {
                     "init_range": 1.0},
         "sensors": {"count": 5, "length_m": 25.0, "spread_deg": 180.0},
         "normalize_inputs": False,
-        "navigator": False,
+        "navigator": {"kind": "none"},
         "fitness": "seed",
         "episode": {"dt_s": 0.02},
     },
@@ -258,6 +290,15 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
             twice = next(x for x in labels if labels.count(x) > 1)
             bad(f"two entries are both named {twice!r} in the records (a path counts by its file stem)")
         return names[0] if len(names) == 1 else list(names)
+    if kind == "tuple":  # a list of lookahead distances
+        if not isinstance(value, (list, tuple)) or not 1 <= len(value) <= MAX_LOOKAHEADS:
+            bad(f"expected a list of 1 to {MAX_LOOKAHEADS} numbers, got {value!r}")
+        out = []
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 1.0 <= v <= 500.0:
+                bad(f"{v!r} is not a distance of 1 to 500 m")
+            out.append(float(v))
+        return tuple(out)
     if kind == "str | None":
         if value is not None and (not isinstance(value, str) or not value):
             bad(f"expected a non-empty string or null, got {value!r}")
@@ -297,6 +338,8 @@ def _build(cls, data: Any, prefix: str, file: str | None):
             tip = f"; did you mean '{prefix}{hint[0]}'?" if hint else ""
             raise ConfigError(f"unknown key{tip} (allowed: {', '.join(fields)})", file=file, key=key)
         f = fields[name]
+        if name == "navigator" and isinstance(value, bool):  # configs before the navigator block
+            value = {"kind": "turns" if value else "none"}
         if dataclasses.is_dataclass(f.default_factory if f.default_factory is not dataclasses.MISSING else None):
             kwargs[name] = _build(f.default_factory, value, key + ".", file)
         else:
@@ -416,8 +459,8 @@ def load(path: str | Path | None = None, overrides: list[str] = ()) -> tuple[Run
 
 
 def dump(cfg: RunConfig) -> str:
-    """The fully resolved config as YAML; loading it gives the same config."""
-    return yaml.safe_dump(cfg.to_dict(), sort_keys=False)
+    """The fully resolved config as YAML; loading it gives the same config (tuples as lists)."""
+    return yaml.safe_dump(json.loads(json.dumps(cfg.to_dict())), sort_keys=False)
 
 
 def describe() -> list[tuple[str, str]]:

@@ -17,14 +17,13 @@ import taichi as ti
 from ..config import RunConfig
 from ..scenario.core import Scenario
 from .fitness import FitnessFields
+from .observe import Observer
 from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import TrackFields
 from ..scenario.spawns import SpawnSet
 from .vehicles import COLLIDED, DRIVING, ROUTE_END, STALLED, TIMED_OUT, VehicleFields
 
-SPEED_SCALE_MPS = 30.0  # normalised speed input = vx / 30 m/s
-NAV_TURNS = 3  # navigator inputs: turn angles of the next 3 route segments
 CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)
 
 
@@ -51,10 +50,7 @@ class Rollout:
         self.n_weights = self.policy.n_weights
         # constants baked into the kernels
         self.dt = float(cfg.episode.dt_s)
-        self.normalize = bool(cfg.normalize_inputs)
-        self.navigator = bool(cfg.navigator)
-        self.inv_ray = 1.0 / float(cfg.sensors.length_m) if self.normalize else 1.0
-        self.inv_speed = 1.0 / SPEED_SCALE_MPS if self.normalize else 1.0
+        self.observer = Observer(cfg)
         self.collide_z_m = float(cfg.sensors.height_m)  # walls are tested at the ray height
 
         self.collisions = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) wall contacts begun [-]
@@ -100,22 +96,8 @@ class Rollout:
     def _step(self, i, keep_driving, max_steps):
         """One physics step of car i: sense, act, integrate, collide, fitness, stall."""
         v, tr = self.vehicles, self.track
-        # sense
-        self.sensors.cast(i, tr, v.x[i], v.y[i], v.z[i], v.heading[i])
-        # act
-        for k in ti.static(range(self.sensors.n_rays)):
-            self.policy.set_input(i, k, self.sensors.distances[i, k] * self.inv_ray)
-        self.policy.set_input(i, self.sensors.n_rays, v.vx[i] * self.inv_speed)
-        if ti.static(self.navigator):
-            seg = self.fitness_fields.segment[i]
-            for n in ti.static(range(NAV_TURNS)):
-                turn = 0.0
-                kk = seg + n
-                if ti.static(tr.route_closed):
-                    turn = tr.seg_turn[kk % tr.n_segments]
-                elif kk < tr.n_segments:
-                    turn = tr.seg_turn[kk]
-                self.policy.set_input(i, self.sensors.n_rays + 1 + n, turn)
+        # observe, then act
+        self.observer.observe(i, tr, v, self.sensors, self.fitness_fields, self.policy)
         steer, accel = self.policy.forward(self.genomes, i)
         # integrate, then the road under the new position
         px, py, ph = v.x[i], v.y[i], v.heading[i]

@@ -1,0 +1,124 @@
+"""`Observer`: the network's inputs for one car, in order: rays, speed, then the navigator's inputs.
+
+The navigator says which way the route goes, so that a driver can learn to turn at a junction:
+- `turns`: the signed turn angles at the ends of the next 3 route segments / pi (10-30 m ahead);
+- `route`: for each lookahead distance d, the bearing of the route point d metres ahead of the car's
+  projection, in the car's frame (left positive) / pi; then the car's signed offset from the route
+  (left positive) / offset_scale_m, clipped to [-1, 1]. A pure-pursuit driver steers by the first of
+  these, so a small network can learn it, and a junction shows as the far bearings swinging first.
+The route position (segment, arc length) comes from `FitnessFields`, updated every step.
+Imports `config` only; the track, vehicles, sensors, fitness and policy are passed in.
+"""
+
+import math
+
+import numpy as np
+import taichi as ti
+
+from ..config import RunConfig
+from ..scenario.core import Scenario
+from ..scenario.spawns import point_at
+
+SPEED_SCALE_MPS = 30.0  # normalised speed input = vx / 30 m/s
+MAX_WALK = 128  # route segments walked at most to reach a lookahead point (10 m segments: 1.28 km)
+
+
+def wrap_pi(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def np_route_inputs(sc: Scenario, x: float, y: float, heading: float, s: float, segment: int,
+                    lookahead_m, offset_scale_m: float) -> np.ndarray:
+    """The `route` navigator inputs of a car at (x, y, heading) projecting to arc length s on
+    `segment`: the plain NumPy reading of `Observer`, for tests."""
+    out = []
+    for d in lookahead_m:
+        p, _ = point_at(sc, s + d)
+        out.append(wrap_pi(math.atan2(p[1] - y, p[0] - x) - heading) / math.pi)
+    if offset_scale_m > 0:
+        pts = sc.route[:, :2]
+        a = pts[segment]
+        b = pts[(segment + 1) % len(pts)]
+        e = (b - a) / np.linalg.norm(b - a)
+        off = e[0] * (y - a[1]) - e[1] * (x - a[0])
+        out.append(float(np.clip(off / offset_scale_m, -1.0, 1.0)))
+    return np.array(out)
+
+
+@ti.data_oriented
+class Observer:
+    """Writes car i's inputs into the policy's input row; constants baked in at construction."""
+
+    def __init__(self, cfg: RunConfig):
+        nav = cfg.navigator
+        self.normalize = bool(cfg.normalize_inputs)
+        self.inv_ray = 1.0 / float(cfg.sensors.length_m) if self.normalize else 1.0
+        self.inv_speed = 1.0 / SPEED_SCALE_MPS if self.normalize else 1.0
+        self.kind = nav.kind
+        self.n_turns = nav.n_inputs if nav.kind == "turns" else 0
+        self.lookahead = tuple(float(d) for d in nav.lookahead_m) if nav.kind == "route" else ()
+        self.offset_scale = float(nav.offset_scale_m) if nav.kind == "route" else 0.0
+        self.n_lookahead = len(self.lookahead)
+        self.n_inputs = cfg.n_inputs
+
+    @ti.func
+    def _route_point(self, tr: ti.template(), k, s_target):
+        """(x, y) on the route at arc length s_target, walking forward from segment k (k's start
+        at or before s_target); a loop wraps, an open route stops at its end."""
+        kk, base, t = k, 0.0, s_target
+        if ti.static(not tr.route_closed):
+            t = ti.min(t, tr.route_length_m)
+        for _ in range(MAX_WALK):
+            if t <= base + tr.route_s[kk + 1]:
+                break
+            if ti.static(tr.route_closed):
+                kk += 1
+                if kk >= tr.n_segments:
+                    kk = 0
+                    base += tr.route_length_m
+            else:
+                if kk >= tr.n_segments - 1:
+                    break
+                kk += 1
+        u = 0.0
+        ln = tr.seg_len[kk]
+        if ln > 0.0:
+            u = ti.min(ti.max((t - base - tr.route_s[kk]) / ln, 0.0), 1.0)
+        a = tr.route[kk]
+        e = tr.seg_vec[kk]
+        return a[0] + u * e[0], a[1] + u * e[1]
+
+    @ti.func
+    def observe(self, i, tr: ti.template(), v: ti.template(), sensors: ti.template(), fit: ti.template(),
+                policy: ti.template()):
+        """Sense and fill car i's inputs: rays / length, speed / 30 m/s, then the navigator's."""
+        sensors.cast(i, tr, v.x[i], v.y[i], v.z[i], v.heading[i])
+        for k in ti.static(range(sensors.n_rays)):
+            policy.set_input(i, k, sensors.distances[i, k] * self.inv_ray)
+        n0 = sensors.n_rays + 1
+        policy.set_input(i, sensors.n_rays, v.vx[i] * self.inv_speed)
+        seg = fit.segment[i]
+        if ti.static(self.kind == "turns"):
+            for n in ti.static(range(self.n_turns)):
+                turn = 0.0
+                kk = seg + n
+                if ti.static(tr.route_closed):
+                    turn = tr.seg_turn[kk % tr.n_segments]
+                elif kk < tr.n_segments:
+                    turn = tr.seg_turn[kk]
+                policy.set_input(i, n0 + n, turn)
+        if ti.static(self.kind == "route"):
+            x, y, h = v.x[i], v.y[i], v.heading[i]
+            s = fit.s_now[i]
+            for n in ti.static(range(self.n_lookahead)):
+                px, py = self._route_point(tr, seg, s + self.lookahead[n])
+                b = ti.atan2(py - y, px - x) - h
+                b = b - 2.0 * math.pi * ti.floor((b + math.pi) / (2.0 * math.pi))
+                policy.set_input(i, n0 + n, b / math.pi)
+            if ti.static(self.offset_scale > 0.0):
+                a = tr.route[seg]
+                e = tr.seg_vec[seg]
+                ln = ti.max(tr.seg_len[seg], 1e-6)
+                off = (e[0] * (y - a[1]) - e[1] * (x - a[0])) / ln
+                policy.set_input(i, n0 + self.n_lookahead,
+                                 ti.min(ti.max(off / self.offset_scale, -1.0), 1.0))
