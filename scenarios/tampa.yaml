@@ -18,13 +18,13 @@ name: tampa
 kind: osm
 source: tampa_heights.osm
 bbox: [27.9649, -82.4730, 27.9786, -82.4539]
-spawn: {lat: 27.966895, lon: -82.460887, heading_deg: 90}   # the route start, heading north
+spawn: {lat: 27.967355, lon: -82.460886, heading_deg: 90}   # the route start, heading north
 route:
   via:
-    - [27.966895, -82.460887]   # North Tampa Street at East Columbus Drive
+    - [27.967355, -82.460886]   # North Tampa Street at East Columbus Drive
     - [27.975210, -82.460911]   # North Tampa Street at East Emily Street
     - [27.975207, -82.459425]   # North Florida Avenue at East Emily Street
     - [27.966890, -82.459448]   # North Florida Avenue at East Columbus Drive
-    - [27.966895, -82.460887]
+    - [27.967355, -82.460886]
 waypoint_spacing_m: 10
 credits: "© OpenStreetMap contributors"

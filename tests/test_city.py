@@ -17,7 +17,8 @@ from taichi_ads.errors import ScenarioError
 from taichi_ads.scenario.city import LevelSurface, buffer_ways, build_city, city_parts
 from taichi_ads.scenario.draw import draw_scenario
 from taichi_ads.scenario.roads import RoadMap, Way
-from taichi_ads.scenario.routing import WayIndex, auto_spawn, explore_route, route_via
+from taichi_ads.scenario.explore import auto_spawn, explore_route
+from taichi_ads.scenario.routing import WayIndex, route_via
 from taichi_ads.sim.track import TrackFields
 
 RAY_DZ_M = 0.5  # sensors cast at car z + 0.5 m (sim.sensors)

@@ -232,3 +232,44 @@ def test_small_hand_made_route_file_builds(tmp_path):
     assert len(s.walls) > 0 and s.metadata["n_dead_ends"] == 0  # the loop's two ends butt seamlessly
     holes = drivable_area(read_roads(path)).interiors
     assert len(holes) == 1
+
+
+# ---------------------------------------------------------------- the junction route over the town's roads
+
+def _signed_turns_deg(route: np.ndarray, span_m: float = 20.0) -> np.ndarray:
+    """Heading change between the chords span_m behind and ahead of each waypoint of a loop."""
+    pts = route[:, :2]
+    step = np.linalg.norm(np.diff(np.vstack([pts, pts[:1]]), axis=0), axis=1).mean()
+    k = max(1, int(round(span_m / step)))
+    back, ahead = pts - np.roll(pts, k, axis=0), np.roll(pts, -k, axis=0) - pts
+    d = np.arctan2(ahead[:, 1], ahead[:, 0]) - np.arctan2(back[:, 1], back[:, 0])
+    return np.degrees((d + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_town_junctions_drives_the_towns_roads_turning_both_ways_at_junctions(town, area):
+    tj = store.load_scenario("town_junctions")
+    assert np.array_equal(tj.walls, town.walls) and np.array_equal(tj.faces, town.faces)
+    assert tj.route_closed and 700 < tj.route_length_m < 900
+    for p in tj.route[:, :2]:
+        assert area.buffer(-2.0).contains(Point(p))  # the route stays on the road, clear of kerbs
+    turns = _signed_turns_deg(tj.route)
+    # where the route turns by more than 60 degrees: 4 junctions (3 left, 1 right) plus Mill Road's
+    # two corners, all of them left on this counter-clockwise loop except Church Street -> School Lane
+    corners = [(tj.route[i, :2], t) for i, t in enumerate(turns) if abs(t) > 60]
+    right = [p for p, t in corners if t < 0]
+    assert right and all(np.linalg.norm(p - (120, 80)) < 15 for p in right)
+    assert any(np.linalg.norm(p - (120, 0)) < 15 for p, t in corners if t > 0)  # left at the crossing
+    assert any(np.linalg.norm(p - (220, 80)) < 15 for p, t in corners if t > 0)
+    assert any(np.linalg.norm(p - (180, 210)) < 15 for p, t in corners if t > 0)
+    assert abs(_signed_turns_deg(town.route)).max() < 100 and min(_signed_turns_deg(town.route)) > -30
+
+
+def test_roads_from_refuses_roads_too_and_a_missing_file(tmp_path):
+    base = "kind: roads\nroute: {points: [[0, 0], [10, 0]], closed: false}\nspawn: auto\n"
+    (tmp_path / "a.yaml").write_text(base + "roads_from: nowhere.yaml\n")
+    with pytest.raises(ScenarioError, match="no such file"):
+        store.build_scenario_file(tmp_path / "a.yaml")
+    (tmp_path / "b.yaml").write_text(base + f"roads_from: {store.SCENARIO_DIR / 'town.yaml'}\n"
+                                     "roads: [{name: x, width_m: 8, points: [[0, 0], [10, 0]]}]\n")
+    with pytest.raises(ScenarioError, match="not both"):
+        store.build_scenario_file(tmp_path / "b.yaml")

@@ -20,6 +20,7 @@ from .paths import cache_dir
 OSM_SUFFIXES = (".osm", ".osm.gz", ".osm.bz2", ".osm.xz", ".osm.pbf", ".pbf", ".json")
 SPEC_KEYS = ("name", "kind", "source", "bbox", "spawn", "route", "waypoint_spacing_m", "credits",
              "description", "layer_height_m", "highway_classes")
+ROUTE_KEYS = ("via", "length_m")  # keys of a `route:` mapping
 CREDITS = "© OpenStreetMap contributors"
 
 
@@ -79,6 +80,7 @@ def check_spec(spec: dict, spec_file: Path) -> None:
                                 key=str(key))
     if not isinstance(spec.get("source"), str) or not spec["source"]:
         raise ScenarioError("expected the extract's file name or path", file=str(spec_file), key="source")
+    route_option(spec.get("route", "explore"), spec_file, lambda latlon: latlon)  # fail before reading
 
 
 def spec_bbox(spec: dict, spec_file: Path) -> tuple[float, float, float, float] | None:
@@ -94,6 +96,36 @@ def spec_bbox(spec: dict, spec_file: Path) -> tuple[float, float, float, float] 
         raise ScenarioError("expected [south, west, north, east] in degrees, south < north, west < east",
                             file=str(spec_file), key="bbox")
     return tuple(float(v) for v in bbox)
+
+
+def route_option(route, spec_file: Path, to_xy) -> tuple:
+    """`route:` as build_city's argument: explore, {length_m: M} (an explored loop of about M
+    metres) or {via: [[lat, lon], ...]}; anything else is a ScenarioError naming the key."""
+    from .explore import EXPLORE_LENGTH_RANGE_M
+
+    if route == "explore":
+        return ("explore",)
+    if isinstance(route, dict):
+        for key in route:
+            if key not in ROUTE_KEYS:
+                raise ScenarioError(f"unknown key (allowed: {', '.join(ROUTE_KEYS)})", file=str(spec_file),
+                                    key=f"route.{key}")
+        if "length_m" in route:
+            lo, hi = EXPLORE_LENGTH_RANGE_M
+            value = route["length_m"]
+            if "via" in route:
+                raise ScenarioError("sets the length of an explored route; a via route's length follows "
+                                    "its via points", file=str(spec_file), key="route.length_m")
+            if (not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value)
+                    or not lo <= value <= hi):
+                raise ScenarioError(f"expected the explored loop's length in metres, from {lo:.0f} to "
+                                    f"{hi:.0f}, got {value!r}", file=str(spec_file), key="route.length_m")
+            return ("explore", float(value))
+        if isinstance(route.get("via"), list) and len(route["via"]) >= 2:
+            pts = [_latlon(v, spec_file, f"route.via[{n}]") for n, v in enumerate(route["via"])]
+            return ("via", [to_xy(p) for p in pts])
+    raise ScenarioError("expected explore, {length_m: M} (an explored loop of about M metres) or "
+                        "{via: [[lat, lon], ...]} with at least 2 points", file=str(spec_file), key="route")
 
 
 def build_osm_scenario(spec: dict, spec_file) -> Scenario:
@@ -125,15 +157,7 @@ def build_osm_scenario(spec: dict, spec_file) -> Scenario:
     else:
         raise ScenarioError("expected auto or {lat, lon, heading_deg}", file=str(spec_file), key="spawn")
 
-    route = spec.get("route", "explore")
-    if route == "explore":
-        route_arg = ("explore",)
-    elif isinstance(route, dict) and isinstance(route.get("via"), list) and len(route["via"]) >= 2:
-        pts = [_latlon(v, spec_file, f"route.via[{n}]") for n, v in enumerate(route["via"])]
-        route_arg = ("via", [to_xy(p) for p in pts])
-    else:
-        raise ScenarioError("expected explore or {via: [[lat, lon], ...]} with at least 2 points",
-                            file=str(spec_file), key="route")
+    route_arg = route_option(spec.get("route", "explore"), spec_file, to_xy)
     name = str(spec.get("name") or spec_file.stem)
     meta = {"kind": "osm", "source": str(source), "credits": spec.get("credits") or CREDITS,
             "bbox": list(bbox) if bbox else None, "description": spec.get("description", "")}
@@ -143,7 +167,8 @@ def build_osm_scenario(spec: dict, spec_file) -> Scenario:
                               layer_height_m=float(spec.get("layer_height_m", 6.0)), metadata=meta)
     except ScenarioError as exc:
         # route and spawn come from the scenario file: name it, not the extract
-        file = str(spec_file) if exc.key in ("route", "spawn") or not exc.file else exc.file
+        from_file = exc.key in ("route", "spawn") or str(exc.key).startswith("route.")
+        file = str(spec_file) if from_file or not exc.file else exc.file
         raise ScenarioError(exc.message, file=file, key=exc.key) from None
     return scenario
 

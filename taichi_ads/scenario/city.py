@@ -26,7 +26,8 @@ from .core import DEFAULT_CELL_M, Scenario
 from .mesh import (CLEAN_M, MIN_HOLE_M2, SIMPLIFY_M, WALL_ABOVE_M, WALL_BELOW_M, _polygons,
                    triangulate_area)
 from .roads import RoadMap
-from .routing import WayIndex, auto_spawn, explore_route, road_graph, route_via, snap_spawn
+from .explore import auto_spawn, explore_route
+from .routing import WayIndex, road_graph, route_via, snap_spawn
 
 CREDITS = "© OpenStreetMap contributors"
 LAYER_HEIGHT_M = 6.0  # height of one level [m]
@@ -315,7 +316,8 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     """The 2.5D scenario of a road map.
 
     route: ("via", [(x, y), ...]) in the map's metric frame (closed when the last equals the first)
-    or ("explore",). spawn: ("auto",) or (x, y, heading_rad).
+    or ("explore",) or ("explore", length_m). spawn: ("auto",) or (x, y, heading_rad). An explored
+    route that is not the loop asked for says why in metadata["route_note"].
     """
     t0 = time.perf_counter()
     ways = [w for w in roadmap.ways
@@ -345,7 +347,8 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     if kind == "via":
         rt = route_via(roadmap, route[1], spacing_m, z_of=heights, index=index, graph=graph)
     elif kind == "explore":
-        rt = explore_route(roadmap, spacing_m, z_of=heights, index=index, graph=graph)
+        rt = explore_route(roadmap, spacing_m, z_of=heights, index=index, graph=graph,
+                           **({"length_m": float(route[1])} if len(route) > 1 else {}))
     else:
         raise ScenarioError(f"route must be ('via', points) or ('explore',), not {route!r}",
                             file=roadmap.source, key="route")
@@ -368,6 +371,8 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
                 n_lifted=int(levels.lifted.sum()),
                 area_m2=float(shapely.union_all(list(areas.values())).area),
                 layer_height_m=layer_height_m, build_s=round(time.perf_counter() - t0, 3))
+    if rt.note:
+        meta["route_note"] = rt.note
     return Scenario(name=name, walls=walls, vertices=np.vstack(verts),
                     faces=np.vstack(faces).astype(np.int32),
                     route=rt.waypoints, route_closed=rt.closed, spawns=spawns, metadata=meta, cell_m=cell_m)

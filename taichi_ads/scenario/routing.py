@@ -1,4 +1,6 @@
-"""Routes and spawns on a `RoadMap`: the road graph, via-point routes, an explored loop, a spawn pose.
+"""Routes on a `RoadMap`: the road graph, way lookups, via-point routes and a given spawn pose.
+
+Explored routes (a drivable loop found on a bare extract) and the automatic spawn are in `explore`.
 
 The graph's nodes are OSM node ids and its edges the way segments between consecutive nodes, so two
 ways that cross without sharing a node (a bridge over a street) are never joined. Routing ignores
@@ -9,7 +11,6 @@ module knows nothing about levels. Imports numpy, shapely, networkx, `errors` an
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import networkx as nx
@@ -23,12 +24,6 @@ from .roads import RoadMap
 
 SNAP_LIMIT_M = 50.0  # a via point or spawn farther than this from every road is an error [m]
 SAMPLE_M = 5.0  # route polylines carry a height sample at least this often [m]
-EXPLORE_LOOP_M = (1000.0, 3000.0)  # preferred length of an explored loop [m]
-EXPLORE_RADIUS_M = 700.0  # explore junctions within this distance of the centre [m]
-EXPLORE_MAX_HOPS = 16  # longest loop searched, in junction-to-junction edges
-EXPLORE_BUDGET = 20000  # cycles examined at most
-EXPLORE_BUDGET_S = 3.0  # ... or seconds spent at most
-EXPLORE_MIN_ROUNDNESS = 0.02  # enclosed area / length^2 below this is a thin loop (a square: 0.0625)
 
 
 def _flat(way: int, s: np.ndarray) -> np.ndarray:
@@ -37,11 +32,13 @@ def _flat(way: int, s: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Route:
-    """Resampled waypoints with heights, and whether they close into a loop."""
+    """Resampled waypoints with heights, whether they close into a loop, and why an explored route
+    is not the loop that was asked for (empty when it is)."""
 
     waypoints: np.ndarray  # (n, 3) f64 x, y, z [m]
     closed: bool
     length_m: float
+    note: str = ""
 
 
 class WayIndex:
@@ -165,129 +162,33 @@ def route_via(roadmap: RoadMap, via_xy, spacing_m: float = 10.0, closed: bool | 
             raise ScenarioError(f"the route cannot join via point {a} to via point {b}: no road "
                                 f"connects them", file=roadmap.source, key="route") from None
         path.extend(leg[1:])
+    path = drop_spurs(path, bool(closed))
     points = _path_points(index, g, path, z_of)
     if closed:
         points = points[:-1]
     return _finish(points, spacing_m, bool(closed))
 
 
-def _junction_graph(g: nx.Graph) -> nx.Graph:
-    """Contract chains of degree-2 nodes: edges carry the node path, length and mean width."""
-    junctions = {n for n in g if g.degree(n) != 2}
-    j = nx.Graph()
-    seen = set()
-    for u in junctions:
-        for first in g.neighbors(u):
-            if (u, first) in seen:
+def drop_spurs(path: list, closed: bool) -> list:
+    """The node path without out-and-back spurs (... a, b, a ... -> ... a ...), which a via point
+    snapped just past a junction makes and no car can drive (a U-turn on the spot). A loop's path
+    ends where it starts and is reduced cyclically, starting where it did (or at the spur's base when
+    its start was the tip); it keeps at least 3 nodes."""
+    nodes = list(path[:-1]) if closed else list(path)
+    changed = True
+    while changed and len(nodes) > 3:
+        changed = False
+        n = len(nodes)
+        for i in range(n if closed else n - 1):
+            if not closed and i == 0:
                 continue
-            path, prev, cur = [u, first], u, first
-            while cur not in junctions:  # degree 2: exactly one way on
-                prev, cur = cur, next(n for n in g.neighbors(cur) if n != prev)
-                path.append(cur)
-            seen.add((u, first))
-            seen.add((cur, prev))
-            if cur not in junctions or cur == u:
-                continue  # a ring hanging off one junction: not a loop between junctions
-            length = sum(g.edges[a, b]["length"] for a, b in zip(path[:-1], path[1:]))
-            width = sum(g.edges[a, b]["length"] * g.edges[a, b]["width"]
-                        for a, b in zip(path[:-1], path[1:])) / max(length, 1e-9)
-            if not j.has_edge(u, cur) or j.edges[u, cur]["length"] > length:
-                j.add_edge(u, cur, length=length, width=width, path=path)
-    return j
-
-
-def _expand(j: nx.Graph, nodes) -> list:
-    """OSM node path of a junction walk."""
-    out = [nodes[0]]
-    for a, b in zip(nodes[:-1], nodes[1:]):
-        p = j.edges[a, b]["path"]
-        out.extend((p if p[0] == a else p[::-1])[1:])
-    return out
-
-
-def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, centre=None, z_of=_flat,
-                  index: WayIndex | None = None, graph: nx.Graph | None = None) -> Route:
-    """The best simple loop near the centre: 1-3 km preferred, then wide roads; else the longest path.
-
-    A bounded search (at most EXPLORE_MAX_HOPS junction edges, EXPLORE_BUDGET cycles) over the
-    junctions within EXPLORE_RADIUS_M of the centre, so its cost does not grow with the map.
-    """
-    index = index or WayIndex(roadmap)
-    g = graph or road_graph(index)
-    if g.number_of_edges() == 0:
-        raise ScenarioError("no drivable road to explore", file=roadmap.source, key="route")
-    xy = np.array([g.nodes[n]["xy"] for n in g])
-    centre = np.asarray(centre if centre is not None else 0.5 * (xy.min(0) + xy.max(0)), dtype=np.float64)
-    j = _junction_graph(g)
-    near = [n for n in j if np.linalg.norm(g.nodes[n]["xy"] - centre) <= EXPLORE_RADIUS_M]
-    sub = j.subgraph(near)
-    lo, hi = EXPLORE_LOOP_M
-    best, best_key = None, None
-    t0 = time.perf_counter()
-    for n, cyc in enumerate(nx.simple_cycles(sub, length_bound=EXPLORE_MAX_HOPS)):
-        if n >= EXPLORE_BUDGET or time.perf_counter() - t0 > EXPLORE_BUDGET_S:
-            break
-        if len(cyc) < 3:
-            continue
-        ring = cyc + cyc[:1]
-        edges = [sub.edges[a, b] for a, b in zip(ring[:-1], ring[1:])]
-        length = sum(e["length"] for e in edges)
-        width = sum(e["length"] * e["width"] for e in edges) / length
-        off = max(lo - length, length - hi, 0.0) / lo  # 0 inside the preferred range
-        ring_xy = np.array([g.nodes[n]["xy"] for n in _expand(sub, ring)])
-        x, y = ring_xy[:, 0], ring_xy[:, 1]
-        enclosed = 0.5 * abs(float(np.dot(x[:-1], y[1:]) - np.dot(x[1:], y[:-1])))
-        thin = enclosed < EXPLORE_MIN_ROUNDNESS * length**2  # e.g. the two halves of a dual carriageway
-        key = (thin, round(off, 2), -round(width, 1), -length)
-        if best_key is None or key < best_key:
-            best, best_key = ring, key
-    if best is not None:
-        path = _expand(sub, best)
-        points = _path_points(index, g, path, z_of)[:-1]
-        return _finish(points, spacing_m, True)
-    # no loop: the longest shortest path through the centre's component (double sweep)
-    start = min(g, key=lambda n: float(np.linalg.norm(g.nodes[n]["xy"] - centre)))
-    far = nx.single_source_dijkstra_path_length(g, start, weight="length")
-    a = max(far, key=far.get)
-    dist, paths = nx.single_source_dijkstra(g, a, weight="length")
-    b = max(dist, key=dist.get)
-    if a == b:
-        raise ScenarioError("the road network near the centre has no path to drive", file=roadmap.source,
-                            key="route")
-    return _finish(_path_points(index, g, paths[b], z_of), spacing_m, False)
-
-
-def auto_spawn(roadmap: RoadMap, *, route: Route | None = None, centre=None, z_of=_flat,
-               index: WayIndex | None = None, near_m: float = 300.0) -> np.ndarray:
-    """(1, 4) spawn x, y, z, heading: on the widest road among those nearest the centre.
-
-    "Nearest" means within near_m of the nearest road's distance. With a route the spawn sits on a
-    route waypoint (heading along the route), so the car starts on the course it is scored on.
-    """
-    index = index or WayIndex(roadmap)
-    if centre is None:
-        allxy = np.vstack([w.xy for w in index.ways])
-        centre = 0.5 * (allxy.min(0) + allxy.max(0))
-    centre = np.asarray(centre, dtype=np.float64)
-    if route is not None:
-        wp = route.waypoints
-        d = np.linalg.norm(wp[:, :2] - centre, axis=1)
-        width = np.array([index.ways[index.nearest(p)[0]].width_m for p in wp[:, :2]])
-        cand = np.flatnonzero(d <= d.min() + near_m)
-        k = int(min(cand, key=lambda i: (-width[i], d[i])))
-        nxt = wp[(k + 1) % len(wp)] if (route.closed or k + 1 < len(wp)) else 2 * wp[k] - wp[k - 1]
-        heading = float(np.arctan2(nxt[1] - wp[k, 1], nxt[0] - wp[k, 0]))
-        return np.array([[wp[k, 0], wp[k, 1], wp[k, 2], heading]])
-    c = Point(*centre)
-    d = np.array([ln.distance(c) for ln in index.lines])
-    cand = np.flatnonzero(d <= d.min() + near_m)
-    w = int(min(cand, key=lambda i: (-index.ways[i].width_m, d[i])))
-    length = index.s_nodes[w][-1]
-    s = float(np.clip(index.lines[w].project(c), min(1.0, length / 2), max(length - 1.0, length / 2)))
-    p0, p1 = index.point_at(w, [s - 0.5, s + 0.5])
-    heading = float(np.arctan2(p1[1] - p0[1], p1[0] - p0[0]))
-    p = index.point_at(w, s)[0]
-    return np.array([[p[0], p[1], float(np.asarray(z_of(w, np.array([s])))[0]), heading]])
+            prev, nxt = nodes[(i - 1) % n], nodes[(i + 1) % n]
+            if prev == nxt:  # drop the tip and one copy of its base, keeping the loop's start
+                drop = {0, n - 1} if i == 0 else {i, i - 1} if i == n - 1 else {i, i + 1}
+                nodes = [x for j, x in enumerate(nodes) if j not in drop]
+                changed = True
+                break
+    return nodes + nodes[:1] if closed else nodes
 
 
 def snap_spawn(roadmap: RoadMap, x: float, y: float, heading_rad: float, *, z_of=_flat,
@@ -302,5 +203,4 @@ def snap_spawn(roadmap: RoadMap, x: float, y: float, heading_rad: float, *, z_of
     return np.array([[x, y, float(np.asarray(z_of(w, np.array([s])))[0]), heading_rad]])
 
 
-__all__ = ["Route", "WayIndex", "road_graph", "route_via", "explore_route", "auto_spawn", "snap_spawn",
-           "SNAP_LIMIT_M"]
+__all__ = ["Route", "WayIndex", "road_graph", "route_via", "snap_spawn", "SNAP_LIMIT_M"]

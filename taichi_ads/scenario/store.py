@@ -17,9 +17,9 @@ from ..records import write_atomic
 from . import cities
 from .core import Scenario
 from .paths import SCENARIO_DIR, cache_dir
-from .town import build_roads_scenario, read_spec
+from .town import build_roads_scenario, included_file, read_spec
 
-BUILD_VERSION = "4"  # bump whenever a builder's output changes for the same file
+BUILD_VERSION = "5"  # bump whenever a builder's output changes for the same file
 BUILDERS = {"roads": build_roads_scenario, "osm": cities.build_osm_scenario}  # kind -> builder(spec, file)
 
 
@@ -108,6 +108,8 @@ def load_scenario(ref, use_cache: bool = True) -> Scenario:
         spec = read_spec(path)
         if spec.get("kind") == "osm" and isinstance(spec.get("source"), str):
             data += cities.source_digest(spec, path)  # a new download of the extract rebuilds
+        elif spec.get("kind", "roads") == "roads" and included_file(spec, path) is not None:
+            data += included_file(spec, path).read_bytes()  # the roads file it takes its roads from
     entry = cache_dir() / f"scenario-{path.stem}-{cache_key(data)[:32]}.npz"
     if use_cache and entry.is_file():
         try:

@@ -18,7 +18,7 @@ from ..errors import ScenarioError
 from .core import Scenario
 from .mesh import Road, arc_points, build_scenario, fillet_corner, road_graph
 
-TOP_KEYS = ("name", "kind", "credits", "description", "waypoint_spacing_m", "roads", "route", "spawn")
+TOP_KEYS = ("name", "kind", "credits", "description", "waypoint_spacing_m", "roads", "roads_from", "route", "spawn")
 ROAD_KEYS = ("name", "width_m", "z_m", "points")
 ARC_KEYS = ("center", "radius_m", "start_deg", "end_deg")
 ROUTE_KEYS = ("roads", "points", "closed")
@@ -203,9 +203,39 @@ def spawns_from_spec(spec: dict, file) -> np.ndarray | None:
 # ------------------------------------------------------------------ the whole file
 
 
+def included_file(spec: dict, file) -> Path | None:
+    """The file `roads_from` names (relative to this one): another route over the same roads."""
+    ref = spec.get("roads_from")
+    if ref is None:
+        return None
+    where = _Where(file)
+    if not isinstance(ref, str) or not ref:
+        where.fail("roads_from", f"must be the path of a kind 'roads' file, got {ref!r}")
+    path = Path(file).parent / ref
+    if not path.is_file():
+        where.fail("roads_from", f"no such file {str(path)!r}")
+    return path
+
+
+def with_included_roads(spec: dict, file) -> dict:
+    """The spec with `roads_from`'s roads (and credits) filled in; a file has one or the other."""
+    path = included_file(spec, file)
+    if path is None:
+        return spec
+    if "roads" in spec:
+        _Where(file).fail("roads_from", "give either roads or roads_from, not both")
+    other = read_spec(path)
+    if "roads_from" in other:
+        _Where(file).fail("roads_from", f"{path.name} takes its roads from another file itself; name that one")
+    check_spec(other, path)
+    return {"credits": other.get("credits", ""), **spec, "roads": other["roads"]}
+
+
 def check_spec(spec, file) -> None:
     where = _Where(file)
-    where.keys(spec, TOP_KEYS, "", required=("roads", "route"))
+    where.keys(spec, TOP_KEYS, "", required=("route",))
+    if "roads" not in spec and "roads_from" not in spec:
+        where.fail("roads", "is missing (required, or roads_from: another file's roads)")
     if spec.get("kind", "roads") != "roads":
         where.fail("kind", f"this builder reads kind 'roads', got {spec.get('kind')!r}")
     if "name" in spec and not (isinstance(spec["name"], str) and spec["name"]):
@@ -216,6 +246,7 @@ def build_roads_scenario(spec: dict, file) -> Scenario:
     """Validate a parsed `kind: roads` file and build its `Scenario`."""
     where = _Where(file)
     check_spec(spec, file)
+    spec = with_included_roads(spec, file)
     roads = roads_from_spec(spec, file)
     route, closed = route_from_spec(spec, roads, file)
     spacing = where.number(spec.get("waypoint_spacing_m", 10.0), "waypoint_spacing_m", lo=1.0, hi=200.0)
@@ -254,4 +285,4 @@ def read_roads(path) -> list[Road]:
     """The roads of a `kind: roads` file, e.g. to build its `road_graph`."""
     spec = read_spec(path)
     check_spec(spec, path)
-    return roads_from_spec(spec, path)
+    return roads_from_spec(with_included_roads(spec, path), path)
