@@ -3,10 +3,12 @@
 #   source: file name, looked up in this folder, then $TAICHI_ADS_OSM_DIR, then the user cache
 #           ($TAICHI_ADS_CACHE, else $XDG_CACHE_HOME/taichi-ads, else ~/.cache/taichi-ads); or a path
 #   bbox: [south, west, north, east]  optional crop [deg]
-#   spawn: auto | {lat, lon, heading_deg}  auto: on the widest road nearest the centre, heading along
-#          it; heading_deg counter-clockwise from east (0 east, 90 north), as in every scenario file
-#   route: explore | {via: [[lat, lon], ...]}  via points joined by shortest paths along the roads;
-#          the route is a loop when the last via point equals the first
+#   spawn: auto | {lat, lon, heading_deg}  auto: on a straight stretch of the route near the centre,
+#          heading along it; heading_deg counter-clockwise from east (0 east, 90 north), as in every
+#          scenario file
+#   route: explore | {length_m: M} | {via: [[lat, lon], ...]}  explore: a drivable loop of about 1 km
+#          (or M metres, 200-5000) near the centre, no U-turns; via points are joined by shortest
+#          paths along the roads, the route a loop when the last via point equals the first
 #   waypoint_spacing_m: 10
 #   layer_height_m: 6      height of one level (bridge, layer tag, lifted motorway) [m]
 #   highway_classes: [...] drivable OSM highway classes (default: motorway to service, the links)
