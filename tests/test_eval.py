@@ -350,3 +350,20 @@ def test_a_bad_eval_block_names_its_key(tmp_path, block, key):
         load_sweep(None, data={"base": {}, "grid": {"population": [4]},
                                "eval": block})
     assert e.value.key == key
+
+
+# ---------------------------------------------------------------- learning a junction
+
+@pytest.mark.slow
+def test_the_city_setup_learns_the_first_junction_turn_of_the_town_junctions_route(tmp_path):
+    """configs/city.yaml, smaller: on town_junctions the route turns left 80 m after the start; a car
+    that drove straight through the crossing stops near 85 m of progress, one that turned goes on."""
+    cfg = config.load(config.CONFIG_DIR / "city.yaml", ["scenario=town_junctions", "population=30", "generations=20",
+                                                        "episode.max_s=30", "episode.spawns=2"])[0]
+    out = tmp_path / "tj"
+    RunDir.create(out, cfg, "tj")
+    evolve(cfg, "tj", out)
+    rows = list(csv.DictReader(open(out / "history_by_episode.csv")))
+    spawn0 = [float(r["max_progress_m"]) for r in rows if r["spawn"] == "0"]
+    assert spawn0[0] < 80.0  # generation 0 does not reach the junction
+    assert max(spawn0) > 110.0  # through the left turn and up Church Street
