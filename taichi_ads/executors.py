@@ -14,6 +14,7 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
+import sys
 import tempfile
 import threading
 import time
@@ -26,6 +27,7 @@ from .errors import ConfigError, UserError
 from .rundir import RunDir
 
 INSTALL_DASK = "pip install 'taichi-ads[distributed]'"
+RUNS_PER_WORKER = 50  # runs a local worker process makes before a fresh one takes over
 
 
 def _error_line(exc: BaseException) -> str:
@@ -101,8 +103,11 @@ def run_local(tasks, workers: int, scheduler: str | None = None) -> Iterator[tup
             yield task, execute(task, threads)
         return
     ctx = multiprocessing.get_context("spawn")
+    # A fresh worker every RUNS_PER_WORKER runs: Taichi never frees a field's SNode tree and holds at
+    # most 512 per process (a run takes 2 or 3), so a long sweep must not run in one process forever.
+    recycle = {"max_tasks_per_child": RUNS_PER_WORKER} if sys.version_info >= (3, 11) else {}
     pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_local_worker,
-                                  initargs=(threads,))
+                                  initargs=(threads,), **recycle)
     try:
         futures = {pool.submit(_run_local, t): t for t in tasks}
         for fut in cf.as_completed(futures):

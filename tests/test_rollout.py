@@ -14,6 +14,7 @@ import pytest
 import taichi as ti
 from shapely.geometry import MultiLineString, Polygon
 
+from taichi_ads.scenario.spawns import route_spawns
 from taichi_ads.sim.fitness import ROUTE_END_M, FitnessFields
 from taichi_ads.sim.policy import genome_size, layer_offsets
 from taichi_ads.sim.rollout import Rollout
@@ -282,3 +283,16 @@ def test_results_do_not_depend_on_the_thread_count():
         assert res.returncode == 0, res.stderr[-2000:]
         outs.append(json.loads(res.stdout.strip().splitlines()[-1]))
     assert outs[0] == outs[1]
+
+
+def test_a_rollout_and_its_run_take_one_snode_tree():
+    """Taichi's LLVM backends hold at most 512 SNode trees per process and never free one; fields
+    allocated between uploads each start a new tree, so a Rollout allocates everything first."""
+    from taichi._snode.fields_builder import FieldsBuilder
+    cfg = H.cfg()
+    pop = to_field(constant_genomes(cfg, 3, steer=0.0, accel=0.5))
+    before = len(FieldsBuilder._finalized_roots())
+    ro = Rollout(cfg, H.ring(), 3, spawns=route_spawns(H.ring(), 2))
+    ro.run(pop)
+    ro.trajectory(constant_genomes(cfg, 1, steer=0.0, accel=0.5)[0])
+    assert len(FieldsBuilder._finalized_roots()) - before == 1

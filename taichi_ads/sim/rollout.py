@@ -35,7 +35,8 @@ class Rollout:
                  spawns: SpawnSet | None = None):
         self.cfg = cfg
         self.scenario = scenario
-        self.track = track if track is not None else TrackFields(scenario)
+        own_track = track is None
+        self.track = TrackFields(scenario, upload=False) if own_track else track
         if spawns is None:  # the scenario's own spawn only
             spawns = SpawnSet(np.asarray(scenario.spawns[:1], np.float64),
                               np.array([self.track.spawn_segment], np.int32), np.array([self.track.spawn_s]))
@@ -44,7 +45,7 @@ class Rollout:
         self.n_genomes = int(n_genomes)
         self.n_cars = self.n_genomes * self.n_spawns
         self.vehicles = VehicleFields(cfg, self.n_cars)
-        self.sensors = SensorFields(cfg, self.n_cars)
+        self.sensors = SensorFields(cfg, self.n_cars, upload=False)
         self.policy = PolicyFields(cfg, self.n_cars)
         self.fitness_fields = FitnessFields(cfg, self.n_cars)
         self.n_weights = self.policy.n_weights
@@ -58,8 +59,6 @@ class Rollout:
         self.alive = ti.field(ti.i32, shape=())  # 0-D cars still driving after the last launch
         self.spawn_pose = ti.Vector.field(4, ti.f32, shape=self.n_spawns)  # (K,) x, y, z [m], heading [rad]
         self.spawn_segment = ti.field(ti.i32, shape=self.n_spawns)  # (K,) route segment of each pose
-        self.spawn_pose.from_numpy(np.asarray(spawns.poses, np.float32))
-        self.spawn_segment.from_numpy(np.asarray(spawns.segments, np.int32))
         self.summary = ti.field(ti.i64, shape=4)  # (4,) longest car steps, car-steps, alive, collisions
         # Taichi 1.7's CPU range-for hands out blocks of >= 512 iterations whatever loop_config says,
         # so 20 cars would run on one thread. Spacing cars CAR_STRIDE iterations apart puts each in
@@ -69,6 +68,12 @@ class Rollout:
         self.genomes = ti.field(ti.f32, shape=(self.n_cars, self.n_weights))  # (n_cars, n_weights) f32 weights [-]
         self.replay_genome = ti.field(ti.f32, shape=self.n_weights)  # (n_weights,) f32 genome of a replay [-]
         self.track_log = ti.field(ti.f32, shape=(cfg.max_steps + 1, 5))  # (T+1, 5) x, y, z [m], heading [rad], vx [m/s]
+        # data goes in only now that every field exists: one SNode tree per Rollout (see TrackFields)
+        if own_track:
+            self.track.upload()
+        self.sensors.upload()
+        self.spawn_pose.from_numpy(np.asarray(spawns.poses, np.float32))
+        self.spawn_segment.from_numpy(np.asarray(spawns.segments, np.int32))
 
     # ------------------------------------------------------------ kernels
 

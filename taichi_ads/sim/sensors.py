@@ -27,7 +27,7 @@ def ray_offsets_rad(count: int, spread_deg: float) -> list[float]:
 class SensorFields:
     """Hit distances per car and ray."""
 
-    def __init__(self, cfg: RunConfig, n_cars: int):
+    def __init__(self, cfg: RunConfig, n_cars: int, upload: bool = True):
         s = cfg.sensors
         self.n_cars = n_cars
         self.n_rays = s.count
@@ -36,8 +36,13 @@ class SensorFields:
         self.height_m = float(s.height_m)
         offs = ray_offsets_rad(s.count, s.spread_deg)
         self.ray_dir = ti.Vector.field(2, ti.f32, shape=self.n_rays)  # (n_rays,) cos, sin of each ray's offset
-        self.ray_dir.from_numpy(np.array([[math.cos(a), math.sin(a)] for a in offs], np.float32))
         self.distances = ti.field(ti.f32, shape=(n_cars, self.n_rays))  # (n_cars, n_rays) f32 hit distance [m]
+        self._ray_dir = np.array([[math.cos(a), math.sin(a)] for a in offs], np.float32)
+        if upload:  # else the owner calls upload() once all its fields exist (see TrackFields)
+            self.upload()
+
+    def upload(self) -> None:
+        self.ray_dir.from_numpy(self._ray_dir)
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {"distances": self.distances.to_numpy()}

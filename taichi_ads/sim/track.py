@@ -53,9 +53,13 @@ def _dda_axis(d, cell, p, t0, cm):
 class TrackFields:
     """Walls, surface and route of one scenario with their grid indexes (CSR)."""
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, upload: bool = True):
+        """upload=False leaves the data to `upload()`, so a Rollout can allocate all its fields first:
+        Taichi puts the fields allocated between two uploads or launches into one SNode tree, and its
+        LLVM backends hold at most 512 trees per process (a 513th corrupts the runtime: Taichi 1.7)."""
         sc = scenario
         self.scenario = sc
+        self._pending: list = []  # (field, array) uploads
         walls = np.asarray(sc.walls, dtype=np.float64).reshape(-1, 6)
         self.n_walls = len(walls)
         wg = sc.wall_grid
@@ -74,10 +78,10 @@ class TrackFields:
         if self.n_walls:
             seg[:] = walls[:, :4]
             zr[:] = walls[:, 4:6]
-        self.wall_seg.from_numpy(seg)
-        self.wall_z.from_numpy(zr)
-        self.wall_start.from_numpy(wg.start.astype(np.int32))
-        self.wall_items.from_numpy(np.resize(wg.items.astype(np.int32), max(1, len(wg.items))))
+        self._pending.append((self.wall_seg, seg))
+        self._pending.append((self.wall_z, zr))
+        self._pending.append((self.wall_start, wg.start.astype(np.int32)))
+        self._pending.append((self.wall_items, np.resize(wg.items.astype(np.int32), max(1, len(wg.items)))))
 
         # surface: triangles as three inward edge lines and a plane through the first vertex
         sg = sc.surface_grid
@@ -107,10 +111,10 @@ class TrackFields:
             m = np.array([[b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]])
             gx, gy = np.linalg.solve(m, np.array([b[2] - a[2], c[2] - a[2]]))
             plane[f] = (a[0], a[1], a[2], gx, gy)
-        self.tri_edges.from_numpy(edges.astype(np.float32))
-        self.tri_plane.from_numpy(plane.astype(np.float32))
-        self.surf_start.from_numpy(sg.start.astype(np.int32))
-        self.surf_items.from_numpy(np.resize(sg.items.astype(np.int32), max(1, len(sg.items))))
+        self._pending.append((self.tri_edges, edges.astype(np.float32)))
+        self._pending.append((self.tri_plane, plane.astype(np.float32)))
+        self._pending.append((self.surf_start, sg.start.astype(np.int32)))
+        self._pending.append((self.surf_items, np.resize(sg.items.astype(np.int32), max(1, len(sg.items)))))
 
         # route: waypoints, arc length, per-segment vectors and turn angles
         a, vec, length, turn = _route_arrays(sc)
@@ -123,15 +127,23 @@ class TrackFields:
         self.seg_vec = ti.Vector.field(2, ti.f32, shape=self.n_segments)  # (n_segments,) end - start [m]
         self.seg_len = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) length [m]
         self.seg_turn = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) turn at its end [rad / pi]
-        self.route.from_numpy(np.asarray(sc.route, np.float32))
-        self.route_s.from_numpy(np.asarray(sc.route_s, np.float32))
-        self.seg_vec.from_numpy(vec.astype(np.float32))
-        self.seg_len.from_numpy(length.astype(np.float32))
-        self.seg_turn.from_numpy(turn.astype(np.float32))
+        self._pending.append((self.route, np.asarray(sc.route, np.float32)))
+        self._pending.append((self.route_s, np.asarray(sc.route_s, np.float32)))
+        self._pending.append((self.seg_vec, vec.astype(np.float32)))
+        self._pending.append((self.seg_len, length.astype(np.float32)))
+        self._pending.append((self.seg_turn, turn.astype(np.float32)))
 
         # spawn pose (spawns[0]) and where it projects on the route
         self.spawn = tuple(float(v) for v in sc.spawns[0])  # x, y, z [m], heading [rad]
         self.spawn_segment, self.spawn_s = project_on_route(sc, self.spawn[0], self.spawn[1])
+        if upload:
+            self.upload()
+
+    def upload(self) -> None:
+        """Copy the scenario's arrays into the fields (once)."""
+        for f, arr in self._pending:
+            f.from_numpy(arr)
+        self._pending = []
 
     # ------------------------------------------------------------ grid helpers
 
