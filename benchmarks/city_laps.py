@@ -82,9 +82,9 @@ def main(argv=None) -> int:
             color = plt.get_cmap("tab10")(n_line % 10)
             ax.plot(g, np.median(m, axis=0), color=color, lw=2, label=f"{label} (median of {len(ps)} seeds)")
             ax.fill_between(g, m.min(axis=0), m.max(axis=0), color=color, alpha=0.2)
-        for scen, length in lengths.items():
+        for k, (scen, length) in enumerate(lengths.items()):
             ax.axhline(length, color="0.4", ls=":", lw=1)
-            ax.text(1, length, f" one lap of {scenario_label(scen)}", va="bottom", fontsize=8, color="0.3")
+            ax.text(1 + 45 * k, length, f" one lap of {scenario_label(scen)}", va="bottom", fontsize=8, color="0.3")
         ax.set_xlabel("generation")
         ax.set_ylabel("best route progress from spawn 0 [m]")
         ax.set_title("Learning a city route (band: range over seeds)")

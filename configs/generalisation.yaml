@@ -7,7 +7,7 @@
 #   taichi-ads sweep configs/generalisation.yaml --out results/generalisation
 # 3 configurations x 3 seeds = 9 runs of 40 cars for 40 generations.
 name: generalisation
-base:                   # configs/default.yaml's GA, smaller (an inline base starts from the code defaults)
+base:                   # configs/city.yaml's driver, shorter (an inline base starts from the code defaults)
   population: 40
   generations: 40
   selection: elitist
@@ -15,8 +15,10 @@ base:                   # configs/default.yaml's GA, smaller (an inline base sta
   elites: 2
   mutation: gaussian
   mutation_chance: 50
-  mutation_rate: 10
-  episode: {max_s: 40}
+  mutation_rate: 20
+  network: {hidden_layers: 1, neurons_per_layer: 8}
+  navigator: {kind: route, lookahead_m: [10, 25, 50], offset_scale_m: 5}   # map-independent route inputs
+  episode: {max_s: 60}
   record_best: false
 runs:
   - name: town
