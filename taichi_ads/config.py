@@ -272,7 +272,8 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
 
     def bad(what: str):
         allowed = _allowed_text(f)
-        raise ConfigError(f"{what}; {allowed + ' ' if allowed else ''}({m.get('doc', '')})", file=file, key=key)
+        text = f"{what}; {allowed} ({m.get('doc', '')})" if allowed else f"{what} ({m.get('doc', '')})"
+        raise ConfigError(text, file=file, key=key)
 
     if m.get("choices"):
         if value not in m["choices"] or isinstance(value, bool):
