@@ -95,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("run_dir", type=Path)
     replay.add_argument("--generation", type=int, action="append", help="generation(s) to draw")
     replay.add_argument("--out", type=Path, help="PNG path (default DIR/replay.png)")
+    replay.add_argument("--extent", choices=("route", "full"), default="route",
+                        help="frame the route and the paths (default) or the whole map")
 
     scen = sub.add_parser("scenario", help="list, build or draw scenarios")
     ssub = scen.add_subparsers(dest="action", required=True, parser_class=_Parser)
@@ -261,7 +263,7 @@ def _cmd_replay(args) -> int:
     from .scenario.store import load_scenario
     run = RunDir(args.run_dir)
     out = plot_replay(run.path, load_scenario(run.config().scenarios[0]), args.out or run.file("replay.png"),
-                      args.generation)
+                      args.generation, extent=args.extent)
     print(f"wrote {out}")
     return EXIT_OK
 
@@ -278,8 +280,8 @@ def _cmd_scenario(args) -> int:
         return _cmd_fetch(args)
     if args.action == "export":
         from .scenario.export import export_scenario
-        out = export_scenario(args.name, args.out)
-        print(f"wrote {out}")
+        out, what = export_scenario(args.name, args.out)
+        print(f"wrote {out}: {what}")
         return EXIT_OK
     t0 = time.perf_counter()
     scenario = store.load_scenario(args.name)

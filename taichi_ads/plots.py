@@ -10,6 +10,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import records  # noqa: E402
@@ -70,8 +71,25 @@ def plot_diversity(run_dir: Path, out: Path | None = None) -> Path:
     return out
 
 
-def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | None = None) -> Path:
-    """The best car's path of chosen generations drawn over the scenario's roads."""
+REPLAY_MARGIN_M = 40.0  # the replay frames the route and the paths with this margin [m]
+
+
+def replay_frame(scenario, paths: list[np.ndarray], extent: str) -> tuple[np.ndarray, np.ndarray]:
+    """(lower-left, upper-right) corners [m] of what a replay shows: the route and the paths with a
+    margin ("route"), or the whole map ("full")."""
+    if extent == "full":
+        b = scenario.bounds
+        return np.array(b[:2]), np.array(b[2:])
+    pts = np.vstack([scenario.route[:, :2], *[p[:, :2] for p in paths]])
+    return pts.min(axis=0) - REPLAY_MARGIN_M, pts.max(axis=0) + REPLAY_MARGIN_M
+
+
+def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | None = None,
+                extent: str = "route") -> Path:
+    """The best car's path of chosen generations drawn over the scenario's roads.
+
+    extent "route" frames the route and the drawn paths (a city's extract is kilometres wider than
+    its route); "full" the whole map."""
     trajs = RunDir(run_dir).trajectories()
     if not trajs:
         raise ConfigError("no trajectories recorded (record_best was false?)", file=str(run_dir))
@@ -80,20 +98,26 @@ def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | Non
     if missing:
         raise ConfigError(f"generation {missing[0]} was not recorded; recorded: {min(trajs)}-{max(trajs)}",
                           file=str(run_dir))
-    fig, ax = plt.subplots(figsize=(8, 8), dpi=120)
+    lo, hi = replay_frame(scenario, [trajs[g] for g in chosen], extent)
+    tall = float(np.clip((hi[1] - lo[1]) / max(hi[0] - lo[0], 1.0), 0.5, 2.0))  # the frame's shape
+    fig, ax = plt.subplots(figsize=(8.0 / tall ** 0.5 + 2.6, 8.0 * tall ** 0.5), dpi=120)
     w = scenario.walls
-    ax.plot(np.stack([w[:, 0], w[:, 2]]), np.stack([w[:, 1], w[:, 3]]), color="0.25", lw=0.8)
-    ax.plot(scenario.route[:, 0], scenario.route[:, 1], color="0.7", lw=1, ls=":", label="route")
+    # one collection, not a line per wall: a city has 30,000 walls
+    ax.add_collection(LineCollection(w[:, :4].reshape(-1, 2, 2), colors="0.25", linewidths=0.8))
+    ax.plot(scenario.route[:, 0], scenario.route[:, 1], color="tab:blue", alpha=0.35, lw=3, label="route")
     cmap = plt.get_cmap("viridis")
     for n, g in enumerate(chosen):
         t = trajs[g]
         ax.plot(t[:, 0], t[:, 1], color=cmap(n / max(1, len(chosen) - 1)), lw=1.8, label=f"best of gen {g}")
         ax.plot(t[-1, 0], t[-1, 1], "x", color=cmap(n / max(1, len(chosen) - 1)))
     ax.set_aspect("equal")
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"Best drivers: {Path(run_dir).name}")
-    ax.legend(loc="best", fontsize=8)
+    # beside the map: "best" placement searched every wall of a city (45 of 66 s, measured)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, borderaxespad=0.0)
     credit = scenario.metadata.get("credits")
     if credit:
         fig.text(0.01, 0.01, credit, fontsize=7, color="0.4")

@@ -312,13 +312,22 @@ def test_export_writes_the_road_surface_and_extruded_buildings(tmp_path, capsys)
 
     out = tmp_path / "tampa.glb"
     assert main(["scenario", "export", "tampa", "--out", str(out)]) == 0
+    said = capsys.readouterr().out
     scene = trimesh.load(out)
     meshes = list(scene.geometry.values())
     scenario = store.load_scenario("tampa")
     assert len(meshes) > 100  # the road and Tampa Heights' buildings
+    assert f"and {len(meshes) - 1} buildings" in said
     assert sum(len(m.faces) for m in meshes) > len(scenario.faces)
     heights = scene.bounds[1, 1] - scene.bounds[0, 1]  # glTF is y-up
     assert heights >= 6.0  # buildings of at least two levels stand above the road
+
+
+def test_export_says_when_there_are_no_buildings(tmp_path, capsys):
+    assert main(["scenario", "export", "san_diego", "--out", str(tmp_path / "sd.glb")]) == 0
+    assert "no buildings, the extract has no buildings" in capsys.readouterr().out  # this extract has none
+    assert main(["scenario", "export", "town", "--out", str(tmp_path / "town.glb")]) == 0
+    assert "no buildings, a hand-drawn scenario has none" in capsys.readouterr().out
 
 
 def test_the_drivable_classes_are_configurable_per_scenario(tmp_path, shared_osm_dir):

@@ -249,3 +249,20 @@ def test_plot_on_a_folder_without_a_run_exits_2(tmp_path, capsys):
 def test_plot_draws_a_good_run(run, capsys):
     assert main(["plot", str(run.path)]) == 0
     assert run.has("fitness.png") and run.has("diversity.png")
+
+
+def test_replay_frames_the_route_and_paths_or_the_whole_map(run, tmp_path, capsys):
+    from taichi_ads.plots import REPLAY_MARGIN_M, replay_frame
+    from taichi_ads.scenario.store import load_scenario
+    town = load_scenario("town")
+    path = np.array([[500.0, 30.0, 0, 0, 0], [520.0, 40.0, 0, 0, 0]])  # a car that left the map east
+    lo, hi = replay_frame(town, [path], "route")
+    r = town.route[:, :2]
+    assert np.allclose(lo, r.min(axis=0) - REPLAY_MARGIN_M)
+    assert hi[0] == pytest.approx(520.0 + REPLAY_MARGIN_M) and hi[1] == pytest.approx(r[:, 1].max() + REPLAY_MARGIN_M)
+    full = replay_frame(town, [path], "full")
+    assert np.allclose(np.concatenate(full), town.bounds)
+    for extent in ("route", "full"):
+        out = tmp_path / f"{extent}.png"
+        assert main(["replay", str(run.path), "--extent", extent, "--out", str(out)]) == 0
+        assert out.stat().st_size > 10_000

@@ -19,12 +19,10 @@ ROAD_RGBA = (90, 90, 95, 255)
 BUILDING_RGBA = (205, 190, 170, 255)
 
 
-def _buildings(spec: dict, spec_path: Path, origin: tuple[float, float] | None) -> list[trimesh.Trimesh]:
+def _buildings(source: Path | None, bbox, origin: tuple[float, float] | None) -> list[trimesh.Trimesh]:
     from .osm import read_osm
-    source = cities.find_source(spec, spec_path)
     if source is None:
         return []
-    bbox = cities.spec_bbox(spec, spec_path)
     roadmap = read_osm(source, bbox=bbox, origin=origin)
     out = []
     for b in roadmap.buildings:
@@ -39,7 +37,8 @@ def _buildings(spec: dict, spec_path: Path, origin: tuple[float, float] | None) 
     return out
 
 
-def export_scenario(name: str, out: Path) -> Path:
+def export_scenario(name: str, out: Path) -> tuple[Path, str]:
+    """Write the 3D file; returns it and a line saying what it holds (buildings, or why there are none)."""
     scenario = store.load_scenario(name)
     out = Path(out)
     if out.suffix.lower() not in (".glb", ".gltf", ".obj", ".ply", ".stl"):
@@ -48,12 +47,22 @@ def export_scenario(name: str, out: Path) -> Path:
     road.visual.vertex_colors = ROAD_RGBA
     meshes = [road]
     spec_path = store.resolve_scenario_path(name)
-    if not cities.is_osm_path(spec_path):
+    meta = scenario.metadata
+    origin = (meta["origin_lat"], meta["origin_lon"]) if "origin_lat" in meta else None
+    if cities.is_osm_path(spec_path):
+        meshes += _buildings(spec_path, None, origin)
+        why_none = "the extract has no buildings"
+    else:
         spec = store.read_spec(spec_path)
         if spec.get("kind") == "osm":
-            meta = scenario.metadata
-            origin = (meta["origin_lat"], meta["origin_lon"]) if "origin_lat" in meta else None
-            meshes += _buildings(spec, spec_path, origin)
+            source = cities.find_source(spec, spec_path)
+            meshes += _buildings(source, cities.spec_bbox(spec, spec_path), origin)
+            why_none = "the extract has no buildings" if source else "its extract is not here"
+        else:
+            why_none = "a hand-drawn scenario has none"
+    n_buildings = len(meshes) - 1
+    what = (f"the road surface ({len(scenario.faces)} triangles) and {n_buildings} buildings" if n_buildings
+            else f"the road surface ({len(scenario.faces)} triangles) only: no buildings, {why_none}")
     scene = trimesh.Scene()
     for n, m in enumerate(meshes):
         scene.add_geometry(m, node_name="road" if n == 0 else f"building_{n}")
@@ -63,4 +72,4 @@ def export_scenario(name: str, out: Path) -> Path:
     data = scene.export(file_type=out.suffix.lower().lstrip("."))
     from ..records import write_atomic
     write_atomic(out, data if isinstance(data, bytes) else str(data))
-    return out
+    return out, what
