@@ -37,13 +37,6 @@ def machine_info(threads: int | None, arch: str) -> dict:
             "taichi": ".".join(map(str, ti.__version__)), "platform": platform.platform()}
 
 
-def _drive_all(sim: EpisodeSet, genomes, steps: int) -> dict:
-    total = {"collisions": 0}
-    for ro in sim.rollouts:
-        total["collisions"] += ro.run(genomes, keep_driving=True, max_steps=steps)["collisions"]
-    return total
-
-
 def bench_population(cfg: RunConfig, scenarios: list[Scenario], n_genomes: int, steps: int, spawns: int = 1,
                      repeats: int = 3) -> dict:
     """Best of `repeats` timed runs after one warm-up (compile) run. Each genome drives every
@@ -53,13 +46,13 @@ def bench_population(cfg: RunConfig, scenarios: list[Scenario], n_genomes: int, 
     pop = PopulationFields(n_genomes, genome_size(cfg.layer_sizes))
     pop.init_random(cfg.seed, cfg.network.init_range)
     sim = EpisodeSet(cfg, [(sc.name, sc) for sc in scenarios], n_genomes, spawns)
-    _drive_all(sim, pop.current, min(steps, 50))  # compile
+    sim.run(pop.current, keep_driving=True, max_steps=min(steps, 50))  # compile
     best = np.inf
     collisions = 0
     for _ in range(repeats):
         ti.sync()
         t0 = time.perf_counter()
-        collisions = _drive_all(sim, pop.current, steps)["collisions"]
+        collisions = sim.run(pop.current, keep_driving=True, max_steps=steps)["collisions"]
         ti.sync()
         best = min(best, time.perf_counter() - t0)
     return {"population": n_genomes, "episodes": sim.n_episodes, "cars": sim.n_cars,

@@ -189,11 +189,10 @@ def _cmd_eval(args) -> int:
     evaluate.check_spawns(args.spawns)
     genomes = evaluate.saved_drivers(run, args.drivers)
     refs = args.scenario or list(cfg.scenarios)
-    labels = [config_mod.scenario_label(r) for r in refs]
-    for lab in labels:
-        if labels.count(lab) > 1:
-            raise UserError(f"--scenario: two scenarios are both named {lab!r} in eval.csv (a path counts by "
-                            "its file stem)", key="--scenario")
+    twice = config_mod.shared_label(refs)
+    if twice:
+        raise UserError(f"--scenario: two scenarios are both named {twice!r} in eval.csv (a path counts by "
+                        "its file stem)", key="--scenario")
     for ref in refs:
         load_scenario(ref)  # unknown scenario: one line before Taichi starts
     out = args.out or run.file("eval.csv")
@@ -209,11 +208,6 @@ def _cmd_eval(args) -> int:
         from .plots import plot_eval
         print(f"wrote {plot_eval(out, args.plot)}")
     return EXIT_OK
-
-
-def _saved_name(run_dir: Path) -> str:
-    from .rundir import RunDir
-    return RunDir(run_dir).name()
 
 
 def _clock(seconds: float) -> str:

@@ -30,6 +30,12 @@ def scenario_label(ref: str) -> str:
     return name.split(".")[0] if ("/" in str(ref) or "." in name) else str(ref)
 
 
+def shared_label(refs) -> str | None:
+    """A name two of the scenarios would share in the records (history, eval.csv), or None."""
+    labels = [scenario_label(r) for r in refs]
+    return next((x for x in labels if labels.count(x) > 1), None)
+
+
 def option(default, doc: str, *, lo=None, hi=None, choices=None):
     """A config field with its doc, inclusive range and allowed values."""
     return field(default=default, metadata={"doc": doc, "lo": lo, "hi": hi, "choices": choices})
@@ -86,7 +92,7 @@ class NavigatorConfig:
         return 0
 
 
-NAV_DEFAULTS = {"kind": "none", "lookahead_m": (10.0, 25.0, 50.0), "offset_scale_m": 5.0}
+NAV_DEFAULTS = dataclasses.asdict(NavigatorConfig())
 
 
 @dataclass(frozen=True)
@@ -286,9 +292,8 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
         for v in names:
             if not isinstance(v, str) or not v:
                 bad(f"expected a non-empty string, got {v!r}")
-        labels = [scenario_label(v) for v in names]
-        if len(set(labels)) < len(labels):
-            twice = next(x for x in labels if labels.count(x) > 1)
+        twice = shared_label(names)
+        if twice:
             bad(f"two entries are both named {twice!r} in the records (a path counts by its file stem)")
         return names[0] if len(names) == 1 else list(names)
     if kind == "tuple":  # a list of lookahead distances

@@ -280,13 +280,14 @@ def _eval_spec(data: dict, file: str) -> dict | None:
     if not isinstance(scen, list) or not scen or not all(isinstance(s, str) and s for s in scen):
         raise ConfigError(f"expected a non-empty list of scenario names or paths, got {scen!r}",
                           file=file, key="eval.scenarios")
-    labels = [config_mod.scenario_label(x) for x in scen]
-    if len(set(labels)) < len(labels):
+    if config_mod.shared_label(scen):
         raise ConfigError("two scenarios would share a name in eval.csv (a path counts by its file stem)",
                           file=file, key="eval.scenarios")
+    from .scenario.spawns import MAX_SPAWNS
     spawns = spec.get("spawns", 1)
-    if isinstance(spawns, bool) or not isinstance(spawns, int) or not 1 <= spawns <= 64:
-        raise ConfigError(f"expected a whole number 1 to 64, got {spawns!r}", file=file, key="eval.spawns")
+    if isinstance(spawns, bool) or not isinstance(spawns, int) or not 1 <= spawns <= MAX_SPAWNS:
+        raise ConfigError(f"expected a whole number 1 to {MAX_SPAWNS}, got {spawns!r}", file=file,
+                          key="eval.spawns")
     from .errors import ScenarioError
     from .scenario.store import resolve_scenario_path
     for ref in scen:

@@ -122,6 +122,15 @@ class Scenario:
         seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
         return np.concatenate([[0.0], np.cumsum(seg)])
 
+    @cached_property
+    def route_segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Segment starts (n, 3), vectors (n, 3) [m] and plan lengths (n,) [m]; a loop's last one closes it."""
+        pts = np.asarray(self.route, dtype=np.float64)
+        nxt = np.roll(pts, -1, axis=0) if self.route_closed else pts[1:]
+        a = pts[: len(nxt)]
+        vec = nxt - a
+        return a, vec, np.linalg.norm(vec[:, :2], axis=1)
+
     @property
     def route_length_m(self) -> float:
         return float(self.route_s[-1])

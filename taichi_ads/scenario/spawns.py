@@ -27,18 +27,9 @@ class SpawnSet:
     route_s: np.ndarray  # (K,) f64 arc length of each pose along the route [m]
 
 
-def _segments(sc: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Route segment starts (n, 3), vectors (n, 3) and lengths (n,); a loop's last one closes it."""
-    pts = np.asarray(sc.route, dtype=np.float64)
-    nxt = np.roll(pts, -1, axis=0) if sc.route_closed else pts[1:]
-    a = pts[: len(nxt)]
-    vec = nxt - a
-    return a, vec, np.linalg.norm(vec[:, :2], axis=1)
-
-
 def project_on_route(sc: Scenario, x: float, y: float) -> tuple[int, float]:
     """(segment, arc length) of the route point nearest (x, y): the NumPy reference, O(n)."""
-    a, vec, length = _segments(sc)
+    a, vec, length = sc.route_segments
     p = np.array([x, y])
     t = np.clip(((p - a[:, :2]) * vec[:, :2]).sum(1) / np.maximum(length**2, 1e-12), 0.0, 1.0)
     d2 = ((a[:, :2] + t[:, None] * vec[:, :2] - p) ** 2).sum(1)
@@ -48,7 +39,7 @@ def project_on_route(sc: Scenario, x: float, y: float) -> tuple[int, float]:
 
 def point_at(sc: Scenario, s: float) -> tuple[np.ndarray, int]:
     """(x, y, z) on the route at arc length s [m] (wrapped on a loop, clamped on a path), and its segment."""
-    a, vec, length = _segments(sc)
+    a, vec, length = sc.route_segments
     total = sc.route_length_m
     s = s % total if sc.route_closed else min(max(s, 0.0), total)
     k = int(np.searchsorted(sc.route_s, s, side="right")) - 1

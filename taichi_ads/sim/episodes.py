@@ -50,11 +50,12 @@ class EpisodeSet:
     def n_cars(self) -> int:
         return self.n_genomes * self.n_episodes
 
-    def run(self, genomes) -> dict:
-        """Drive every episode; stats summed over scenarios (sim_steps: the longest)."""
+    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None) -> dict:
+        """Drive every episode (arguments as `Rollout.run`); stats summed over scenarios (sim_steps:
+        the longest)."""
         total = {"sim_steps": 0, "car_steps": 0, "alive_at_end": 0, "collisions": 0}
         for ro in self.rollouts:
-            info = ro.run(genomes)
+            info = ro.run(genomes, keep_driving=keep_driving, max_steps=max_steps)
             total["sim_steps"] = max(total["sim_steps"], info["sim_steps"])
             for k in ("car_steps", "alive_at_end", "collisions"):
                 total[k] += info[k]

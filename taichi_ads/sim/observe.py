@@ -51,15 +51,14 @@ class Observer:
 
     def __init__(self, cfg: RunConfig):
         nav = cfg.navigator
-        self.normalize = bool(cfg.normalize_inputs)
-        self.inv_ray = 1.0 / float(cfg.sensors.length_m) if self.normalize else 1.0
-        self.inv_speed = 1.0 / SPEED_SCALE_MPS if self.normalize else 1.0
+        normalize = bool(cfg.normalize_inputs)
+        self.inv_ray = 1.0 / float(cfg.sensors.length_m) if normalize else 1.0
+        self.inv_speed = 1.0 / SPEED_SCALE_MPS if normalize else 1.0
         self.kind = nav.kind
         self.n_turns = nav.n_inputs if nav.kind == "turns" else 0
         self.lookahead = tuple(float(d) for d in nav.lookahead_m) if nav.kind == "route" else ()
         self.offset_scale = float(nav.offset_scale_m) if nav.kind == "route" else 0.0
         self.n_lookahead = len(self.lookahead)
-        self.n_inputs = cfg.n_inputs
 
     @ti.func
     def _route_point(self, tr: ti.template(), k, s_target):

@@ -21,7 +21,7 @@ from .observe import Observer
 from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import TrackFields
-from ..scenario.spawns import SpawnSet
+from ..scenario.spawns import SpawnSet, route_spawns
 from .vehicles import COLLIDED, DRIVING, ROUTE_END, STALLED, TIMED_OUT, VehicleFields
 
 CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)
@@ -37,9 +37,7 @@ class Rollout:
         self.scenario = scenario
         own_track = track is None
         self.track = TrackFields(scenario, upload=False) if own_track else track
-        if spawns is None:  # the scenario's own spawn only
-            spawns = SpawnSet(np.asarray(scenario.spawns[:1], np.float64),
-                              np.array([self.track.spawn_segment], np.int32), np.array([self.track.spawn_s]))
+        spawns = spawns if spawns is not None else route_spawns(scenario, 1)  # the scenario's own spawn
         self.spawn_set = spawns
         self.n_spawns = len(spawns.poses)
         self.n_genomes = int(n_genomes)

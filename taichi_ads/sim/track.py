@@ -20,11 +20,8 @@ _U_TOL = 1e-6  # a ray through a wall's end point still hits it (shared corners 
 
 def _route_arrays(sc: Scenario):
     """Per-segment start, vector, length and the signed turn at its end (radians / pi)."""
-    pts = np.asarray(sc.route[:, :2], dtype=np.float64)
-    nxt = np.roll(pts, -1, axis=0) if sc.route_closed else pts[1:]
-    a = pts[: len(nxt)]
-    vec = nxt - a
-    length = np.linalg.norm(vec, axis=1)
+    a, vec, length = sc.route_segments
+    a, vec = a[:, :2], vec[:, :2]
     ang = np.arctan2(vec[:, 1], vec[:, 0])
     turn = np.zeros(len(a))
     nseg = len(a)
