@@ -104,7 +104,8 @@ def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | Non
     w = scenario.walls
     # one collection, not a line per wall: a city has 30,000 walls
     ax.add_collection(LineCollection(w[:, :4].reshape(-1, 2, 2), colors="0.25", linewidths=0.8))
-    ax.plot(scenario.route[:, 0], scenario.route[:, 1], color="tab:blue", alpha=0.35, lw=3, label="route")
+    r = np.vstack([scenario.route, scenario.route[:1]]) if scenario.route_closed else scenario.route
+    ax.plot(r[:, 0], r[:, 1], color="tab:blue", alpha=0.35, lw=3, label="route")  # a loop drawn closed
     cmap = plt.get_cmap("viridis")
     for n, g in enumerate(chosen):
         t = trajs[g]
