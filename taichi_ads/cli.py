@@ -162,12 +162,13 @@ def _cmd_run(args) -> int:
         RunDir.create(run_dir, cfg, name)
     from . import runtime
     runtime.init(args.arch, args.threads)
-    progress = None if args.quiet else _progress_printer()
+    from .reporters import ConsoleProgress
+    reporters = [] if args.quiet else [ConsoleProgress()]
     print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
     if init is not None:
         print(f"taichi-ads: {init.message}", file=sys.stderr)
     try:
-        summary = evolve(cfg, name, run_dir, resume=bool(args.resume), progress=progress,
+        summary = evolve(cfg, name, run_dir, resume=bool(args.resume), reporters=reporters,
                          threads=args.threads, arch=args.arch,
                          initial_genomes=init.genomes if init else None, initial_driver=init.best if init else None)
     except Interrupted:
@@ -177,6 +178,8 @@ def _cmd_run(args) -> int:
     print(f"taichi-ads: done: best fitness {summary['best_fitness']:.1f} (generation "
           f"{summary['best_generation']}), {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
           f"{summary['wall_s']:.1f} s. Results in {run_dir}", file=sys.stderr)
+    print(f"taichi-ads: look at it: taichi-ads plot {run_dir} | taichi-ads replay {run_dir} | "
+          f"taichi-ads replay {run_dir} --animate --out {run_dir}/best.gif", file=sys.stderr)
     return EXIT_OK
 
 
@@ -208,32 +211,6 @@ def _cmd_eval(args) -> int:
         from .plots import plot_eval
         print(f"wrote {plot_eval(out, args.plot)}")
     return EXIT_OK
-
-
-def _clock(seconds: float) -> str:
-    s = int(round(seconds))
-    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
-
-
-def _progress_printer():
-    from rich.console import Console
-    console = Console(stderr=True, highlight=False, soft_wrap=True)
-    started = time.perf_counter()
-    first: dict = {}
-
-    def show(row: dict, cfg, wall_total: float) -> None:
-        gen = row["generation"] + 1
-        first.setdefault("gen", gen - 1)
-        elapsed = time.perf_counter() - started
-        done_here = gen - first["gen"]
-        left = elapsed / max(done_here, 1) * (cfg.generations - gen)
-        rate = row["car_steps"] / row["wall_s"] if row["wall_s"] > 0 else 0.0
-        console.print(
-            f"gen {gen:>4}/{cfg.generations}  best {row['max_fitness']:8.1f}  median {row['median_fitness']:8.1f}"
-            f"  alive {row['alive_at_end']:>5}/{cfg.population * cfg.n_episodes}  {rate / 1e6:6.2f} M car-steps/s"
-            f"  elapsed {_clock(elapsed)}  left {_clock(left)}")
-
-    return show
 
 
 def _cmd_keys(args) -> int:

@@ -11,6 +11,7 @@ import dataclasses
 import difflib
 import hashlib
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -93,6 +94,28 @@ class NavigatorConfig:
 
 
 NAV_DEFAULTS = dataclasses.asdict(NavigatorConfig())
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    """What replays can show: the chosen cars' poses per step, read from the population's own launch."""
+
+    every: int = option(
+        1, "record every Nth generation (0, 10, 20, ...) and the last one; 0: only those in `generations` "
+        "(0-1000000)", lo=0, hi=1_000_000)
+    generations: tuple[int, ...] = option(
+        (), "generations recorded besides `every` (0-based), e.g. [0, 10, 40]; giving a list alone sets every "
+            "to 0. `generations: {every: N}` is the same as every: N")
+    cars: str = option("best", "cars recorded per generation: best, top:K (the best K) or all")
+
+    def records(self, generation: int, last: int) -> bool:
+        """Is 0-based `generation` of a run whose last generation is `last` recorded?"""
+        if generation in self.generations:
+            return True
+        return self.every > 0 and (generation % self.every == 0 or generation == last)
+
+
+RECORD_CARS = re.compile(r"best|all|top:([1-9][0-9]{0,5})")
 
 
 @dataclass(frozen=True)
@@ -181,7 +204,8 @@ class RunConfig:
         "mean", "a genome's fitness over its (scenario, spawn) episodes", choices=("mean", "min"))
     init_from: InitFromConfig = section(InitFromConfig)
     checkpoint_every: int = option(1, "write a checkpoint every N generations (1-1000000)", lo=1, hi=1_000_000)
-    record_best: bool = option(True, "store the best car's trajectory each generation for replays")
+    record: RecordConfig = section(RecordConfig)
+    record_best: bool = option(True, "false records nothing (the older switch; `record` says what is recorded)")
 
     @property
     def scenarios(self) -> tuple[str, ...]:
@@ -216,6 +240,7 @@ class RunConfig:
         d = self.to_dict()
         d.pop("generations")  # a resumed run may extend its length
         d.pop("checkpoint_every")
+        d.pop("record")  # what is recorded never changes the results
         for key, default in LATER_DEFAULTS.items():  # so runs made before these keys still resume
             head, _, leaf = key.rpartition(".")
             part = d[head] if head else d
@@ -305,6 +330,15 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
                 bad(f"{v!r} is not a distance of 1 to 500 m")
             out.append(float(v))
         return tuple(out)
+    if kind == "tuple[int, ...]":  # a list of 0-based generations
+        if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or v < 0
+                                                        for v in value):
+            bad(f"expected a list of generations (whole numbers from 0), got {value!r}")
+        return tuple(sorted(set(value)))
+    if key.endswith("record.cars"):
+        if not isinstance(value, str) or not RECORD_CARS.fullmatch(value):
+            bad(f"unknown value {value!r}; allowed: best, all, top:K with K from 1 to 100000")
+        return value
     if kind == "str | None":
         if value is not None and (not isinstance(value, str) or not value):
             bad(f"expected a non-empty string or null, got {value!r}")
@@ -346,11 +380,31 @@ def _build(cls, data: Any, prefix: str, file: str | None):
         f = fields[name]
         if name == "navigator" and isinstance(value, bool):  # configs before the navigator block
             value = {"kind": "turns" if value else "none"}
+        if name == "record" and isinstance(value, dict):
+            value = _record_forms(value, key, file)
         if dataclasses.is_dataclass(f.default_factory if f.default_factory is not dataclasses.MISSING else None):
             kwargs[name] = _build(f.default_factory, value, key + ".", file)
         else:
             kwargs[name] = _check_value(f, value, key, file)
     return cls(**kwargs)
+
+
+def _record_forms(value: dict, key: str, file: str | None) -> dict:
+    """`generations: {every: N}` means every: N; a list of generations alone turns `every` off."""
+    value = dict(value)
+    gens = value.get("generations")
+    if isinstance(gens, dict):
+        if set(gens) != {"every"}:
+            raise ConfigError(f"expected a list of generations or {{every: N}}, got {gens!r}", file=file,
+                              key=f"{key}.generations")
+        if "every" in value:
+            raise ConfigError("give every once: as record.every or as generations: {every: N}", file=file,
+                              key=f"{key}.generations")
+        value["every"] = gens["every"]
+        value.pop("generations")
+    elif gens is not None and "every" not in value:
+        value["every"] = 0
+    return value
 
 
 def merge(base: dict, over: dict) -> dict:

@@ -1,6 +1,7 @@
 """The generation loop: evaluate every car, record, breed, checkpoint. The only module that joins sim/ and ga/.
 
-One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed.
+One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed;
+reporters (progress lines, recordings, live views) are called at fixed points of it.
 A checkpoint holds the bred population, so a resumed run repeats the uninterrupted one exactly.
 """
 
@@ -12,7 +13,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Sequence
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from .config import RunConfig, scenario_label
 from .errors import ConfigError
 from .ga import breed, seed_from_driver
 from .ga.population import PopulationFields
+from .reporters import Generation, Recorder, Reporter
 from .rundir import RunDir
 from .scenario.store import load_scenario
 from .sim.episodes import EpisodeSet, aggregate
@@ -74,19 +76,21 @@ def _raise_on_term(signum, frame):
 
 
 def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
-           progress: Callable[[dict, RunConfig, float], None] | None = None,
-           threads: int | None = None, arch: str = "cpu", initial_genomes: np.ndarray | None = None,
-           initial_driver: np.ndarray | None = None) -> dict:
+           reporters: Sequence[Reporter] = (), threads: int | None = None, arch: str = "cpu",
+           initial_genomes: np.ndarray | None = None, initial_driver: np.ndarray | None = None) -> dict:
     """Run (or continue) an evolution in `out_dir`; returns the summary written to summary.json.
 
+    reporters: progress lines, live views, your own (see `reporters`); the recorder is always on.
     A new run's generation 0 (`--init-from`): initial_genomes (population, n_weights) as they are, or
     initial_driver (n_weights,) unchanged plus mutated copies; else random genomes.
     """
     out_dir = Path(out_dir)
+    reporters = [Recorder(), *reporters]
     n_weights = genome_size(cfg.layer_sizes)
     pop = PopulationFields(cfg.population, n_weights)
+    recording = cfg.record_best and (cfg.record.every > 0 or bool(cfg.record.generations))
     sim = EpisodeSet(cfg, [(scenario_label(ref), load_scenario(ref)) for ref in cfg.scenarios],
-                     cfg.population, cfg.episode.spawns)
+                     cfg.population, cfg.episode.spawns, record=recording)
     by_episode = sim.n_episodes > 1
 
     state = RunState()
@@ -121,28 +125,34 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
 
     old_term = signal.signal(signal.SIGTERM, _raise_on_term) if _on_main_thread() else None
     gen = start_gen
+    for r in reporters:
+        r.on_run_start(cfg, out_dir, start_gen)
     try:
         for gen in range(start_gen, cfg.generations):
             t0 = time.perf_counter()
-            stats = sim.run(pop.current)
-            episodes = sim.results()  # before trajectory() below drives car 0 again
+            report = Generation(index=gen, cfg=cfg, out_dir=out_dir, sim=sim, run_wall_s=state.wall_s)
+            for r in reporters:
+                r.on_generation_start(report)
+
+            def on_chunk(steps_done: int, cars_driving: int) -> None:
+                for r in reporters:
+                    r.on_chunk(report, steps_done, cars_driving)
+
+            stats = sim.run(pop.current, record=report.record, on_chunk=on_chunk, chunk_steps=report.chunk_steps)
+            episodes = sim.results()
             fitness = aggregate(episodes["fitness"], cfg.fitness_aggregate)
+            report.fitness, report.episodes = fitness, episodes
             route_progress = aggregate(episodes["progress_m"], "mean")
             with _interrupts_deferred():
                 pop.set_fitness(fitness)
                 diversity = pop.diversity()
                 evaluated = pop.genomes_numpy()
                 best_i = int(np.lexsort((np.arange(len(fitness)), -fitness))[0])
-                improved = fitness[best_i] > state.best_fitness
-                if improved or cfg.record_best:
-                    best_genome = evaluated[best_i].copy()
-                if improved:
-                    state.best_genome = best_genome
+                if fitness[best_i] > state.best_fitness:
+                    state.best_genome = evaluated[best_i].copy()
                     state.best_fitness = float(fitness[best_i])
                     state.best_generation = gen
-                    records.save_best(out_dir, best_genome, state.best_fitness, gen, cfg.layer_sizes)
-                if cfg.record_best:  # the first episode: the first scenario from its own spawn
-                    records.save_trajectory(out_dir, gen, sim.rollouts[0].trajectory(best_genome))
+                    records.save_best(out_dir, state.best_genome, state.best_fitness, gen, cfg.layer_sizes)
                 breed(pop, cfg, gen)
                 wall = time.perf_counter() - t0
                 state.wall_s += wall
@@ -155,11 +165,12 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
                                                                   episodes["progress_m"])
                     records.write_atomic(out_dir / "history_by_episode.csv",
                                          records.episode_history_csv(state.episode_history))
+                report.row, report.run_wall_s = row, state.wall_s
+                for r in reporters:  # before the checkpoint: a resumed run never lacks a recording
+                    r.on_generation_end(report)
                 done = gen + 1
                 if done % cfg.checkpoint_every == 0 or done == cfg.generations:
                     checkpoint(done)
-            if progress:
-                progress(row, cfg, state.wall_s)
     except KeyboardInterrupt:
         # pop.current holds generation `gen` before evaluation (breeding is never interrupted midway).
         with _interrupts_deferred():
@@ -171,7 +182,10 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
-    return _write_summary(cfg, name, out_dir, state, threads, arch)
+    summary = _write_summary(cfg, name, out_dir, state, threads, arch)
+    for r in reporters:
+        r.on_run_end(summary)
+    return summary
 
 
 def _write_summary(cfg: RunConfig, name: str, out_dir: Path, state: RunState, threads, arch) -> dict:

@@ -1,4 +1,4 @@
-"""Matplotlib figures drawn from record files only (history.csv, trajectories/, read through RunDir).
+"""Matplotlib figures drawn from record files only (history.csv, recordings/, read through RunDir).
 Never imports Taichi."""
 
 from __future__ import annotations
@@ -86,19 +86,20 @@ def replay_frame(scenario, paths: list[np.ndarray], extent: str) -> tuple[np.nda
 
 def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | None = None,
                 extent: str = "route") -> Path:
-    """The best car's path of chosen generations drawn over the scenario's roads.
+    """The best recorded car's path of chosen generations drawn over the scenario's roads.
 
     extent "route" frames the route and the drawn paths (a city's extract is kilometres wider than
     its route); "full" the whole map."""
-    trajs = RunDir(run_dir).trajectories()
-    if not trajs:
-        raise ConfigError("no trajectories recorded (record_best was false?)", file=str(run_dir))
-    chosen = generations or sorted({min(trajs), max(trajs), *sorted(trajs)[:: max(1, len(trajs) // 4)]})
-    missing = [g for g in chosen if g not in trajs]
-    if missing:
-        raise ConfigError(f"generation {missing[0]} was not recorded; recorded: {min(trajs)}-{max(trajs)}",
-                          file=str(run_dir))
-    lo, hi = replay_frame(scenario, [trajs[g] for g in chosen], extent)
+    run = RunDir(run_dir)
+    have = run.recorded()
+    if not generations and not have:
+        run.recording(0)  # raises: says nothing was recorded
+    chosen = generations or sorted({min(have), max(have), *have[:: max(1, len(have) // 4)]})
+    paths = {}
+    for g in chosen:
+        rec = run.recording(g)
+        paths[g] = rec.path(rec.best())
+    lo, hi = replay_frame(scenario, list(paths.values()), extent)
     tall = float(np.clip((hi[1] - lo[1]) / max(hi[0] - lo[0], 1.0), 0.5, 2.0))  # the frame's shape
     fig, ax = plt.subplots(figsize=(8.0 / tall ** 0.5 + 2.6, 8.0 * tall ** 0.5), dpi=120)
     w = scenario.walls
@@ -107,8 +108,7 @@ def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | Non
     r = np.vstack([scenario.route, scenario.route[:1]]) if scenario.route_closed else scenario.route
     ax.plot(r[:, 0], r[:, 1], color="tab:blue", alpha=0.35, lw=3, label="route")  # a loop drawn closed
     cmap = plt.get_cmap("viridis")
-    for n, g in enumerate(chosen):
-        t = trajs[g]
+    for n, (g, t) in enumerate(paths.items()):
         ax.plot(t[:, 0], t[:, 1], color=cmap(n / max(1, len(chosen) - 1)), lw=1.8, label=f"best of gen {g}")
         ax.plot(t[-1, 0], t[-1, 1], "x", color=cmap(n / max(1, len(chosen) - 1)))
     ax.set_aspect("equal")

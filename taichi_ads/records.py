@@ -1,4 +1,4 @@
-"""Run records on disk: history.csv, checkpoint.npz, best.npz, summary.json, trajectories/.
+"""Run records on disk: history.csv, checkpoint.npz, best.npz, summary.json (recordings/: recordings.py).
 
 Every file is written atomically (temp file in the same folder, then rename), so an interrupted run
 never leaves a half-written record. Never imports Taichi.
@@ -50,9 +50,9 @@ def write_atomic(path: Path, data: bytes | str) -> None:
         raise
 
 
-def npz_bytes(**arrays) -> bytes:
+def npz_bytes(compressed: bool = False, **arrays) -> bytes:
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    (np.savez_compressed if compressed else np.savez)(buf, **arrays)
     return buf.getvalue()
 
 
@@ -213,28 +213,13 @@ def save_best(run_dir: Path, genome: np.ndarray, fitness: float, generation: int
         layer_sizes=np.array(layer_sizes, dtype=np.int64)))
 
 
-def save_trajectory(run_dir: Path, generation: int, trajectory: np.ndarray) -> None:
-    """The best car's path of one generation, (T, 5) x, y, z, heading, speed; one file each."""
-    write_atomic(Path(run_dir) / "trajectories" / f"gen_{generation:06d}.npy", _npy_bytes(trajectory))
-
-
-def _npy_bytes(a: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.save(buf, a)
-    return buf.getvalue()
-
-
 def trajectory_paths(run_dir: Path) -> dict[int, Path]:
-    """generation -> its trajectory file, in generation order ({} when none were recorded)."""
+    """Runs made before recordings/: generation -> its best-car trajectory file, in generation order ({} when none were recorded)."""
     folder = Path(run_dir) / "trajectories"
     if not folder.is_dir():
         return {}
     found = {int(m.group(1)): p for p in folder.iterdir() if (m := re.fullmatch(r"gen_(\d+)\.npy", p.name))}
     return dict(sorted(found.items()))
-
-
-def load_trajectories(run_dir: Path) -> dict[int, np.ndarray]:
-    return {gen: np.load(p) for gen, p in trajectory_paths(run_dir).items()}
 
 
 def write_summary(run_dir: Path, summary: dict) -> None:

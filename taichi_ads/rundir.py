@@ -1,7 +1,7 @@
 """The run directory: the one place that knows its files, reads and validates them, and says what a
 resume may change. Every problem is a ConfigError naming the file, so the CLI prints one line.
 
-Imports config, errors and records; never Taichi (plot, analyze and sweep planning use it).
+Imports config, errors, records and recordings; never Taichi (plot, analyze and sweep planning use it).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import records
+from . import records, recordings
 from .config import RunConfig
 from .errors import ConfigError
 
@@ -36,7 +36,8 @@ class RunDir:
         "checkpoint.npz": "what a resume needs: the bred population, the last fitness, the history, the best so far",
         "best.npz": "the best genome so far, with its fitness, generation and layer sizes",
         "summary.json": "the outcome: best fitness, generations done, speed, config digest (written last)",
-        "trajectories/": "gen_NNNNNN.npy: the best car's path of each generation, (T, 5) x, y, z, heading, speed",
+        "recordings/": "gen_NNNNNN.npz: the recorded cars' poses per step of a generation (layout: recordings.py)",
+        "trajectories/": "runs made before recordings: gen_NNNNNN.npy, the best car's path, (T, 5) x, y, z, heading, speed",
         "eval.csv": "`taichi-ads eval`: the best genome driven again, one row per episode",
     }
     _RESUMABLE = ("generations", "checkpoint_every")  # the only keys a resume may change
@@ -132,18 +133,31 @@ class RunDir:
             raise ConfigError(f"expected a whole number, got {done!r}", file=str(path), key="generations_done")
         return data
 
-    def trajectories(self) -> dict[int, np.ndarray]:
-        """generation -> the best car's (T, 5) path; {} when record_best was off."""
-        out = {}
-        for gen, path in records.trajectory_paths(self.path).items():
+    def recorded(self) -> list[int]:
+        """The 0-based generations that have a recording (recordings/, or trajectories/ of older runs)."""
+        return list(recordings.recorded_generations(self.path) or records.trajectory_paths(self.path))
+
+    def recording(self, generation: int) -> recordings.Recording:
+        """One recorded generation; ConfigError naming the recorded ones when it was not recorded."""
+        new = recordings.recorded_generations(self.path)
+        if generation in new:
+            return recordings.load(new[generation])
+        old = records.trajectory_paths(self.path)
+        if not new and generation in old:
             try:
-                t = np.load(path)
+                t = np.load(old[generation])
             except (*_DAMAGED, OSError) as exc:
-                raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
+                raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(old[generation])) from None
             if t.ndim != 2 or t.shape[0] < 1 or t.shape[1] < 2:
-                raise ConfigError(f"unusable: expected (steps, 5) positions, got shape {t.shape}", file=str(path))
-            out[gen] = t
-        return out
+                raise ConfigError(f"unusable: expected (steps, 5) positions, got shape {t.shape}",
+                                  file=str(old[generation]))
+            return recordings.from_trajectory(generation, t, self.config().episode.dt_s)
+        have = self.recorded()
+        if not have:
+            raise ConfigError("no generation was recorded (record.every: 0 and no record.generations, or "
+                              "record_best: false)", file=str(self.path))
+        raise ConfigError(f"generation {generation} was not recorded; recorded: {_ranges(have)}",
+                          file=str(self.path))
 
     # ------------------------------------------------------------ resuming and creating
 
@@ -180,6 +194,18 @@ class RunDir:
         records.write_atomic(path / "config.yaml", config_mod.dump(cfg))
         records.write_atomic(path / "name.txt", name + "\n")
         return cls(path)
+
+
+def _ranges(gens: list[int]) -> str:
+    """[0, 1, 2, 5, 10, 20, 30] as '0-2, 5, 10, 20, 30' (long lists shortened)."""
+    parts, start = [], None
+    for n, g in enumerate(gens):
+        if start is None:
+            start = g
+        if n + 1 == len(gens) or gens[n + 1] != g + 1:
+            parts.append(str(g) if g == start else f"{start}-{g}")
+            start = None
+    return ", ".join(parts) if len(parts) <= 12 else ", ".join(parts[:6] + ["..."] + parts[-5:])
 
 
 def _one_line(exc: BaseException) -> str:

@@ -9,7 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from taichi_ads import config, records
+from taichi_ads import config, records, recordings
+from taichi_ads.errors import ConfigError
 from taichi_ads.evolve import evolve
 from taichi_ads.rundir import RunDir
 
@@ -59,12 +60,34 @@ def test_history_has_the_documented_columns(tmp_path):
         assert (out / name).exists(), name
 
 
-def test_recording_the_best_trajectory_leaves_the_history_alone(tmp_path):
-    # The replay drives car 0 again; every history column (distinct_progress too) is read before it.
+def test_recording_changes_no_result(tmp_path):
+    # poses are logged in the scored launch itself: recording every car or none gives the same history
     _, plain, _ = run_in_process(tmp_path, "plain", TINY)
-    _, recorded, _ = run_in_process(tmp_path, "recorded", TINY[:-1] + ["record_best=true"])
-    assert (recorded / "trajectories").is_dir()
+    _, recorded, _ = run_in_process(tmp_path, "recorded", TINY[:-1] + ["record.cars=all"])
+    assert not (plain / "recordings").exists()
+    assert len(recordings.recorded_generations(recorded)) == 4
     assert history_without_timing(recorded) == history_without_timing(plain)
+
+
+def test_recordings_hold_the_chosen_cars_of_the_chosen_generations(tmp_path):
+    cfg, out, _ = run_in_process(tmp_path, "rec", ["population=12", "generations=6", "episode.max_s=8",
+                                                   "record.every=4", "record.generations=[1]", "record.cars=top:3"])
+    assert sorted(recordings.recorded_generations(out)) == [0, 1, 4, 5]  # every 4th, the list, the last
+    history = records.read_history(out / "history.csv")
+    ck = RunDir(out).checkpoint()
+    for g in (0, 1, 4, 5):
+        rec = RunDir(out).recording(g)
+        assert rec.generation == g and list(rec.rank) == [0, 1, 2]
+        assert np.all(np.diff(rec.fitness) <= 0)
+        assert rec.fitness[0] == np.float32(history[g]["max_fitness"])
+        for car in range(3):
+            path = rec.path(car)
+            assert len(path) == rec.steps[car] + 1 and rec.end_name(car) in recordings.END_NAMES[1:]
+            assert np.hypot(*(path[0, :2] - path[-1, :2])) > 0 or rec.steps[car] < 5
+    last = RunDir(out).recording(5)
+    assert last.fitness[0] == ck.fitness.max()
+    with pytest.raises(ConfigError, match=r"generation 3 was not recorded; recorded: 0-1, 4-5"):
+        RunDir(out).recording(3)
 
 
 def test_same_seed_same_history_with_one_and_two_threads(tmp_path):
@@ -136,10 +159,10 @@ def test_every_selection_and_mutation_runs(tmp_path, selection, mutation):
 def test_best_genome_replays_to_its_recorded_fitness(tmp_path):
     cfg, out, summary = run_in_process(tmp_path, "best", ["population=20", "generations=3", "episode.max_s=10"])
     best = np.load(out / "best.npz")
-    trajs = records.load_trajectories(out)
-    assert sorted(trajs) == [0, 1, 2]
+    assert sorted(recordings.recorded_generations(out)) == [0, 1, 2]
     assert float(best["fitness"]) == pytest.approx(summary["best_fitness"])
-    assert trajs[int(best["generation"])].shape[1] == 5
+    rec = RunDir(out).recording(int(best["generation"]))
+    assert rec.fitness[rec.best()] == np.float32(best["fitness"])
 
 
 @pytest.mark.slow

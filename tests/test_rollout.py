@@ -236,17 +236,35 @@ def test_two_runs_are_bit_identical(ring_run):
         assert np.array_equal(v, a_state[k]), k
 
 
-def test_trajectory_replays_a_car_with_the_same_fitness(ring_run):
-    cfg, sc, ro, g = ring_run
+def test_recording_logs_what_the_population_drove_and_changes_nothing(ring_run):
+    """Each genome's first-spawn car logs its poses in the population's own launch: pose 0 is the
+    spawn, the last logged pose is the car's final state, later rows repeat it; fitness is unchanged."""
+    cfg, sc, _, g = ring_run
+    ro = Rollout(cfg, sc, len(g), spawns=route_spawns(sc, 2), record=True)
     ro.run(to_field(g))
-    fit, state = ro.fitness(), ro.vehicles.state_dict()
-    for i in (0, 4, int(np.argmax(fit))):
-        tr = ro.trajectory(g[i])
-        assert ro.last_trajectory_fitness == fit[i]
-        assert tr.shape == (state["steps"][i] + 1, 5)
-        np.testing.assert_array_equal(tr[0, :4], np.float32(sc.spawns[0]))
-        np.testing.assert_array_equal(tr[-1], [state["x"][i], state["y"][i], state["z"][i],
-                                               state["heading"][i], state["vx"][i]])
+    plain_fit = ro.fitness()
+    ro.run(to_field(g), record=True, chunk_steps=7)  # shorter launches change nothing either
+    np.testing.assert_array_equal(ro.fitness(), plain_fit)
+    state = ro.vehicles.state_dict()
+    rows = np.array([0, 4, len(g) - 1])
+    poses = ro.recorded_poses(rows)
+    assert poses.shape == (3, cfg.max_steps + 1, 5)
+    for r, genome in enumerate(rows):
+        car = genome * 2  # slot of the genome's first spawn
+        n = state["steps"][car]
+        np.testing.assert_array_equal(poses[r, 0, :4], np.float32(sc.spawns[0]))
+        final = [state["x"][car], state["y"][car], state["z"][car], state["heading"][car], state["vx"][car]]
+        np.testing.assert_array_equal(poses[r, n], final)
+        np.testing.assert_array_equal(poses[r, -1], final)
+        assert np.all(np.hypot(*np.diff(poses[r, : n + 1, :2], axis=0).T) < 1.0)  # a path, not noise
+
+
+def test_on_chunk_sees_every_launch(ring_run):
+    cfg, sc, ro, g = ring_run
+    seen = []
+    ro.run(to_field(g), on_chunk=lambda done, driving: seen.append((done, driving)), chunk_steps=50)
+    assert [d for d, _ in seen] == list(range(50, 50 * len(seen) + 1, 50))
+    assert seen[-1][1] == 0 or seen[-1][0] == cfg.max_steps
 
 
 def test_keep_driving_runs_exactly_max_steps_and_counts_collisions():
@@ -293,6 +311,7 @@ def test_a_rollout_and_its_run_take_one_snode_tree():
     pop = to_field(constant_genomes(cfg, 3, steer=0.0, accel=0.5))
     before = len(FieldsBuilder._finalized_roots())
     ro = Rollout(cfg, H.ring(), 3, spawns=route_spawns(H.ring(), 2))
-    ro.run(pop)
-    ro.trajectory(constant_genomes(cfg, 1, steer=0.0, accel=0.5)[0])
-    assert len(FieldsBuilder._finalized_roots()) - before == 1
+    ro = Rollout(cfg, H.ring(), 3, spawns=route_spawns(H.ring(), 2), record=True)
+    ro.run(pop, record=True)
+    ro.recorded_poses([0, 2])
+    assert len(FieldsBuilder._finalized_roots()) - before == 2

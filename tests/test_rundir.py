@@ -35,8 +35,9 @@ def run(tmp_path):
     ckpt().save(d)
     records.save_best(d, np.ones(6, np.float32), 9.5, 2, (2, 2))
     records.write_summary(d, {"generations_done": 3, "best_fitness": 9.5})
-    for g in range(3):
-        records.save_trajectory(d, g, np.zeros((4, 5), np.float32))
+    for g in range(3):  # a run made before recordings/ kept the best path in trajectories/
+        (d / "trajectories").mkdir(exist_ok=True)
+        np.save(d / "trajectories" / f"gen_{g:06d}.npy", np.zeros((4, 5), np.float32))
     return r
 
 
@@ -49,7 +50,8 @@ def test_a_good_run_reads_back(run):
     assert run.config() == CFG and run.name() == "tiny"
     assert [r["generation"] for r in run.history()] == [0, 1, 2]
     assert run.checkpoint().generation == 3 and run.best().fitness == 9.5
-    assert run.summary()["generations_done"] == 3 and sorted(run.trajectories()) == [0, 1, 2]
+    assert run.summary()["generations_done"] == 3 and run.recorded() == [0, 1, 2]
+    assert run.recording(1).path(0).shape == (4, 5)
 
 
 def test_missing_directory_is_named(tmp_path):
@@ -153,7 +155,7 @@ def test_corrupt_trajectory_is_named(run):
     bad = run.file("trajectories") / "gen_000001.npy"
     bad.write_bytes(bad.read_bytes()[:20])
     with pytest.raises(ConfigError) as e:
-        run.trajectories()
+        run.recording(1)
     assert_names(e, "gen_000001.npy")
 
 

@@ -32,14 +32,16 @@ def aggregate(values: np.ndarray, how: str) -> np.ndarray:
 class EpisodeSet:
     """The scenarios and spawns one population drives, one Rollout per scenario."""
 
-    def __init__(self, cfg: RunConfig, scenarios: list[tuple[str, Scenario]], n_genomes: int, n_spawns: int):
+    def __init__(self, cfg: RunConfig, scenarios: list[tuple[str, Scenario]], n_genomes: int, n_spawns: int,
+                 record: bool = False):
         self.cfg = cfg
         self.n_genomes = int(n_genomes)
         self.n_spawns = int(n_spawns)
         self.names = [name for name, _ in scenarios]
         self.spawn_sets = [route_spawns(sc, self.n_spawns) for _, sc in scenarios]
-        self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp)
-                         for (_, sc), sp in zip(scenarios, self.spawn_sets)]
+        # recordings and the live view show the first scenario from its first spawn
+        self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0)
+                         for n, ((_, sc), sp) in enumerate(zip(scenarios, self.spawn_sets))]
         self.labels = [(name, k) for name in self.names for k in range(self.n_spawns)]  # (scenario, spawn)
 
     @property
@@ -50,12 +52,15 @@ class EpisodeSet:
     def n_cars(self) -> int:
         return self.n_genomes * self.n_episodes
 
-    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None) -> dict:
-        """Drive every episode (arguments as `Rollout.run`); stats summed over scenarios (sim_steps:
-        the longest)."""
+    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None, record: bool = False,
+            on_chunk=None, chunk_steps: int | None = None) -> dict:
+        """Drive every episode (arguments as `Rollout.run`; record and on_chunk concern the first
+        scenario); stats summed over scenarios (sim_steps: the longest)."""
         total = {"sim_steps": 0, "car_steps": 0, "alive_at_end": 0, "collisions": 0}
-        for ro in self.rollouts:
-            info = ro.run(genomes, keep_driving=keep_driving, max_steps=max_steps)
+        for n, ro in enumerate(self.rollouts):
+            first = n == 0
+            info = ro.run(genomes, keep_driving=keep_driving, max_steps=max_steps, record=record and first,
+                          on_chunk=on_chunk if first else None, chunk_steps=chunk_steps)
             total["sim_steps"] = max(total["sim_steps"], info["sim_steps"])
             for k in ("car_steps", "alive_at_end", "collisions"):
                 total[k] += info[k]

@@ -32,7 +32,7 @@ class Rollout:
     """Track, cars, sensors, policy and fitness for `n_cars` cars; all fields allocated here."""
 
     def __init__(self, cfg: RunConfig, scenario: Scenario, n_genomes: int, track=None,
-                 spawns: SpawnSet | None = None):
+                 spawns: SpawnSet | None = None, record: bool = False):
         self.cfg = cfg
         self.scenario = scenario
         own_track = track is None
@@ -64,8 +64,11 @@ class Rollout:
         self.car_stride = CAR_STRIDE if self.n_cars < 8192 else 1
         # The kernels read this one genome field, so they compile once, not once per GA buffer.
         self.genomes = ti.field(ti.f32, shape=(self.n_cars, self.n_weights))  # (n_cars, n_weights) f32 weights [-]
-        self.replay_genome = ti.field(ti.f32, shape=self.n_weights)  # (n_weights,) f32 genome of a replay [-]
-        self.track_log = ti.field(ti.f32, shape=(cfg.max_steps + 1, 5))  # (T+1, 5) x, y, z [m], heading [rad], vx [m/s]
+        # record: each genome's first-spawn car logs its pose every step of a recorded run (a drive
+        # from the population's own launch, so what is replayed is what was scored)
+        self.can_record = bool(record)
+        log_rows = self.n_genomes if record else 1
+        self.pose_log = ti.field(ti.f32, shape=(log_rows, cfg.max_steps + 1, 5))  # (n_genomes, T+1, 5) x, y, z [m], heading [rad], vx [m/s]
         # data goes in only now that every field exists: one SNode tree per Rollout (see TrackFields)
         if own_track:
             self.track.upload()
@@ -90,10 +93,12 @@ class Rollout:
         self.alive[None] = self.n_cars
 
     @ti.func
-    def _log_pose(self, i, row):
-        v = self.vehicles
-        self.track_log[row, 0], self.track_log[row, 1], self.track_log[row, 2] = v.x[i], v.y[i], v.z[i]
-        self.track_log[row, 3], self.track_log[row, 4] = v.heading[i], v.vx[i]
+    def _log_pose(self, i, t):
+        """Pose t of car i, when i is its genome's first-spawn car."""
+        if i % self.n_spawns == 0:
+            v, g = self.vehicles, i // self.n_spawns
+            self.pose_log[g, t, 0], self.pose_log[g, t, 1], self.pose_log[g, t, 2] = v.x[i], v.y[i], v.z[i]
+            self.pose_log[g, t, 3], self.pose_log[g, t, 4] = v.heading[i], v.vx[i]
 
     @ti.func
     def _step(self, i, keep_driving, max_steps):
@@ -134,10 +139,6 @@ class Rollout:
         for i, j in self.genomes:
             self.genomes[i, j] = src[i // self.n_spawns, j]
 
-    @ti.kernel
-    def _put_replay_genome(self):
-        for j in range(self.n_weights):
-            self.genomes[0, j] = self.replay_genome[j]
 
     @ti.kernel
     def _advance(self, n_active: ti.i32, n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
@@ -173,42 +174,58 @@ class Rollout:
         """Every car at its spawn pose (z from the surface), at rest, unfrozen, progress 0."""
         self._reset()
 
-    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None) -> dict:
+    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None, record: bool = False,
+            on_chunk=None, chunk_steps: int | None = None) -> dict:
         """Reset, then drive until every car is frozen or `max_steps` (default cfg.max_steps).
 
         genomes: a Taichi f32 field (>= n_genomes, n_weights); car i drives row i // n_spawns.
         keep_driving: benchmark mode, collisions are counted but nothing freezes; runs max_steps.
+        record: log each genome's first-spawn car's poses (needs record=True at construction);
+        read them with `recorded_poses`.
+        on_chunk(steps_done, cars_driving): called between launches (a live view reads poses then).
+        chunk_steps: steps per launch (default episode.chunk_steps); results do not depend on it.
         """
         if genomes.shape[0] < self.n_genomes or genomes.shape[1] != self.n_weights:
             raise ValueError(f"genomes must be (>= {self.n_genomes}, {self.n_weights}), got {genomes.shape}")
-        self._copy_genomes(genomes)
-        return self._drive(self.n_cars, keep_driving, max_steps, record=False)
-
-    def _drive(self, n_active: int, keep_driving: bool, max_steps: int | None, record: bool) -> dict:
-        """Cars 0..n_active-1 drive their rows of self.genomes, in chunks of fused steps."""
+        if record and not self.can_record:
+            raise ValueError("this Rollout was built without record=True")
         max_steps = int(self.cfg.max_steps if max_steps is None else max_steps)
         if record and max_steps > self.cfg.max_steps:
             raise ValueError(f"recording holds {self.cfg.max_steps} steps, asked for {max_steps}")
-        chunk = int(self.cfg.episode.chunk_steps)
+        self._copy_genomes(genomes)
+        chunk = int(chunk_steps or self.cfg.episode.chunk_steps)
         self._reset()
         if record:
-            self._log_first()
+            self._log_start()
         done = 0
         while done < max_steps:
             n = min(chunk, max_steps - done)
-            self._advance(n_active, n, int(keep_driving), max_steps, int(record))
+            self._advance(self.n_cars, n, int(keep_driving), max_steps, int(record))
             done += n
+            if on_chunk is not None:
+                on_chunk(done, int(self.alive[None]))
             if not keep_driving and self.alive[None] == 0:
                 break
+        n_active = self.n_cars
         self._summarize(n_active)
         s = self.summary.to_numpy()
         return {"sim_steps": int(s[0]), "car_steps": int(s[1]), "alive_at_end": int(s[2]),
                 "collisions": int(s[3])}
 
     @ti.kernel
-    def _log_first(self):
-        for i in range(1):
+    def _log_start(self):
+        for i in range(self.n_cars):
             self._log_pose(i, 0)
+
+    @ti.kernel
+    def _read_poses(self, rows: ti.types.ndarray(), out: ti.types.ndarray()):
+        """out[r] = genome rows[r]'s logged poses; after its last step the last pose repeats."""
+        for r, t in ti.ndrange(rows.shape[0], out.shape[1]):
+            g = rows[r]
+            last = self.vehicles.steps[g * self.n_spawns]
+            src = ti.min(t, last)
+            for c in ti.static(range(5)):
+                out[r, t, c] = self.pose_log[g, src, c]
 
     def fitness(self) -> np.ndarray:
         """(n_cars,) f32 fitness of the last run, maximised (read in bulk, once per generation)."""
@@ -231,12 +248,11 @@ class Rollout:
                 "steps": self.vehicles.steps.to_numpy().reshape(shape),
                 "end": self.frozen().reshape(shape), "collisions": self.collisions.to_numpy().reshape(shape)}
 
-    def trajectory(self, genome_row: np.ndarray) -> np.ndarray:
-        """(T + 1, 5) x, y, z, heading, forward speed of one car driving `genome_row` alone, the
-        spawn pose first. The same kernels drive it as car 0, so its fitness
-        (`last_trajectory_fitness`) equals the population run's. Overwrites the last run's state."""
-        self.replay_genome.from_numpy(np.asarray(genome_row, np.float32).reshape(self.n_weights))
-        self._put_replay_genome()
-        info = self._drive(1, keep_driving=False, max_steps=None, record=True)
-        self.last_trajectory_fitness = float(self.fitness_fields.fitness[0])
-        return self.track_log.to_numpy()[: info["sim_steps"] + 1]
+    def recorded_poses(self, genome_rows) -> np.ndarray:
+        """(R, T+1, 5) f32 poses x, y, z [m], heading [rad], forward speed [m/s] that the first-spawn
+        cars of `genome_rows` drove in the last recorded run; rows after a car's last step repeat it."""
+        rows = np.ascontiguousarray(genome_rows, dtype=np.int32)
+        out = np.zeros((len(rows), self.cfg.max_steps + 1, 5), np.float32)
+        if len(rows):
+            self._read_poses(rows, out)
+        return out

@@ -1,0 +1,121 @@
+"""The generation loop's reporters: progress lines, recordings and live views hook in here, not in `evolve()`.
+
+`evolve()` calls every reporter at fixed points of each generation, numbered from 0 as in
+history.csv, summary.json and the plots:
+
+    on_run_start(cfg, out_dir, first_generation)
+    on_generation_start(gen)   before the drive: set gen.record to log poses, gen.chunk_steps for shorter launches
+    on_chunk(gen, steps_done, cars_driving)   between kernel launches (poses: gen.sim.rollouts[0])
+    on_generation_end(gen)     scored, bred and written (gen.fitness, gen.episodes, gen.row are set)
+    on_run_end(summary)
+
+A user's own reporter, from Python:
+
+    class PrintBest(Reporter):
+        def on_generation_end(self, gen):
+            print(gen.index, gen.row["max_fitness"])
+
+    evolve(cfg, "mine", Path("results/mine"), reporters=[PrintBest()])
+
+Nothing a reporter does may change the results: it reads, the loop writes. Never imports Taichi.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import recordings
+
+
+@dataclass
+class Generation:
+    """What reporters see of one generation; the later fields fill in as it runs."""
+
+    index: int  # 0-based, as in history.csv
+    cfg: Any  # the RunConfig
+    out_dir: Path
+    sim: Any  # the EpisodeSet driving it: sim.rollouts[0] is the first scenario
+    record: bool = False  # set in on_generation_start: log the first scenario's poses in this drive
+    chunk_steps: int | None = None  # set in on_generation_start: steps per launch (results do not change)
+    fitness: np.ndarray | None = None  # (population,) f32, once driven
+    episodes: dict | None = None  # per-episode results, (population, episodes) arrays
+    row: dict | None = None  # the history.csv row, at the end
+    run_wall_s: float = 0.0  # the run's evolution time so far [s]
+
+
+class Reporter:
+    """Hooks the generation loop calls; override the ones you need."""
+
+    def on_run_start(self, cfg, out_dir: Path, first_generation: int) -> None:
+        pass
+
+    def on_generation_start(self, gen: Generation) -> None:
+        pass
+
+    def on_chunk(self, gen: Generation, steps_done: int, cars_driving: int) -> None:
+        pass
+
+    def on_generation_end(self, gen: Generation) -> None:
+        pass
+
+    def on_run_end(self, summary: dict) -> None:
+        pass
+
+
+class Recorder(Reporter):
+    """Writes recordings/gen_*.npz for the generations and cars the config's `record` block names,
+    from the poses the population's own drive logged."""
+
+    def on_generation_start(self, gen: Generation) -> None:
+        cfg = gen.cfg
+        if cfg.record_best and cfg.record.records(gen.index, cfg.generations - 1):
+            gen.record = True
+
+    def on_generation_end(self, gen: Generation) -> None:
+        if not gen.record:
+            return
+        chosen = recordings.chosen_genomes(gen.fitness, gen.cfg.record.cars)
+        first = gen.sim.rollouts[0]
+        poses = first.recorded_poses(chosen)
+        first_spawn = {k: v[:, 0] for k, v in gen.episodes.items()}  # episode 0: scenario 0, spawn 0
+        order = np.lexsort((np.arange(len(gen.fitness)), -np.asarray(gen.fitness, np.float64)))
+        rank_of = np.empty(len(order), np.int32)
+        rank_of[order] = np.arange(len(order))
+        recordings.Recording(
+            generation=gen.index, dt_s=gen.cfg.episode.dt_s, genome=chosen, rank=rank_of[chosen],
+            fitness=np.asarray(gen.fitness)[chosen], end=first_spawn["end"][chosen],
+            steps=first_spawn["steps"][chosen], poses=poses).save(gen.out_dir)
+
+
+def _clock(seconds: float) -> str:
+    s = int(round(seconds))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
+
+
+class ConsoleProgress(Reporter):
+    """One line per generation on stderr: its 0-based number, how many are done, fitness, speed, time left."""
+
+    def __init__(self):
+        from rich.console import Console
+        self.console = Console(stderr=True, highlight=False, soft_wrap=True)
+        self.started = time.perf_counter()
+        self.first = 0
+
+    def on_run_start(self, cfg, out_dir, first_generation):
+        self.started, self.first = time.perf_counter(), first_generation
+
+    def on_generation_end(self, gen):
+        row, cfg = gen.row, gen.cfg
+        done = gen.index + 1
+        elapsed = time.perf_counter() - self.started
+        left = elapsed / max(done - self.first, 1) * (cfg.generations - done)
+        rate = row["car_steps"] / row["wall_s"] if row["wall_s"] > 0 else 0.0
+        self.console.print(
+            f"generation {gen.index:>4} ({done}/{cfg.generations} done)  best {row['max_fitness']:8.1f}  "
+            f"median {row['median_fitness']:8.1f}  alive {row['alive_at_end']:>5}/{cfg.population * cfg.n_episodes}"
+            f"  {rate / 1e6:6.2f} M car-steps/s  elapsed {_clock(elapsed)}  left {_clock(left)}")
