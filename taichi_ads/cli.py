@@ -59,6 +59,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.add_argument("--init-from", type=Path, metavar="RUN_DIR",
                      help="generation 0 from a saved run: its population, or its best driver and mutated copies")
+    run.add_argument("--view", action="store_true",
+                     help="a window showing each generation's cars as they drive (keys: space f + - q)")
+    run.add_argument("--view-realtime", action="store_true", help="with --view: simulated time at 1x")
+    run.add_argument("--view-frames", type=Path, metavar="DIR", help="with --view: save each shown frame as PNG")
     _add_backend(run)
 
     ev = sub.add_parser("eval", help="drive a run's saved drivers on any scenarios and spawns; write a CSV")
@@ -91,12 +95,21 @@ def build_parser() -> argparse.ArgumentParser:
     plot = sub.add_parser("plot", help="write DIR/fitness.png and DIR/diversity.png from a run's history")
     plot.add_argument("run_dir", type=Path)
 
-    replay = sub.add_parser("replay", help="draw the recorded best drivers of a run over its map")
+    replay = sub.add_parser("replay", help="draw, animate or export in 3D the recorded drivers of a run")
     replay.add_argument("run_dir", type=Path)
-    replay.add_argument("--generation", type=int, action="append", help="generation(s) to draw")
-    replay.add_argument("--out", type=Path, help="PNG path (default DIR/replay.png)")
+    replay.add_argument("--generation", type=int, action="append", help="recorded generation(s) to show; repeatable")
+    replay.add_argument("--out", type=Path, help="PNG path (default DIR/replay.png); with --animate FILE.gif|FILE.mp4")
     replay.add_argument("--extent", choices=("route", "full"), default="route",
                         help="frame the route and the paths (default) or the whole map")
+    replay.add_argument("--animate", action="store_true", help="the recorded cars driving, as a GIF or MP4 (--out)")
+    replay.add_argument("--cars", default="best", help="--animate: best, top:K or all of the recorded cars")
+    replay.add_argument("--follow", choices=("best",), default=None,
+                        help="--animate: the camera follows the best car (with a whole-map inset)")
+    replay.add_argument("--fps", type=_positive_int, default=25, help="--animate: frames per second")
+    replay.add_argument("--speed", type=float, default=1.0, help="--animate: simulated seconds per second")
+    replay.add_argument("--size", default="960x720", help="--animate: WIDTHxHEIGHT in pixels")
+    replay.add_argument("--glb", type=Path, metavar="FILE.glb",
+                        help="export the road surface and the recorded paths in 3D")
 
     scen = sub.add_parser("scenario", help="list, build or draw scenarios")
     ssub = scen.add_subparsers(dest="action", required=True, parser_class=_Parser)
@@ -139,6 +152,10 @@ def _cmd_run(args) -> int:
     if args.resume and args.init_from:
         raise UserError("--init-from starts a new run; a resumed run keeps its own population")
     init = None
+    view = args.view or args.view_realtime or bool(args.view_frames)
+    if view:
+        from .liveview import check_display
+        check_display()
     if args.resume:
         run = RunDir(args.resume)
         cfg = run.resume_config(args.set)
@@ -164,6 +181,10 @@ def _cmd_run(args) -> int:
     runtime.init(args.arch, args.threads)
     from .reporters import ConsoleProgress
     reporters = [] if args.quiet else [ConsoleProgress()]
+    if view:
+        from .liveview import LiveView
+        reporters.append(LiveView(load_scenario(cfg.scenarios[0]), cfg, frames_dir=args.view_frames,
+                                  realtime=args.view_realtime))
     print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
     if init is not None:
         print(f"taichi-ads: {init.message}", file=sys.stderr)
@@ -229,13 +250,49 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_replay(args) -> int:
-    from .plots import plot_replay
     from .rundir import RunDir
     from .scenario.store import load_scenario
     run = RunDir(args.run_dir)
-    out = plot_replay(run.path, load_scenario(run.config().scenarios[0]), args.out or run.file("replay.png"),
+    cfg = run.config()
+    if args.glb is not None:
+        from .paths3d import export_paths
+        out, what = export_paths(run, load_scenario(cfg.scenarios[0]), args.glb, args.generation or [])
+        print(f"wrote {out}: {what}")
+        return EXIT_OK
+    if args.animate:
+        return _animate(args, run, cfg)
+    from .plots import plot_replay
+    out = plot_replay(run.path, load_scenario(cfg.scenarios[0]), args.out or run.file("replay.png"),
                       args.generation, extent=args.extent)
     print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _animate(args, run, cfg) -> int:
+    """`replay --animate`: the chosen recorded generations, one after another."""
+    from . import animate
+    from .render import RaySpec
+    from .scenario.store import load_scenario
+    if args.out is None or args.out.suffix.lower() not in (".gif", ".mp4"):
+        raise UserError("--animate needs --out FILE.gif or FILE.mp4", key="--out")
+    size = animate.parse_size(args.size)
+    gens = args.generation or run.recorded()
+    recs = [run.recording(g) for g in gens] if gens else [run.recording(0)]  # names what was recorded
+    t0 = time.perf_counter()
+    shown = {"n": -1}
+
+    def progress(done: int, total: int) -> None:
+        pct = 100 * done // max(total, 1)
+        if pct // 10 != shown["n"] or done == total:
+            shown["n"] = pct // 10
+            print(f"\rrendering frame {done}/{total} ({pct} %)", end="" if done < total else "\n",
+                  file=sys.stderr, flush=True)
+
+    info = animate.animate(recs, load_scenario(cfg.scenarios[0]), args.out, cars=args.cars, follow=args.follow,
+                           fps=args.fps, speed=args.speed, size=size, extent=args.extent,
+                           rays=RaySpec.of(cfg.sensors), title=run.name(), progress=progress)
+    print(f"wrote {info['path']}: {info['frames']} frames, {len(recs)} generation(s), "
+          f"{info['bytes'] / 1e6:.2f} MB in {time.perf_counter() - t0:.1f} s")
     return EXIT_OK
 
 

@@ -27,8 +27,8 @@ HISTORY_COLUMNS = (
 LATER_COLUMNS = ("distinct_progress",)
 PROGRESS_BIN_M = 10.0  # distinct_progress counts the 10 m stretches of route where cars ended
 TIMING_COLUMNS = ("wall_s",)
-_UMASK = os.umask(0)
-os.umask(_UMASK)
+UMASK = os.umask(0)  # the process's umask, read once (files are created 0666 & ~UMASK)
+os.umask(UMASK)
 
 
 def write_atomic(path: Path, data: bytes | str) -> None:
@@ -42,7 +42,7 @@ def write_atomic(path: Path, data: bytes | str) -> None:
             f.write(raw)
             f.flush()
             os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; records are ordinary files
+        os.chmod(tmp, 0o666 & ~UMASK)  # mkstemp makes 0600; records are ordinary files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

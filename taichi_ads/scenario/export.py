@@ -17,6 +17,8 @@ from . import cities, store
 
 ROAD_RGBA = (90, 90, 95, 255)
 BUILDING_RGBA = (205, 190, 170, 255)
+# glTF is y-up: turn the east-north-up frame so viewers show the map the right way up
+Y_UP = trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0])
 
 
 def _buildings(source: Path | None, bbox, origin: tuple[float, float] | None) -> list[trimesh.Trimesh]:
@@ -66,8 +68,7 @@ def export_scenario(name: str, out: Path) -> tuple[Path, str]:
     scene = trimesh.Scene()
     for n, m in enumerate(meshes):
         scene.add_geometry(m, node_name="road" if n == 0 else f"building_{n}")
-    # glTF is y-up: turn the east-north-up frame so viewers show the map the right way up
-    scene.apply_transform(trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0]))
+    scene.apply_transform(Y_UP)
     out.parent.mkdir(parents=True, exist_ok=True)
     data = scene.export(file_type=out.suffix.lower().lstrip("."))
     from ..records import write_atomic

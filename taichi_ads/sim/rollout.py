@@ -248,6 +248,14 @@ class Rollout:
                 "steps": self.vehicles.steps.to_numpy().reshape(shape),
                 "end": self.frozen().reshape(shape), "collisions": self.collisions.to_numpy().reshape(shape)}
 
+    def poses_now(self) -> dict[str, np.ndarray]:
+        """Every car now, for a live view between launches: poses (n_cars, 5) x, y, z, heading,
+        forward speed; end (n_cars,) END_NAMES code; fitness (n_cars,) so far. Seven bulk reads."""
+        v = self.vehicles
+        poses = np.stack([v.x.to_numpy(), v.y.to_numpy(), v.z.to_numpy(), v.heading.to_numpy(),
+                          v.vx.to_numpy()], axis=1)
+        return {"poses": poses, "end": self.frozen(), "fitness": self.fitness()}
+
     def recorded_poses(self, genome_rows) -> np.ndarray:
         """(R, T+1, 5) f32 poses x, y, z [m], heading [rad], forward speed [m/s] that the first-spawn
         cars of `genome_rows` drove in the last recorded run; rows after a car's last step repeat it."""
