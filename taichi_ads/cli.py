@@ -57,6 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, help="run directory (default results/<config-name>-<timestamp>/)")
     run.add_argument("--resume", type=Path, metavar="DIR", help="continue the stopped run in DIR")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--dry-run", action="store_true",
+                     help="print the fully resolved config as YAML and exit, creating nothing")
     run.add_argument("--init-from", type=Path, metavar="RUN_DIR",
                      help="generation 0 from a saved run: its population, or its best driver and mutated copies")
     run.add_argument("--view", action="store_true",
@@ -152,6 +154,13 @@ def _cmd_run(args) -> int:
     if args.resume and args.init_from:
         raise UserError("--init-from starts a new run; a resumed run keeps its own population")
     init = None
+    if args.dry_run:
+        if args.resume:
+            raise UserError("--dry-run prints a CONFIG's resolved form; a run's own is DIR/config.yaml")
+        cfg, name = config_mod.load(args.config, args.set)
+        print(f"# {name}: the resolved config (every key explicit; `taichi-ads keys` explains each)")
+        print(config_mod.dump(cfg), end="")
+        return EXIT_OK
     view = args.view or args.view_realtime or bool(args.view_frames)
     if view:
         from .liveview import check_display
@@ -235,9 +244,9 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_keys(args) -> int:
-    for key, doc in config_mod.describe():
+    for key, doc, default in config_mod.describe():
         if args.grep in key:
-            print(f"{key:40s} {doc}")
+            print(f"{key:40s} {doc} [{default}]")
     return EXIT_OK
 
 

@@ -97,6 +97,15 @@ NAV_DEFAULTS = dataclasses.asdict(NavigatorConfig())
 
 
 @dataclass(frozen=True)
+class RulesConfig:
+    """Traffic rules that freeze a car."""
+
+    oneway: str = option(
+        "ignore", "one-way streets: ignore, or freeze a car heading more than 90 degrees against a one-way "
+        "way it is on (end reason wrong_way)", choices=("ignore", "freeze"))
+
+
+@dataclass(frozen=True)
 class RecordConfig:
     """What replays can show: the chosen cars' poses per step, read from the population's own launch."""
 
@@ -126,7 +135,8 @@ class EpisodeConfig:
     max_s: float = option(40.0, "longest drive in seconds (1-3600)", lo=1.0, hi=3600.0)
     stall_s: float = option(10.0, "length of the stall window in seconds (0.1-3600)", lo=0.1, hi=3600.0)
     stall_progress_m: float = option(
-        10.0, "a car gaining less route progress than this (m) in a stall window freezes (0-10000)",
+        10.0, "a car gaining less than this in a stall window freezes: metres of route progress, or fitness "
+        "under stall_measure: fitness (0-10000)",
         lo=0.0, hi=10000.0)
     chunk_steps: int = option(
         250, "physics steps per kernel launch; the host checks 'all frozen' between launches (1-100000)",
@@ -134,6 +144,10 @@ class EpisodeConfig:
     spawns: int = option(
         1, "start poses per scenario spread evenly along its route; every genome drives each (1-64)",
         lo=1, hi=64)
+    stall_measure: str = option(
+        "progress", "what the stall rule measures over each window: route progress [m], or fitness (the "
+        "thesis's tool: a car off the route keeps gaining fitness, so it keeps driving)",
+        choices=("progress", "fitness"))
 
 
 @dataclass(frozen=True)
@@ -149,7 +163,8 @@ class VehicleConfig:
                                   lo=0.1, hi=9.9)
     yaw_inertia_kgm2: float = option(2500.0, "yaw moment of inertia in kg m^2 (10-1e6)", lo=10.0, hi=1e6)
     max_steer_deg: float = option(35.0, "largest front-wheel steer angle in degrees (30-55)", lo=30.0, hi=55.0)
-    steer_rate_dps: float = option(120.0, "steering rate limit in degrees per second (1-2000)", lo=1.0, hi=2000.0)
+    steer_rate_dps: float = option(120.0, "steering rate limit in degrees per second (1-100000; 100000: none)",
+                                   lo=1.0, hi=100000.0)
     engine_force_n: float = option(6000.0, "drive force at full throttle in newtons (0-1e6)", lo=0.0, hi=1e6)
     brake_force_n: float = option(12000.0, "brake force at full brake in newtons (0-1e6)", lo=0.0, hi=1e6)
     reverse_speed_mps: float = option(3.0, "reverse speed cap in m/s (0-20)", lo=0.0, hi=20.0)
@@ -203,6 +218,11 @@ class RunConfig:
     fitness_aggregate: str = option(
         "mean", "a genome's fitness over its (scenario, spawn) episodes", choices=("mean", "min"))
     init_from: InitFromConfig = section(InitFromConfig)
+    rules: RulesConfig = section(RulesConfig)
+    thesis_quirks: bool = option(
+        False, "reproduce the thesis tool's known defects for exact comparison (ga/select.py, ga/vary.py): "
+        "roulette's second parent is slot 0, tournament_random resets the last slots by index, mutation "
+        "chance is (MC + 1) / 101")
     checkpoint_every: int = option(1, "write a checkpoint every N generations (1-1000000)", lo=1, hi=1_000_000)
     record: RecordConfig = section(RecordConfig)
     record_best: bool = option(True, "false records nothing (the older switch; `record` says what is recorded)")
@@ -246,8 +266,9 @@ class RunConfig:
             part = d[head] if head else d
             if part.get(leaf) == default:
                 part.pop(leaf)
-        if d["init_from"] == {}:
-            d.pop("init_from")
+        for section_name in ("init_from", "rules"):  # a block whose keys all came later
+            if d[section_name] == {}:
+                d.pop(section_name)
         nav = d["navigator"]  # before the block, navigator was true (turns) or false (none)
         if nav["kind"] in ("none", "turns") and nav == {**NAV_DEFAULTS, "kind": nav["kind"]}:
             d["navigator"] = nav["kind"] == "turns"
@@ -256,27 +277,67 @@ class RunConfig:
 
 # Keys added after runs were first recorded, with their defaults: left out of the digest at the default.
 LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
-                  "init_from.genomes_sha256": None}
+                  "init_from.genomes_sha256": None, "episode.stall_measure": "progress",
+                  "rules.oneway": "ignore", "thesis_quirks": False}
 MAX_SCENARIOS = 16
 NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
 MAX_LOOKAHEADS = 8
 
 # The thesis's behaviour (its options screen and code), applied by `preset: thesis`.
 PRESETS: dict[str, dict] = {
+    # Every key the thesis's behaviour relies on is pinned here, so a later change of a code default
+    # cannot change what `preset: thesis` runs. "Thesis" cites /shared/seed/thesis.txt (chapters,
+    # figures, appendix listings); values the thesis does not state say so.
     "thesis": {
-        "population": 20,
-        "selection": "tournament",
-        "mutation": "multiplicative",
-        "mutation_chance": 50.0,
-        "mutation_rate": 3.0,
-        "elites": 1,
+        "population": 20,  # ch. 5: every run drove 20 cars
+        "selection": "elitist",  # the tool's default: "the top 50 %" (ch. 3, Elitist; App. Fig. 3-3, TopHalf)
+        "elitist_fraction": 0.5,  # "top 50%" (ch. 3)
+        "tournament_size": 3,  # m_SelectionPressure = 3 (App. Fig. 3-2 and 3-4)
+        "random_fraction": 0.2,  # "Tournament + 20% Random" (ch. 3; App. Fig. 3-4)
+        "mutation": "multiplicative",  # w * U((100 - MR) / 100, (100 + MR) / 100) (Fig. 41)
+        "mutation_chance": 50.0,  # MutationChance, 30-70 % in its runs (Fig. 40; tables 1-3)
+        "mutation_rate": 3.0,  # MutationRate, 2-4 % in its runs (Fig. 40; tables 1-3)
+        "elites": 1,  # "copies its weights unchanged to preserve the current best" (Fig. 41)
         "network": {"hidden_layers": 3, "neurons_per_layer": 6, "activation": "tanh", "bias": 1.0,
-                    "init_range": 1.0},
-        "sensors": {"count": 5, "length_m": 25.0, "spread_deg": 180.0},
-        "normalize_inputs": False,
-        "navigator": {"kind": "none"},
-        "fitness": "seed",
-        "episode": {"dt_s": 0.02},
+                    "init_range": 1.0},  # m_Bias and tanh layers (ch. 4, Figs. 35-38); U(-1, 1) weights
+        "sensors": {"count": 5, "length_m": 25.0, "spread_deg": 180.0,  # WallSensor rays (Fig. 20, 31)
+                    "origin_ahead_m": 1.5, "height_m": 0.5},  # at the car's front (ch. 4); heights not stated
+        "normalize_inputs": False,  # raw ray distances and speed (ch. 4: m_CarInputs)
+        "navigator": {"kind": "none"},  # CarSensorCount + 1 inputs (ch. 4, the NeuralNetwork listing)
+        "fitness": "seed",  # its waypoint formula (ch. 4)
+        "fitness_aggregate": "mean",  # one scenario, one spawn: the value itself
+        "episode": {
+            "dt_s": 0.02,  # Unity's fixed 50 Hz physics step
+            "max_s": 40.0,  # not stated in the thesis; the value this replication has always used
+            "stall_s": 10.0,  # the tool freezes a car whose fitness rose by less than 10 in 10 s
+            "stall_progress_m": 10.0,
+            "stall_measure": "fitness",  # ... fitness, not route progress: cars off the route keep driving
+            "spawns": 1,  # one spawn per scenario
+        },
+        "rules": {"oneway": "freeze"},  # its maps' one-way colliders "preventing counter flow" (ch. 4)
+        # The car: a Unity Rigidbody with four WheelColliders (App. 2, Figs. 2-1 to 2-3). Figure 2-3's
+        # inspector values, as read for issue 11: 55 deg steer angle, 1,000 kg, wheelbase about 3.12 m,
+        # body about 4.8 x 1.83 m, the steer angle set directly each frame (no rate limit), 6,000 N of
+        # drive force. Brakes, drag and tyres are not stated: the 2.5D model's own values.
+        "vehicle": {
+            "model": "dynamic",
+            "max_steer_deg": 55.0,
+            "mass_kg": 1000.0,
+            "wheelbase_m": 3.12,
+            "cg_to_front_m": 1.56,  # the centre of mass midway (Unity places it at the body's centre)
+            "length_m": 4.8,
+            "width_m": 1.83,
+            "yaw_inertia_kgm2": 2200.0,  # a uniform 1,000 kg box of 4.8 x 1.83 m: m (L^2 + W^2) / 12
+            "steer_rate_dps": 100000.0,  # no rate limit: full lock within one 0.02 s step
+            "engine_force_n": 6000.0,
+            "brake_force_n": 12000.0,
+            "reverse_speed_mps": 3.0,
+            "drag_n_per_mps2": 0.45,
+            "rolling_resistance": 0.015,
+            "cornering_stiffness_n_per_rad": 80000.0,
+            "mu": 0.9,
+            "kinematic_below_mps": 2.0,
+        },
     },
 }
 
@@ -523,8 +584,8 @@ def dump(cfg: RunConfig) -> str:
     return yaml.safe_dump(json.loads(json.dumps(cfg.to_dict())), sort_keys=False)
 
 
-def describe() -> list[tuple[str, str]]:
-    """(dotted key, doc) for every option, for CLI help."""
+def describe() -> list[tuple[str, str, str]]:
+    """(dotted key, doc, default and allowed values) for every option, for `taichi-ads keys`."""
     out = []
 
     def walk(cls, prefix):
@@ -532,7 +593,10 @@ def describe() -> list[tuple[str, str]]:
             if f.default_factory is not dataclasses.MISSING and dataclasses.is_dataclass(f.default_factory):
                 walk(f.default_factory, f"{prefix}{f.name}.")
             else:
-                out.append((prefix + f.name, f.metadata.get("doc", "")))
+                default = json.dumps(json.loads(json.dumps(f.default)))  # YAML-like: null, true, [10.0, ...]
+                choices = f.metadata.get("choices")
+                allowed = f"; allowed: {', '.join('null' if c is None else str(c) for c in choices)}" if choices else ""
+                out.append((prefix + f.name, f.metadata.get("doc", ""), f"default: {default}{allowed}"))
 
     walk(RunConfig, "")
     return out

@@ -69,7 +69,7 @@ def select_elitist(fitness, fraction, seed, gen):
     return parents
 
 
-def select_roulette(fitness, seed, gen):
+def select_roulette(fitness, seed, gen, quirks=False):
     n = len(fitness)
     f = [float(np.float32(x)) for x in fitness]
     lowest = min(f)
@@ -80,6 +80,9 @@ def select_roulette(fitness, seed, gen):
     parents = np.zeros((n, 2), dtype=np.int32)
     for i in range(n):
         for side, purpose in enumerate((rng.ROULETTE_A, rng.ROULETTE_B)):
+            if side == 1 and quirks:  # the thesis's tool: the second parent is slot 0
+                parents[i, side] = 0
+                continue
             if total == 0.0:
                 parents[i, side] = _randint(n, seed, gen, i, 0, purpose)
                 continue
@@ -98,7 +101,7 @@ def select(cfg, fitness, gen):
         return select_tournament(fitness, cfg.tournament_size, cfg.seed, gen)
     if cfg.selection == "elitist":
         return select_elitist(fitness, cfg.elitist_fraction, cfg.seed, gen)
-    return select_roulette(fitness, cfg.seed, gen)
+    return select_roulette(fitness, cfg.seed, gen, cfg.thesis_quirks)
 
 
 def vary(cfg, genomes, fitness, parents, gen):
@@ -119,12 +122,16 @@ def vary(cfg, genomes, fitness, parents, gen):
         if rank[i] < cfg.elites:
             out[i] = genomes[i]
             continue
-        if rank[i] >= n - n_reset:
+        if (i if cfg.thesis_quirks else rank[i]) >= n - n_reset:  # quirk: the last slots by index
             out[i] = reset[i]
             continue
         for j in range(w):
             x = genomes[parents[i, int(side[i, j])], j]
-            if draw[i, j] * F32(100) < chance:
+            if cfg.thesis_quirks:  # NextInt(0, 100) <= MC
+                hit = math.floor(float(draw[i, j] * F32(101))) <= chance
+            else:
+                hit = draw[i, j] * F32(100) < chance
+            if hit:
                 if cfg.mutation == "multiplicative":
                     x = x * (F32(1) + r * (F32(2) * size_u[i, j] - F32(1)))
                 else:

@@ -160,9 +160,42 @@ def test_navigator_adds_three_inputs():
     assert config.resolve({"navigator": True}).n_inputs == config.resolve({}).n_inputs + 3
 
 
-def test_every_option_has_a_doc():
-    for key, doc in config.describe():
-        assert doc, key
+def test_every_option_has_a_doc_and_shows_its_default():
+    rows = {key: (doc, default) for key, doc, default in config.describe()}
+    for key, (doc, default) in rows.items():
+        assert doc and default.startswith("default: "), key
+    assert rows["selection"][1] == 'default: "tournament"; allowed: tournament, elitist, tournament_random, roulette'
+    assert rows["episode.max_s"][1] == "default: 40.0"
+    assert rows["init_from.run"][1] == "default: null"
+
+
+# The keys `preset: thesis` must pin (issue 11): a later change of a code default must not change them.
+THESIS_PINNED = ("population", "selection", "elitist_fraction", "tournament_size", "random_fraction", "elites",
+                 "mutation", "mutation_chance", "mutation_rate", "fitness", "normalize_inputs",
+                 "episode.dt_s", "episode.max_s", "episode.stall_s", "episode.stall_progress_m",
+                 "episode.stall_measure", "sensors.count", "sensors.length_m", "sensors.spread_deg",
+                 "sensors.origin_ahead_m", "sensors.height_m", "network.activation", "network.bias",
+                 "network.init_range", "navigator.kind", "rules.oneway", "vehicle.max_steer_deg",
+                 "vehicle.mass_kg", "vehicle.wheelbase_m", "vehicle.length_m", "vehicle.width_m",
+                 "vehicle.steer_rate_dps", "vehicle.engine_force_n")
+
+
+def test_the_thesis_preset_pins_every_key_it_relies_on():
+    pinned = config.flatten(config.PRESETS["thesis"])
+    missing = [k for k in THESIS_PINNED if k not in pinned]
+    assert not missing, missing
+    cfg = config.flatten(config.resolve({"preset": "thesis"}).to_dict())
+    for key, value in pinned.items():
+        assert cfg[key] == (tuple(value) if isinstance(value, list) else value), key
+    # the thesis tool's car and rules, not the code defaults
+    assert (cfg["vehicle.max_steer_deg"], cfg["vehicle.mass_kg"], cfg["vehicle.wheelbase_m"]) == (55.0, 1000.0, 3.12)
+    assert cfg["episode.stall_measure"] == "fitness" and cfg["rules.oneway"] == "freeze"
+    assert (cfg["selection"], cfg["elitist_fraction"]) == ("elitist", 0.5)
+
+
+def test_the_file_s_keys_win_over_the_preset():
+    cfg = config.resolve({"preset": "thesis", "selection": "roulette", "vehicle": {"mass_kg": 1200}})
+    assert cfg.selection == "roulette" and cfg.vehicle.mass_kg == 1200.0 and cfg.vehicle.max_steer_deg == 55.0
 
 
 def test_int_given_for_float_is_accepted_but_bool_is_not():
@@ -177,3 +210,16 @@ def test_all_shipped_configs_are_valid():
         if "base" in data:  # sweep files (a later issue)
             continue
         config.load(p)
+
+
+def test_run_dry_run_prints_the_resolved_preset_and_creates_nothing(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "taichi_ads", "run", str(REPO / "configs" / "thesis.yaml"),
+                           "--dry-run", "--set", "seed=7", "--out", str(tmp_path / "never")],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    shown = yaml.safe_load(proc.stdout)
+    assert shown["seed"] == 7 and shown["preset"] is None
+    assert shown["vehicle"]["max_steer_deg"] == 55.0 and shown["episode"]["stall_measure"] == "fitness"
+    assert config.resolve(shown) == config.load(REPO / "configs" / "thesis.yaml", ["seed=7"])[0]
+    assert not (tmp_path / "never").exists() and not (tmp_path / "results").exists()
+    assert proc.stderr == ""  # Taichi never started

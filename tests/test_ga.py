@@ -40,7 +40,7 @@ def fitnesses(draw, n):
 
 
 @st.composite
-def generations(draw, selection=None, mutation_chance=None):
+def generations(draw, selection=None, mutation_chance=None, quirks=None):
     """(cfg, pop, genomes, fitness, gen) with the population loaded and ranked."""
     n, w = draw(st.sampled_from(SHAPES))
     sel = selection or draw(st.sampled_from(SELECTIONS))
@@ -57,6 +57,7 @@ def generations(draw, selection=None, mutation_chance=None):
                             if mutation_chance is None else mutation_chance),
         "mutation_rate": draw(st.floats(0.0, 50.0)),
         "network": {"init_range": draw(st.floats(0.1, 10.0))},
+        "thesis_quirks": draw(st.booleans()) if quirks is None else quirks,
     })
     gen = draw(st.integers(0, 10_000))
     genomes = ref.uniform_genomes(draw(st.integers(0, 1000)), 0, n, w, 3.0, rng.INIT)
@@ -173,7 +174,7 @@ def test_elitist_parents_distinct_and_within_best_m(data):
 def test_roulette_parents_equal_reference(data):
     cfg, pop, _, fitness, gen = data.draw(generations("roulette"))
     select.select_roulette(pop, cfg, gen)
-    np.testing.assert_array_equal(pop.parents.to_numpy(), ref.select_roulette(fitness, cfg.seed, gen))
+    np.testing.assert_array_equal(pop.parents.to_numpy(), ref.select_roulette(fitness, cfg.seed, gen, cfg.thesis_quirks))
 
 
 @pytest.mark.parametrize("value", [0.0, -7.5, 123.0])
@@ -213,7 +214,7 @@ def test_roulette_frequencies_follow_fitness_shares():
 @EXAMPLES
 @given(data=st.data())
 def test_offspring_without_mutation_equal_reference_exactly(data):
-    cfg, pop, genomes, fitness, gen = data.draw(generations(mutation_chance=0.0))
+    cfg, pop, genomes, fitness, gen = data.draw(generations(mutation_chance=0.0, quirks=False))
     parents, expect = ref.breed(cfg, genomes, fitness, gen)
     breed(pop, cfg, gen)
     np.testing.assert_array_equal(pop.parents.to_numpy(), parents)
@@ -241,7 +242,7 @@ def test_elitism_keeps_best_genomes_bit_for_bit(data):
 @EXAMPLES
 @given(data=st.data())
 def test_mutation_chance_zero_every_child_gene_comes_from_a_parent(data):
-    cfg, pop, genomes, fitness, gen = data.draw(generations(mutation_chance=0.0))
+    cfg, pop, genomes, fitness, gen = data.draw(generations(mutation_chance=0.0, quirks=False))
     cfg = dataclasses.replace(cfg, mutation_rate=500.0)  # a large rate must still do nothing
     breed(pop, cfg, gen)
     child, parents = pop.genomes_numpy(), pop.parents.to_numpy()
@@ -256,7 +257,7 @@ def test_mutation_chance_zero_every_child_gene_comes_from_a_parent(data):
 @EXAMPLES
 @given(data=st.data())
 def test_tournament_random_resets_exactly_the_worst_fraction(data):
-    cfg, pop, genomes, fitness, gen = data.draw(generations("tournament_random"))
+    cfg, pop, genomes, fitness, gen = data.draw(generations("tournament_random", quirks=False))
     cfg = dataclasses.replace(cfg, random_fraction=0.2)
     n, w = genomes.shape
     breed(pop, cfg, gen)
@@ -281,3 +282,53 @@ def test_breed_is_deterministic_and_swaps_buffers():
         outs.append((pop.parents.to_numpy(), pop.genomes_numpy()))
     np.testing.assert_array_equal(outs[0][0], outs[1][0])
     np.testing.assert_array_equal(bits(outs[0][1]), bits(outs[1][1]))
+
+
+# ---------------------------------------------------------------- the thesis tool's defects
+
+
+def test_quirk_roulette_second_parent_is_always_slot_0():
+    n = 24
+    fitness = np.arange(n, dtype=np.float32)
+    for quirks in (False, True):
+        cfg = config.resolve({"population": n, "selection": "roulette", "seed": 2, "thesis_quirks": quirks})
+        pop = population(n, 11)
+        pop.set_fitness(fitness)
+        select.select_roulette(pop, cfg, 7)
+        b = pop.parents.to_numpy()[:, 1]
+        assert np.all(b == 0) == quirks
+
+
+def test_quirk_tournament_random_resets_the_last_slots_by_index():
+    n, w = 24, 11
+    fitness = np.arange(n, dtype=np.float32)  # the best cars sit in the last slots
+    genomes = ref.uniform_genomes(5, 0, n, w, 3.0, rng.INIT)
+    reset = ref.uniform_genomes(9, 3, n, w, 1.0, rng.RESET)
+    for quirks, expect in ((False, range(0, 4)), (True, range(n - 4, n - 1))):  # slot 23 is the elite
+        cfg = config.resolve({"population": n, "selection": "tournament_random", "random_fraction": 0.2,
+                              "elites": 1, "seed": 9, "mutation_chance": 0.0, "thesis_quirks": quirks,
+                              "network": {"init_range": 1.0}})
+        pop = population(n, w)
+        pop.load_genomes(genomes)
+        pop.set_fitness(fitness)
+        breed(pop, cfg, 3)
+        out = pop.genomes_numpy()
+        fresh = [i for i in range(n) if np.array_equal(bits(out[i]), bits(reset[i]))]
+        assert fresh == list(expect), (quirks, fresh)
+
+
+def test_quirk_mutation_chance_is_mc_plus_one_over_101():
+    """MC 0 mutates nothing; with the quirk 1 weight in 101 (3 sigma over 4000 x 20 draws)."""
+    n, w = 4000, 20
+    genomes = np.ones((n, w), np.float32)
+    for quirks in (False, True):
+        cfg = config.resolve({"population": n, "selection": "elitist", "elites": 0, "seed": 4,
+                              "mutation": "gaussian", "mutation_chance": 0.0, "mutation_rate": 10.0,
+                              "thesis_quirks": quirks})
+        pop = population(n, w)
+        pop.load_genomes(genomes)
+        pop.set_fitness(np.zeros(n, np.float32))
+        breed(pop, cfg, 0)
+        hits = int((pop.genomes_numpy() != 1.0).sum())
+        p = 1 / 101 if quirks else 0.0
+        assert abs(hits - n * w * p) <= 3 * np.sqrt(n * w * p * (1 - p)) + 1e-9, (quirks, hits)

@@ -315,3 +315,21 @@ def test_a_rollout_and_its_run_take_one_snode_tree():
     ro.run(pop, record=True)
     ro.recorded_poses([0, 2])
     assert len(FieldsBuilder._finalized_roots()) - before == 2
+
+
+def test_stall_measure_fitness_keeps_a_car_that_leaves_the_route_driving():
+    """The thesis's tool freezes on too little fitness gain: a car driving straight off the route gains
+    no route progress but keeps gaining the waypoint formula's distance term, so it keeps driving."""
+    base = H.tilted_plane(grade=0.0)
+    north = H.Scenario("open", base.walls, base.vertices, base.faces, base.route, False,
+                     np.array([[0.0, 0.0, 0.0, np.pi / 2]]))  # at waypoint 0, heading away from the route
+    ends = {}
+    for measure in ("progress", "fitness"):
+        cfg = H.cfg(fitness="seed", episode={"max_s": 6.0, "stall_s": 2.0, "stall_progress_m": 1.0,
+                                             "stall_measure": measure})
+        ro = Rollout(cfg, north, 2)
+        ro.run(to_field(constant_genomes(cfg, 2, steer=0.0, accel=0.3)))
+        ends[measure] = (ro.frozen().tolist(), ro.vehicles.steps.to_numpy().tolist(), ro.fitness())
+        assert np.all(np.abs(ro.progress()) < 0.5)  # it never moved along the route
+    assert ends["progress"][0] == [STALLED, STALLED] and ends["progress"][1] == [100, 100]
+    assert ends["fitness"][0] == [TIMED_OUT, TIMED_OUT] and np.all(ends["fitness"][2] > 10.0)

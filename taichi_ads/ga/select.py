@@ -114,11 +114,14 @@ def _spin(cum, n, seed, gen, i, purpose):
 
 
 @ti.kernel
-def _roulette(cum: ti.template(), parents: ti.template(), seed: ti.i32, gen: ti.i32):
+def _roulette(cum: ti.template(), parents: ti.template(), seed: ti.i32, gen: ti.i32, b_is_slot0: ti.i32):
     n = cum.shape[0]
     for i in range(n):
         parents[i, 0] = _spin(cum, n, seed, gen, i, rng.ROULETTE_A)
-        parents[i, 1] = _spin(cum, n, seed, gen, i, rng.ROULETTE_B)
+        if b_is_slot0 != 0:
+            parents[i, 1] = 0
+        else:
+            parents[i, 1] = _spin(cum, n, seed, gen, i, rng.ROULETTE_B)
 
 
 def select_roulette(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
@@ -127,11 +130,12 @@ def select_roulette(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
     target = u * sum(w) with u = uniform(seed, gen, i, 0, ROULETTE_A) (B: ROULETTE_B); the parent
     is the first index, in index order, whose running sum of w exceeds target (a binary search on
     serial f64 prefix sums, equal to the linear scan). If every weight is 0 the parent is
-    randint(n) under the same key. The thesis's code always took car 0 as the second parent;
-    here B is drawn like A.
+    randint(n) under the same key. The thesis's code always took slot 0 as the second parent
+    (its listing, Appendix 3-5, Figure 3-6, fills CarPairs[i][1] from the first wheel slot);
+    here B is drawn like A unless `thesis_quirks` asks for that defect.
     """
     _roulette_prefix(pop.fitness, pop.cum_weight)
-    _roulette(pop.cum_weight, pop.parents, cfg.seed, gen)
+    _roulette(pop.cum_weight, pop.parents, cfg.seed, gen, int(cfg.thesis_quirks))
 
 
 SELECTORS: dict[str, Callable[[PopulationFields, RunConfig, int], None]] = {

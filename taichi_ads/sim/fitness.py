@@ -28,6 +28,7 @@ class FitnessFields:
         self.seed_formula = cfg.fitness == "seed"
         self.stall_steps = max(1, int(round(cfg.episode.stall_s / cfg.episode.dt_s)))
         self.stall_progress_m = float(cfg.episode.stall_progress_m)
+        self.stall_on_fitness = cfg.episode.stall_measure == "fitness"  # the thesis's tool: fitness gained
         self.segment = ti.field(ti.i32, shape=n_cars)  # (n_cars,) current route segment [-]
         self.laps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) seam crossings, forward positive [-]
         self.s_now = ti.field(ti.f32, shape=n_cars)  # (n_cars,) arc length of the projection [m]
@@ -139,12 +140,17 @@ class FitnessFields:
 
     @ti.func
     def stalled(self, i):
-        """Advance car i's stall window by one step; True when a window ends with too little progress."""
+        """Advance car i's stall window by one step; True when a window ends with too little gain of
+        the measured quantity (route progress, or fitness under `stall_measure: fitness`; the
+        window field holds that quantity at the window's start)."""
         out = False
+        now = self.progress[i]
+        if ti.static(self.stall_on_fitness):
+            now = self.fitness[i]
         self.window_steps[i] += 1
         if self.window_steps[i] >= self.stall_steps:
-            if self.progress[i] - self.window_progress[i] < self.stall_progress_m:
+            if now - self.window_progress[i] < self.stall_progress_m:
                 out = True
-            self.window_progress[i] = self.progress[i]
+            self.window_progress[i] = now
             self.window_steps[i] = 0
         return out
