@@ -107,7 +107,7 @@ def _apply_sets(data: dict, sets: list[str], file: str) -> tuple[dict, list[str]
     """Split `--set` items: sweep keys change `data`; `base.KEY=V` become config overrides."""
     data = dict(data)
     base_sets = []
-    config_keys = [k for k, _ in config_mod.describe()]
+    config_keys = [k for k, *_ in config_mod.describe()]
     for item in sets:
         key, value = config_mod.parse_set(item)
         if key.startswith("base."):
@@ -299,7 +299,7 @@ def _eval_spec(data: dict, file: str) -> dict | None:
 
 
 def _fields_top() -> set[str]:
-    return {k.split(".")[0] for k, _ in config_mod.describe()}
+    return {k.split(".")[0] for k, *_ in config_mod.describe()}
 
 
 def _resolve_named(base_data: dict, overrides: dict, file: str, key: str | None, what: str) -> RunConfig:
