@@ -12,6 +12,7 @@ import difflib
 import hashlib
 import json
 import re
+import reprlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -369,7 +370,7 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
 
     if m.get("choices"):
         if value not in m["choices"] or isinstance(value, bool):
-            bad(f"unknown value {value!r}")
+            bad(f"unknown value {_short(value)}")
         return value
     if kind == "str | list":  # one name, or a list of distinct names
         names = value if isinstance(value, list) else [value]
@@ -377,51 +378,51 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
             bad(f"expected a name or a list of 1 to {MAX_SCENARIOS} names, got {len(names)} entries")
         for v in names:
             if not isinstance(v, str) or not v:
-                bad(f"expected a non-empty string, got {v!r}")
+                bad(f"expected a non-empty string, got {_short(v)}")
         twice = shared_label(names)
         if twice:
-            bad(f"two entries are both named {twice!r} in the records (a path counts by its file stem)")
+            bad(f"two entries are both named {_short(twice)} in the records (a path counts by its file stem)")
         return names[0] if len(names) == 1 else list(names)
     if kind == "tuple":  # a list of lookahead distances
         if not isinstance(value, (list, tuple)) or not 1 <= len(value) <= MAX_LOOKAHEADS:
-            bad(f"expected a list of 1 to {MAX_LOOKAHEADS} numbers, got {value!r}")
+            bad(f"expected a list of 1 to {MAX_LOOKAHEADS} numbers, got {_short(value)}")
         out = []
         for v in value:
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 1.0 <= v <= 500.0:
-                bad(f"{v!r} is not a distance of 1 to 500 m")
+                bad(f"{_short(v)} is not a distance of 1 to 500 m")
             out.append(float(v))
         return tuple(out)
     if kind == "tuple[int, ...]":  # a list of 0-based generations
         if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or v < 0
                                                         for v in value):
-            bad(f"expected a list of generations (whole numbers from 0), got {value!r}")
+            bad(f"expected a list of generations (whole numbers from 0), got {_short(value)}")
         return tuple(sorted(set(value)))
     if key.endswith("record.cars"):
         if not isinstance(value, str) or not RECORD_CARS.fullmatch(value):
-            bad(f"unknown value {value!r}; allowed: best, all, top:K with K from 1 to 100000")
+            bad(f"unknown value {_short(value)}; allowed: best, all, top:K with K from 1 to 100000")
         return value
     if kind == "str | None":
         if value is not None and (not isinstance(value, str) or not value):
-            bad(f"expected a non-empty string or null, got {value!r}")
+            bad(f"expected a non-empty string or null, got {_short(value)}")
         return value
     if kind == "bool":
         if not isinstance(value, bool):
-            bad(f"expected true or false, got {value!r}")
+            bad(f"expected true or false, got {_short(value)}")
         return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
-            bad(f"expected an integer, got {value!r}")
+            bad(f"expected an integer, got {_short(value)}")
     elif kind == "float":
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            bad(f"expected a number, got {value!r}")
+            bad(f"expected a number, got {_short(value)}")
         value = float(value)
         if value != value:
             bad("expected a number, got NaN")
     elif kind == "str":
         if not isinstance(value, str) or not value:
-            bad(f"expected a non-empty string, got {value!r}")
+            bad(f"expected a non-empty string, got {_short(value)}")
     if m.get("lo") is not None and not (m["lo"] <= value <= m["hi"]):
-        bad(f"{value!r} is out of range")
+        bad(f"{_short(value)} is out of range")
     return value
 
 
@@ -456,7 +457,7 @@ def _record_forms(value: dict, key: str, file: str | None) -> dict:
     gens = value.get("generations")
     if isinstance(gens, dict):
         if set(gens) != {"every"}:
-            raise ConfigError(f"expected a list of generations or {{every: N}}, got {gens!r}", file=file,
+            raise ConfigError(f"expected a list of generations or {{every: N}}, got {_short(gens)}", file=file,
                               key=f"{key}.generations")
         if "every" in value:
             raise ConfigError("give every once: as record.every or as generations: {every: N}", file=file,
@@ -502,8 +503,10 @@ def parse_set(item: str) -> tuple[str, Any]:
     if not key:
         raise ConfigError(f"--set {item!r}: the key is empty")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else ""
-    except yaml.YAMLError:
+        value = load_yaml_text(raw, key=key) if raw.strip() else ""
+    except ConfigError as exc:
+        if not exc.message.startswith("malformed YAML"):
+            raise ConfigError(f"--set {key}: the value {exc.message}", key=key) from None
         value = raw
     return key, value
 
@@ -527,23 +530,94 @@ def flatten(data: dict, prefix: str = "") -> dict:
     return out
 
 
+MAX_YAML_VALUES = 100_000  # values in a config once YAML aliases are expanded (a real one has ~100)
+MAX_YAML_DEPTH = 32  # nesting levels (a real config has 3)
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """Safe YAML that refuses a key given twice in one mapping (plain YAML keeps the last silently)."""
+
+
+def _mapping_without_duplicates(loader, node, deep=False):
+    first: dict = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":  # `<<: *base`: its keys may be overridden here
+            continue
+        key = loader.construct_object(key_node, deep=deep)
+        try:
+            if key in first:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {_short(key)} (first given on line {first[key] + 1})",
+                    key_node.start_mark)
+            first[key] = key_node.start_mark.line
+        except TypeError:  # an unhashable key: the base constructor reports it
+            pass
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _mapping_without_duplicates)
+
+
+def _short(value: Any) -> str:
+    """A value for an error message, bounded in length whatever its size (an alias bomb stays short)."""
+    return _REPR.repr(value)
+
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 2, 6, 6, 60, 60
+
+
+def _check_size(data: Any) -> str | None:
+    """Why `data` is too big to be a config (aliases expanded, nesting), or None; stops at the bounds."""
+    stack, count = [(data, 0)], 0
+    while stack:
+        item, depth = stack.pop()
+        count += 1
+        if count > MAX_YAML_VALUES:
+            return f"holds more than {MAX_YAML_VALUES:,} values once its aliases are expanded"
+        if depth > MAX_YAML_DEPTH:
+            return f"is nested more than {MAX_YAML_DEPTH} levels deep"
+        if isinstance(item, dict):
+            stack.extend((v, depth + 1) for v in item.values())
+        elif isinstance(item, list):
+            stack.extend((v, depth + 1) for v in item)
+    return None
+
+
+def load_yaml_text(text: str, file: str | None = None, key: str | None = None) -> Any:
+    """YAML text to data: duplicate keys, alias bombs, deep nesting and syntax errors are one-line
+    ConfigErrors (with the line), never a traceback or an exhausted machine."""
+    try:
+        data = yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}: " if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ConfigError(f"malformed YAML: {where}{problem}", file=file, key=key) from None
+    except RecursionError:
+        raise ConfigError(f"is nested more than {MAX_YAML_DEPTH} levels deep", file=file, key=key) from None
+    problem = _check_size(data)
+    if problem:
+        raise ConfigError(problem, file=file, key=key)
+    return data
+
+
 def read_yaml_mapping(path: Path) -> dict:
     """Read a YAML file that must hold a mapping; one-line errors for missing, empty or malformed."""
     if not path.exists():
         raise ConfigError("file not found", file=str(path))
     if path.is_dir():
         raise ConfigError("is a folder, expected a YAML file", file=str(path))
-    text = path.read_text(encoding="utf-8", errors="replace")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"is not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x}); save it as UTF-8",
+                          file=str(path)) from None
     if not text.strip():
         raise ConfigError("the file is empty; use configs/default.yaml when you mean the defaults",
                           file=str(path))
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}: " if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"malformed YAML: {where}{problem}", file=str(path)) from None
+    data = load_yaml_text(text, file=str(path))
     if data is None:
         raise ConfigError("the file holds no keys; use configs/default.yaml when you mean the defaults",
                           file=str(path))
