@@ -20,7 +20,7 @@ import numpy as np
 from . import records
 from .errors import ConfigError
 from .recordings import Recording
-from .render import FrameRenderer, RaySpec
+from .render import CAR_SIZE_M, FrameRenderer, RaySpec
 from .scenario.core import Scenario
 from .video import MAX_FPS, Mp4Writer, writer_for
 
@@ -127,7 +127,8 @@ def _clip(rec: Recording, rows: np.ndarray, scenario: Scenario, fps: float, spee
 def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars: str = "best",
             follow: str | None = None, fps: float = 25, speed: float = 1.0, size: tuple[int, int] = (960, 720),
             extent: str = "route", rays: RaySpec | None = None, title: str = "",
-            progress: Callable[[int, int], None] | None = None) -> dict:
+            progress: Callable[[int, int], None] | None = None,
+            car_size_m: tuple[float, float] = CAR_SIZE_M) -> dict:
     """Write recordings, one after another, as one GIF or MP4 (by `out`'s suffix), atomically.
 
     Each recording gets a title card (TITLE_S), then frame k shows simulated time k * speed / fps
@@ -158,7 +159,7 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
     from . import plots  # matplotlib.pyplot: only when animating, never for the live window
     paths = [rec.path(int(i)) for rec, rs in zip(recordings, rows) for i in rs]
     frame = plots.replay_frame(scenario, paths, extent)
-    renderer = FrameRenderer(scenario, size, frame, follow=follow == "best", rays=rays)
+    renderer = FrameRenderer(scenario, size, frame, follow=follow == "best", rays=rays, car_size_m=car_size_m)
     clips = [_clip(rec, rs, scenario, fps, speed) for rec, rs in zip(recordings, rows)]
     n_title = max(1, round(TITLE_S * fps))
     total = sum(n_title + len(c.steps) for c in clips)

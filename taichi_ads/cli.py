@@ -41,6 +41,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _directory(text: str) -> Path:
+    """An --out directory: never the empty string (which would mean the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("is empty; give a directory")
+    return Path(text)
+
+
 def _add_backend(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=_positive_int, default=None, help="cap Taichi's CPU threads")
     p.add_argument("--arch", choices=("cpu", "cuda", "vulkan"), default="cpu", help="Taichi backend")
@@ -54,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("config", nargs="?", help="run config YAML")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="override a config key, dotted (network.hidden_layers=2); repeatable")
-    run.add_argument("--out", type=Path, help="run directory (default results/<config-name>-<timestamp>/)")
+    run.add_argument("--out", type=_directory, help="run directory (default results/<config-name>-<timestamp>/)")
     run.add_argument("--resume", type=Path, metavar="DIR", help="continue the stopped run in DIR")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
     run.add_argument("--dry-run", action="store_true",
@@ -81,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("sweep_file", type=Path)
     sweep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a sweep key (replicates=1) or a base config key (base.generations=50)")
-    sweep.add_argument("--out", type=Path, help="sweep directory (default results/<sweep-name>-<timestamp>/)")
+    sweep.add_argument("--out", type=_directory, help="sweep directory (default results/<sweep-name>-<timestamp>/)")
     sweep.add_argument("--executor", choices=("local", "dask"), default="local")
     sweep.add_argument("--workers", type=_positive_int, default=None, help="worker processes (default: cores)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
@@ -167,6 +174,7 @@ def _cmd_run(args) -> int:
         check_display()
     if args.resume:
         run = RunDir(args.resume)
+        run.lock()
         cfg = run.resume_config(args.set)
         name, run_dir = run.name(), run.path
     else:
@@ -299,7 +307,8 @@ def _animate(args, run, cfg) -> int:
 
     info = animate.animate(recs, load_scenario(cfg.scenarios[0]), args.out, cars=args.cars, follow=args.follow,
                            fps=args.fps, speed=args.speed, size=size, extent=args.extent,
-                           rays=RaySpec.of(cfg.sensors), title=run.name(), progress=progress)
+                           rays=RaySpec.of(cfg.sensors), title=run.name(), progress=progress,
+                           car_size_m=(cfg.vehicle.length_m, cfg.vehicle.width_m))
     print(f"wrote {info['path']}: {info['frames']} frames, {len(recs)} generation(s), "
           f"{info['bytes'] / 1e6:.2f} MB in {time.perf_counter() - t0:.1f} s")
     return EXIT_OK

@@ -24,7 +24,7 @@ from typing import Iterator
 
 from . import records
 from .errors import ConfigError, UserError
-from .rundir import RunDir
+from .rundir import RunDir, lock_directory, unlock_directory
 
 INSTALL_DASK = "pip install 'taichi-ads[distributed]'"
 RUNS_PER_WORKER = 50  # runs a local worker process makes before a fresh one takes over
@@ -46,6 +46,7 @@ def execute(task, threads: int | None) -> dict:
     try:
         cfg = config_mod.resolve(task.config, [])
         run_dir = Path(task.run_dir)
+        lock_directory(run_dir)
         if task.resume:
             cfg = RunDir(run_dir).resume_config(
                 [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"])
@@ -57,6 +58,8 @@ def execute(task, threads: int | None) -> dict:
         return {"ok": True, "summary": summary, "wall_s": time.perf_counter() - t0}
     except Exception as exc:  # reported as this run's failure; the sweep goes on
         return {"ok": False, "error": _error_line(exc), "wall_s": time.perf_counter() - t0}
+    finally:
+        unlock_directory(Path(task.run_dir))  # a worker process runs many tasks
 
 
 def _evaluate_best(run_dir: Path, spec: dict) -> None:

@@ -53,7 +53,8 @@ class LiveView(Reporter):
         self.cfg, self.size = cfg, tuple(size)
         self.frames_dir = Path(frames_dir) if frames_dir else None
         self.realtime = realtime
-        self.renderer = FrameRenderer(scenario, size=self.size, follow=True, rays=RaySpec.of(cfg.sensors))
+        self.renderer = FrameRenderer(scenario, size=self.size, follow=True, rays=RaySpec.of(cfg.sensors),
+                                      car_size_m=(cfg.vehicle.length_m, cfg.vehicle.width_m))
         self.follow, self.zoom, self.paused, self.closed = True, 1.0, False, False
         self.curve: list[float] = []
         self.frames = 0  # frames shown

@@ -7,7 +7,9 @@ Imports config, errors, records and recordings; never Taichi (plot, analyze and 
 from __future__ import annotations
 
 import csv
+import fcntl
 import json
+import os
 import zipfile
 import zlib
 from pathlib import Path
@@ -23,6 +25,11 @@ from .errors import ConfigError
 # value of the wrong shape (TypeError), a truncated or overwritten .npz/.npy, a folder where a file belongs.
 _DAMAGED = (ValueError, TypeError, KeyError, EOFError, csv.Error, zipfile.BadZipFile, zlib.error,
             IsADirectoryError)
+
+
+FIGURES = ("fitness.png", "diversity.png", "replay.png", "best.gif")  # what plot and replay write by default
+LOCK_FILE = ".lock"  # holds the writer's PID; locked with flock while it writes
+_HELD: dict[str, int] = {}  # run directories this process writes: resolved path -> locked fd
 
 
 class RunDir:
@@ -181,19 +188,70 @@ class RunDir:
         self._config = cfg
         return cfg
 
+    # ------------------------------------------------------------ one writer
+
+    def lock(self) -> None:
+        """Become this run directory's only writer (see `lock_directory`)."""
+        lock_directory(self.path)
+
+    def unlock(self) -> None:
+        unlock_directory(self.path)
+
     @classmethod
     def create(cls, path: str | Path, cfg: RunConfig, name: str) -> "RunDir":
-        """A new run directory holding the resolved config and the name; never over another run."""
+        """A new run directory holding the resolved config and the name, locked for this process;
+        never over another run or over files taichi-ads did not write."""
         path = Path(path)
-        if path.exists() and not path.is_dir():
-            raise ConfigError("is a file, expected a run directory", file=str(path))
-        path.mkdir(parents=True, exist_ok=True)
+        lock_directory(path)
         if (path / "checkpoint.npz").exists() or (path / "history.csv").exists():
             raise ConfigError("already holds a run; use --resume DIR to continue it, or another --out",
+                              file=str(path))
+        # a start killed before its first complete generation leaves only files of ours, name.txt among them
+        own = {name.rstrip("/") for name in cls.FILES} | set(FIGURES)
+        others = sorted(p.name for p in path.iterdir() if p.name != LOCK_FILE)
+        if others and not (set(others) <= own and "name.txt" in others):
+            shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
+            raise ConfigError(f"holds files taichi-ads did not write ({shown}); choose an empty or new --out",
                               file=str(path))
         records.write_atomic(path / "config.yaml", config_mod.dump(cfg))
         records.write_atomic(path / "name.txt", name + "\n")
         return cls(path)
+
+
+def lock_directory(path: Path) -> None:
+    """Become the directory's only writer for this process's life: an OS lock (flock) on DIR/.lock,
+    which holds the PID, so a killed holder releases it. A second writer gets a ConfigError naming
+    the holder's PID. Temp files a killed write left behind are removed once the lock is held.
+    A run directory and a sweep directory are locked alike."""
+    path = Path(path)
+    key = str(path.resolve())
+    if key in _HELD:
+        return
+    if path.exists() and not path.is_dir():
+        raise ConfigError("is a file, expected a directory", file=str(path))
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise ConfigError(f"cannot write here: {exc.strerror or exc}", file=str(path)) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        os.close(fd)
+        raise ConfigError(f"another taichi-ads process (PID {holder}) is writing this directory; wait for it "
+                          "to finish or choose another --out", file=str(path)) from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+    _HELD[key] = fd
+    for stale in path.glob(".*.tmp"):  # records.write_atomic's temp files, from a killed write
+        stale.unlink(missing_ok=True)
+
+
+def unlock_directory(path: Path) -> None:
+    fd = _HELD.pop(str(Path(path).resolve()), None)
+    if fd is not None:
+        os.close(fd)
 
 
 def _ranges(gens: list[int]) -> str:

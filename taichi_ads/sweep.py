@@ -28,7 +28,7 @@ from . import config as config_mod
 from . import records
 from .config import RunConfig
 from .errors import ConfigError
-from .rundir import RunDir
+from .rundir import RunDir, lock_directory
 
 SWEEP_KEYS = {
     "name": "sweep name, used for the default output folder (default: the file name)",
@@ -454,6 +454,7 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
             print_fn(line)
         return 0
 
+    lock_directory(out)  # one sweep writes a sweep directory (its runs are locked by their workers)
     records.write_atomic(out / "sweep.yaml", yaml.safe_dump(sweep.resolved(), sort_keys=False))
     tasks = []
     for run, status, _ in steps:

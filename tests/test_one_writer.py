@@ -1,0 +1,96 @@
+"""One writer per run directory, nothing the user made overwritten (issue 13, section 1), with real processes."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from taichi_ads import config
+from taichi_ads.errors import ConfigError
+from taichi_ads.rundir import LOCK_FILE, RunDir
+
+from .conftest import REPO
+
+SLOW = ["--set", "population=20", "--set", "generations=100000", "--set", "episode.max_s=8", "--quiet"]
+
+
+def start(*args):
+    return subprocess.Popen([sys.executable, "-m", "taichi_ads", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=REPO)
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO,
+                          timeout=300)
+
+
+def wait_for(path, timeout=120):
+    t0 = time.time()
+    while not path.exists():
+        assert time.time() - t0 < timeout, f"{path} never appeared"
+        time.sleep(0.2)
+
+
+def test_a_second_writer_is_refused_naming_the_first_and_a_killed_one_releases(tmp_path):
+    out = tmp_path / "run"
+    first = start("run", *SLOW, "--out", str(out))
+    try:
+        wait_for(out / "history.csv")
+        second = run("run", "--set", "generations=2", "--quiet", "--out", str(out))
+        assert second.returncode == 2 and f"(PID {first.pid})" in second.stderr, second.stderr
+        resumed = run("run", "--resume", str(out), "--quiet")
+        assert resumed.returncode == 2 and f"(PID {first.pid})" in resumed.stderr, resumed.stderr
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    # kill -9 released the lock: the run resumes (to its first checkpoint's generation and one more)
+    done = RunDir(out).checkpoint().generation
+    again = run("run", "--resume", str(out), "--set", f"generations={done + 1}", "--quiet")
+    assert again.returncode == 0, again.stderr
+    assert RunDir(out).checkpoint().generation == done + 1
+
+
+def test_a_second_sweep_into_the_same_directory_is_refused(tmp_path):
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("name: lock\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\n"
+                     "runs:\n  - {name: a}\n")
+    out = tmp_path / "out"
+    first = start("sweep", str(sweep), "--out", str(out), "--workers", "1")
+    try:
+        wait_for(out / "sweep.yaml")
+        second = run("sweep", str(sweep), "--out", str(out), "--workers", "1")
+        assert second.returncode == 2 and f"(PID {first.pid})" in second.stderr, second.stderr
+    finally:
+        first.send_signal(signal.SIGINT)  # Ctrl-C: the sweep checkpoints its run and stops
+        first.wait(timeout=120)
+
+
+def test_foreign_files_and_an_empty_out_are_refused(tmp_path):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "summary.json").write_text('{"mine": true}')  # a file of the user's, and no name.txt
+    proc = run("run", "--set", "generations=1", "--out", str(mine))
+    assert proc.returncode == 2 and "holds files taichi-ads did not write (summary.json)" in proc.stderr
+    assert (mine / "summary.json").read_text() == '{"mine": true}'
+    proc = run("run", "--out", "")
+    assert proc.returncode == 2 and "--out: is empty" in proc.stderr
+
+
+def test_a_start_killed_before_its_first_generation_may_start_again(tmp_path):
+    cfg = config.resolve({"population": 4})
+    d = tmp_path / "killed"
+    RunDir.create(d, cfg, "x")
+    RunDir(d).unlock()
+    (d / ".config.yaml.abc123.tmp").write_text("half")  # a write killed midway
+    RunDir.create(d, cfg, "x")  # only our own files there: fine, and the temp file is gone
+    assert not (d / ".config.yaml.abc123.tmp").exists() and (d / LOCK_FILE).exists()
+
+
+def test_a_file_is_not_a_run_directory(tmp_path):
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(ConfigError, match="is a file"):
+        RunDir.create(f, config.resolve({}), "x")
