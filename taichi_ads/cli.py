@@ -194,8 +194,7 @@ def _cmd_run(args) -> int:
     from .evolve import Interrupted, evolve
     if not args.resume:
         RunDir.create(run_dir, cfg, name)
-    from . import runtime
-    runtime.init(args.arch, args.threads)
+    _start_taichi(args.arch, args.threads)
     from .reporters import ConsoleProgress
     reporters = [] if args.quiet else [ConsoleProgress()]
     if view:
@@ -237,8 +236,7 @@ def _cmd_eval(args) -> int:
     for ref in refs:
         load_scenario(ref)  # unknown scenario: one line before Taichi starts
     out = args.out or run.file("eval.csv")
-    from . import runtime
-    runtime.init(args.arch, args.threads)
+    _start_taichi(args.arch, args.threads)
     t0 = time.perf_counter()
     rows = evaluate.evaluate(cfg, genomes, refs, args.spawns)
     records.write_atomic(out, evaluate.eval_csv(rows))
@@ -386,7 +384,6 @@ def _cmd_fetch(args) -> int:
 
 
 def _cmd_bench(args) -> int:
-    from . import runtime
     cfg = config_mod.resolve({"scenario": args.scenario or ["town"]}, args.set)
     from .evaluate import check_spawns
     from .scenario.store import load_scenario
@@ -394,7 +391,7 @@ def _cmd_bench(args) -> int:
     if min(args.population) < 2:
         raise UserError("--population: each size must be at least 2")
     scenarios = [load_scenario(ref) for ref in cfg.scenarios]
-    runtime.init(args.arch, args.threads)
+    _start_taichi(args.arch, args.threads)
     from .bench import run_bench, format_table
     report = run_bench(cfg, scenarios, args.population, args.steps, threads=args.threads, arch=args.arch,
                        spawns=args.spawns)

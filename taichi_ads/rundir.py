@@ -173,7 +173,9 @@ class RunDir:
         differently, nothing else (the checkpoint's genomes belong to the rest), and never shorter
         than the generations already done (they cannot be undone)."""
         if not self.has("checkpoint.npz"):
-            raise ConfigError("no checkpoint.npz to resume from", file=str(self.path))
+            raise ConfigError(f"no checkpoint.npz to resume from: the run stopped before its first generation "
+                              f"finished; start it again with: taichi-ads run {self.path / 'config.yaml'} "
+                              f"--out {self.path}", file=str(self.path))
         path = self.file("config.yaml")
         saved = self.config()
         cfg = self._resolve(overrides)

@@ -94,3 +94,25 @@ def test_a_file_is_not_a_run_directory(tmp_path):
     f.write_text("x")
     with pytest.raises(ConfigError, match="is a file"):
         RunDir.create(f, config.resolve({}), "x")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("after_s", [0.4, 1.0, 2.0])
+def test_an_interrupt_at_any_moment_of_the_start_exits_130(tmp_path, sig, after_s):
+    """Ctrl-C or SIGTERM while Taichi and the libraries import (which swallowed it before) or just after."""
+    proc = start("run", *SLOW, "--out", str(tmp_path / "r"))
+    time.sleep(after_s)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert "Traceback" not in err
+
+
+def test_resume_before_the_first_checkpoint_says_start_again(tmp_path):
+    d = tmp_path / "early"
+    RunDir.create(d, config.resolve({"population": 4}), "x")
+    RunDir(d).unlock()
+    proc = run("run", "--resume", str(d))
+    assert proc.returncode == 2 and "start it again with: taichi-ads run" in proc.stderr
+    again = run("run", str(d / "config.yaml"), "--set", "generations=1", "--quiet", "--out", str(d))
+    assert again.returncode == 0, again.stderr
