@@ -420,7 +420,29 @@ COMMANDS = {"run": _cmd_run, "eval": _cmd_eval, "sweep": _cmd_sweep, "analyze": 
             "scenario": _cmd_scenario, "bench": _cmd_bench}
 
 
+_SIGNALS_SEEN: list[int] = []  # Ctrl-C or SIGTERM since main() started, even if a library swallowed it
+
+
+def _on_interrupt(signum, frame):
+    _SIGNALS_SEEN.append(signum)
+    raise KeyboardInterrupt
+
+
+def _start_taichi(arch: str, threads: int | None) -> None:
+    """Import and start Taichi; an interrupt during its ~1.5 s of imports is honoured afterwards even
+    where an imported library's catch-all handler swallowed the KeyboardInterrupt."""
+    from . import runtime
+    runtime.init(arch, threads)
+    if _SIGNALS_SEEN:
+        raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():  # before any heavy import
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, _on_interrupt)
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
