@@ -188,8 +188,9 @@ def _cmd_run(args) -> int:
             init = initial_population(cfg, cfg.init_from.run)
             cfg = init.cfg
     from .scenario.store import load_scenario
-    for ref in cfg.scenarios:
-        load_scenario(ref)  # bad scenario: fail before starting Taichi
+    scenarios = [load_scenario(ref) for ref in cfg.scenarios]  # a bad scenario fails before Taichi starts
+    from .memory import check as check_memory
+    check_memory(cfg, scenarios)  # a run that cannot fit is refused before anything is written
 
     from .evolve import Interrupted, evolve
     if not args.resume:

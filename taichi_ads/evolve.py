@@ -22,6 +22,7 @@ from .config import RunConfig, scenario_label
 from .errors import ConfigError
 from .ga import breed, seed_from_driver
 from .ga.population import PopulationFields
+from .memory import check as check_memory
 from .reporters import Generation, Recorder, Reporter
 from .rundir import RunDir
 from .scenario.store import load_scenario
@@ -89,8 +90,9 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
     n_weights = genome_size(cfg.layer_sizes)
     pop = PopulationFields(cfg.population, n_weights)
     recording = cfg.record_best and (cfg.record.every > 0 or bool(cfg.record.generations))
-    sim = EpisodeSet(cfg, [(scenario_label(ref), load_scenario(ref)) for ref in cfg.scenarios],
-                     cfg.population, cfg.episode.spawns, record=recording)
+    scenarios = [(scenario_label(ref), load_scenario(ref)) for ref in cfg.scenarios]
+    check_memory(cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
+    sim = EpisodeSet(cfg, scenarios, cfg.population, cfg.episode.spawns, record=recording)
     by_episode = sim.n_episodes > 1
 
     state = RunState()
