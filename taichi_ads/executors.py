@@ -14,6 +14,7 @@ import concurrent.futures as cf
 import contextlib
 import multiprocessing
 import os
+import signal
 import sys
 import tempfile
 import threading
@@ -56,6 +57,8 @@ def execute(task, threads: int | None) -> dict:
         if task.eval:
             _evaluate_best(run_dir, task.eval)
         return {"ok": True, "summary": summary, "wall_s": time.perf_counter() - t0}
+    except evolve_mod.Interrupted:  # its checkpoint is written; the sweep stops, not just this run
+        raise KeyboardInterrupt from None
     except Exception as exc:  # reported as this run's failure; the sweep goes on
         return {"ok": False, "error": _error_line(exc), "wall_s": time.perf_counter() - t0}
     finally:
@@ -76,16 +79,45 @@ def _evaluate_best(run_dir: Path, spec: dict) -> None:
 _worker_threads: int | None = None
 
 
+PARENT_POLL_S = 1.0  # how often a local worker checks that its sweep is still alive [s]
+
+
+_parent_gone = threading.Event()
+
+
+def _die_with_parent(parent: int) -> None:
+    """A worker whose sweep was killed (even with kill -9) must not finish the queue and idle forever:
+    once the parent is gone it sends itself SIGTERM, so the run in hand checkpoints, and `_run_local`
+    then ends the process (an idle worker ends at once: SIGTERM's default action)."""
+    while True:
+        time.sleep(PARENT_POLL_S)
+        if os.getppid() != parent:
+            _parent_gone.set()
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(60)
+            os._exit(1)  # the run in hand did not stop within a minute
+
+
 def _init_local_worker(threads: int) -> None:
     global _worker_threads
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
+    threading.Thread(target=_die_with_parent, args=(os.getppid(),), daemon=True).start()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the sweep, which stops its workers
     from . import runtime
     runtime.init("cpu", threads=threads)
     _worker_threads = threads
 
 
 def _run_local(task) -> dict:
-    return execute(task, _worker_threads)
+    if _parent_gone.is_set():
+        os._exit(1)
+    try:
+        outcome = execute(task, _worker_threads)
+    except KeyboardInterrupt:  # SIGTERM from the stopping sweep: the run checkpointed; take no next task
+        os._exit(1)
+    if _parent_gone.is_set():  # nobody is left to report to
+        os._exit(1)
+    return outcome
 
 
 def run_local(tasks, workers: int, scheduler: str | None = None) -> Iterator[tuple]:
@@ -120,7 +152,13 @@ def run_local(tasks, workers: int, scheduler: str | None = None) -> Iterator[tup
             except Exception as exc:  # the worker process died (crash, out of memory)
                 outcome = {"ok": False, "error": f"worker died: {_error_line(exc)}", "wall_s": 0.0}
             yield task, outcome
-    except BaseException:
+    except BaseException:  # Ctrl-C or SIGTERM: each worker checkpoints its run and exits, then the pool ends
+        procs = list(getattr(pool, "_processes", {}).values())
+        for proc in procs:
+            with contextlib.suppress(OSError):
+                proc.terminate()  # SIGTERM: the worker's run writes its checkpoint; the worker exits
+        for proc in procs:
+            proc.join(timeout=60)
         pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)

@@ -1,0 +1,70 @@
+"""A sweep leaves nothing running: kill -9 or SIGTERM of the sweep ends its workers within seconds,
+and SIGTERM behaves as Ctrl-C does (checkpoints written, exit 130, the resume hint). Real processes."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from .conftest import REPO
+
+SWEEP = ("name: signals\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\n"
+         "runs:\n  - {name: a}\n  - {name: b}\n  - {name: c}\n")
+
+
+def workers_of(pid):
+    out = subprocess.run(["pgrep", "-P", str(pid), "-f", "spawn_main"], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+def alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:
+        return f.read().split()[2] != "Z"
+
+
+def start_sweep(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(SWEEP)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(path), "--out", str(out),
+                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    t0 = time.time()
+    while len(list(out.glob("runs/*/checkpoint.npz"))) < 2:  # both workers are evolving
+        assert time.time() - t0 < 180 and proc.poll() is None, "the sweep never got going"
+        time.sleep(0.5)
+    workers = workers_of(proc.pid)
+    assert len(workers) == 2
+    return proc, out, workers
+
+
+def gone_within(pids, seconds):
+    t0 = time.time()
+    while any(alive(p) for p in pids):
+        if time.time() - t0 > seconds:
+            return False
+        time.sleep(0.2)
+    return True
+
+
+def test_kill_9_of_a_sweep_ends_its_workers(tmp_path):
+    proc, out, workers = start_sweep(tmp_path)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert gone_within(workers, 10), [p for p in workers if alive(p)]
+
+
+def test_sigterm_of_a_sweep_checkpoints_and_exits_130(tmp_path):
+    proc, out, workers = start_sweep(tmp_path)
+    before = {p: p.stat().st_mtime for p in out.glob("runs/*/checkpoint.npz")}
+    proc.send_signal(signal.SIGTERM)
+    said, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert f"--out {out} to continue" in said + err and "Traceback" not in err
+    assert gone_within(workers, 10)
+    after = {p: p.stat().st_mtime for p in out.glob("runs/*/checkpoint.npz")}
+    assert set(before) <= set(after)
