@@ -24,7 +24,7 @@ from .ga import breed, seed_from_driver
 from .ga.population import PopulationFields
 from .memory import check as check_memory
 from .reporters import Generation, Recorder, Reporter
-from .rundir import RunDir
+from .rundir import RunDir, lock_directory, unlock_directory
 from .scenario.store import load_scenario
 from .sim.episodes import EpisodeSet, aggregate
 from .sim.policy import genome_size
@@ -86,6 +86,14 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
     initial_driver (n_weights,) unchanged plus mutated copies; else random genomes.
     """
     out_dir = Path(out_dir)
+    lock_directory(out_dir)  # held already when RunDir.create made it; released when evolve returns
+    try:
+        return _evolve(cfg, name, out_dir, resume, reporters, threads, arch, initial_genomes, initial_driver)
+    finally:
+        unlock_directory(out_dir)
+
+
+def _evolve(cfg, name, out_dir, resume, reporters, threads, arch, initial_genomes, initial_driver) -> dict:
     reporters = [Recorder(), *reporters]
     n_weights = genome_size(cfg.layer_sizes)
     pop = PopulationFields(cfg.population, n_weights)
@@ -106,6 +114,12 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
                          best_generation=ckpt.best_generation, wall_s=ckpt.wall_s,
                          episode_history=list(ckpt.episode_history or []))
         start_gen = ckpt.generation
+        # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
+        # checkpoint's own copy is the truth, written back before anything else
+        records.write_atomic(out_dir / "history.csv", records.history_csv(state.history))
+        if by_episode:
+            records.write_atomic(out_dir / "history_by_episode.csv",
+                                 records.episode_history_csv(state.episode_history))
     elif initial_genomes is not None:
         pop.load_genomes(initial_genomes)
     elif initial_driver is not None:

@@ -97,11 +97,28 @@ class RunDir:
         return self.path.name
 
     def history(self) -> list[dict]:
+        """history.csv's rows; a ConfigError when it is unreadable or disagrees with the checkpoint
+        (`--resume` rebuilds it from the checkpoint's own copy)."""
         path = self._require("history.csv", ": the run has not finished a generation yet")
         try:
-            return records.read_history(path)
+            rows = records.read_history(path)
         except _DAMAGED as exc:
-            raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
+            raise ConfigError(f"unreadable: {_one_line(exc)}; --resume rebuilds it from checkpoint.npz",
+                              file=str(path)) from None
+        if self.has("checkpoint.npz"):
+            done = self.checkpoint().generation
+            if len(rows) != done:
+                raise ConfigError(f"holds {len(rows)} generations, checkpoint.npz {done}; --resume rebuilds it "
+                                  "from the checkpoint", file=str(path))
+        return rows
+
+    def records_problem(self) -> str | None:
+        """Why the run's records disagree (history.csv against the checkpoint), or None."""
+        try:
+            self.history()
+        except ConfigError as exc:
+            return exc.line()
+        return None
 
     def checkpoint(self) -> records.Checkpoint:
         path = self._require("checkpoint.npz")

@@ -350,13 +350,22 @@ def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
         diff = [k for k in b if a.get(k) != b[k] and k not in ("generations", "checkpoint_every")]
         return "changed", "differs in " + ", ".join(f"{k} ({a.get(k)!r} -> {b[k]!r})" for k in diff[:4])
     finished = folder.has("summary.json")
-    done = folder.summary()["generations_done"] if finished else 0
+    try:
+        done = folder.summary()["generations_done"] if finished else 0
+    except ConfigError:  # a damaged summary: the checkpoint says how far the run got
+        finished, done = False, 0
     if folder.has("checkpoint.npz"):
-        done = max(done, folder.checkpoint().generation)
+        try:
+            done = max(done, folder.checkpoint().generation)
+        except ConfigError as exc:
+            return "restart", f"its checkpoint is unusable ({exc.message})"
     if done > run.config.generations:
         return "changed", f"has {done} generations done, the sweep asks for {run.config.generations}"
-    if done == run.config.generations and finished:
-        return "done", f"{done} generations"
+    if done == run.config.generations and finished and folder.has("history.csv"):
+        problem = folder.records_problem()
+        if problem is None:
+            return "done", f"{done} generations"
+        return "resume", "its records disagree; the resume rebuilds them"
     if folder.has("checkpoint.npz"):
         return "resume", f"from generation {done}"
     return "restart", "no checkpoint yet"
