@@ -455,6 +455,12 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        # a file the user named cannot be written or read (permissions, a folder in the way, a full disk)
+        print(f"taichi-ads: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except Exception:  # a bug: keep the traceback for the report
         traceback.print_exc()
         print("taichi-ads: unexpected error (a bug: please report it with the traceback above)",

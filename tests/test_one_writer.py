@@ -116,3 +116,18 @@ def test_resume_before_the_first_checkpoint_says_start_again(tmp_path):
     assert proc.returncode == 2 and "start it again with: taichi-ads run" in proc.stderr
     again = run("run", str(d / "config.yaml"), "--set", "generations=1", "--quiet", "--out", str(d))
     assert again.returncode == 0, again.stderr
+
+
+def test_paths_that_cannot_be_written_are_one_line_and_exit_2(tmp_path):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    cases = [
+        (["run", "--set", "generations=1", "--out", str(blocker / "run")], "cannot write here: Not a directory"),
+        (["run", "--set", "generations=1", "--out", str(tmp_path / ("x" * 300))], "File name too long"),
+        (["scenario", "build", str(blocker)], "afile"),  # a text file that is no scenario
+    ]
+    (tmp_path / "bin.dat").write_bytes(bytes(range(256)) * 8)
+    cases.append((["scenario", "build", str(tmp_path / "bin.dat")], "is not UTF-8 text (byte 128)"))
+    for args, says in cases:
+        proc = run(*args)
+        assert proc.returncode == 2 and says in proc.stderr and proc.stderr.count("\n") == 1, (args, proc.stderr)

@@ -270,6 +270,9 @@ def read_spec(path) -> dict:
         text = Path(path).read_text(encoding="utf-8")
     except OSError as e:
         raise ScenarioError(f"cannot read the scenario file ({e.strerror})", file=str(path)) from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"is not UTF-8 text (byte {e.start}): a scenario is a YAML file or an OSM extract "
+                            "named .osm, .osm.pbf, .osm.bz2 or .osm.gz", file=str(path)) from None
     try:
         spec = yaml.safe_load(text)
     except yaml.YAMLError as e:
