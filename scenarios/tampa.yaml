@@ -14,19 +14,20 @@
 #   highway_classes: [...] drivable OSM highway classes (default: motorway to service, the links)
 #
 # Tampa Heights, just north of downtown Tampa, FL: a loop of about 2 km through the street grid,
-# north on North Tampa Street, east on East Emily Street, south on North Florida Avenue and west
-# on East Columbus Drive. Get the data with `taichi-ads scenario fetch tampa`.
+# south on North Tampa Street, east on East Columbus Drive, north on North Florida Avenue and west
+# on East Emily Street: the way the one-way pair runs (Tampa Street southbound, Florida Avenue
+# northbound). Get the data with `taichi-ads scenario fetch tampa`.
 name: tampa
 kind: osm
 source: tampa_heights.osm
 bbox: [27.9649, -82.4730, 27.9786, -82.4539]
-spawn: {lat: 27.967355, lon: -82.460886, heading_deg: 90}   # the route start, heading north
+spawn: {lat: 27.967355, lon: -82.460886, heading_deg: -90}   # the route start, heading south
 route:
   via:
     - [27.967355, -82.460886]   # North Tampa Street at East Columbus Drive
-    - [27.975210, -82.460911]   # North Tampa Street at East Emily Street
-    - [27.975207, -82.459425]   # North Florida Avenue at East Emily Street
     - [27.966890, -82.459448]   # North Florida Avenue at East Columbus Drive
+    - [27.975207, -82.459425]   # North Florida Avenue at East Emily Street
+    - [27.975210, -82.460911]   # North Tampa Street at East Emily Street
     - [27.967355, -82.460886]
 waypoint_spacing_m: 10
 credits: "© OpenStreetMap contributors"

@@ -21,7 +21,7 @@ from .errors import ConfigError, UserError
 from .rundir import RunDir
 from .scenario.spawns import MAX_SPAWNS
 
-END_ORDER = ("route_end", "timed_out", "stalled", "collided")
+END_ORDER = ("route_end", "timed_out", "stalled", "collided", "wrong_way")
 
 
 # ---------------------------------------------------------------- choosing drivers

@@ -10,7 +10,7 @@
 | `rank` | (R,) i32 | 0 = best by the generation's (aggregated) fitness |
 | `fitness` | (R,) f32 | the fitness it was ranked by |
 | `end` | (R,) i8 | why it stopped: an index into `end_names` |
-| `end_names` | (5,) str | driving, collided, stalled, timed_out, route_end |
+| `end_names` | (6,) str | driving, collided, stalled, timed_out, route_end, wrong_way |
 | `steps` | (R,) i32 | steps driven: poses 0..steps are real, later ones repeat the last |
 | `start` | (R, 5) i32 | pose 0, quantised: x, y, z [cm], heading [2 pi / 8192 rad, 0.044 deg], speed [cm/s] |
 | `delta` | (R, 5, T) i8 or i16 | each quantity's change per step, in those units (i8 when every change fits) |
@@ -33,7 +33,7 @@ from . import records
 from .errors import ConfigError
 
 FOLDER = "recordings"
-END_NAMES = ("driving", "collided", "stalled", "timed_out", "route_end")  # = sim.vehicles.END_NAMES
+END_NAMES = ("driving", "collided", "stalled", "timed_out", "route_end", "wrong_way")  # = sim.vehicles.END_NAMES
 HEADING_UNIT = 2.0 * np.pi / 8192.0  # [rad]
 HEADING_TURN = 8192  # heading units per full turn
 _KEYS = ("generation", "dt_s", "genome", "rank", "fitness", "end", "end_names", "steps", "start", "delta")

@@ -22,8 +22,8 @@ MAX_BACKGROUND_PX = 25_000_000  # follow mode's pre-rendered map (75 MB RGB); th
 ROUTE_WIDTH_M = 2.5  # the route band's width [m], 4 to 14 px (a band, not a road)
 _U_TOL = 1e-6  # = sim.track._U_TOL: a ray through a wall's end point still hits it
 
-COLLIDED, STALLED, TIMED_OUT, ROUTE_END = (END_NAMES.index(n) for n in
-                                           ("collided", "stalled", "timed_out", "route_end"))
+COLLIDED, STALLED, TIMED_OUT, ROUTE_END, WRONG_WAY = (END_NAMES.index(n) for n in
+                                                      ("collided", "stalled", "timed_out", "route_end", "wrong_way"))
 
 # Every colour drawn is an entry of the GIF palette below, so quantising finds each exactly.
 BG = (244, 243, 238)
@@ -40,6 +40,7 @@ GREY_CAR = (150, 150, 150)
 X_MARK = (20, 20, 20)
 STALL_MARK = (255, 150, 0)
 FLAG_MARK = (0, 150, 60)
+NO_ENTRY_MARK = (200, 16, 46)  # wrong way: a no-entry sign, a crimson disc with a white bar
 RAY = (220, 30, 140)
 VIEW_BOX = (228, 26, 28)
 # viridis at 9 stops (matplotlib's table); ranks sample it, best-but-one yellow, worst purple
@@ -50,7 +51,7 @@ RANK_COLOURS = [tuple(round(v) for v in c) for c in
                 (np.array([np.interp(np.linspace(0, 8, N_RANK_COLOURS), np.arange(9), _VIRIDIS[:, ch])
                            for ch in range(3)]).T)]
 _NAMED = [BG, WALL, ROUTE, INSET_WALL, INSET_ROUTE, TEXT, PANEL, PANEL_EDGE, OUTLINE, BEST, GREY_CAR,
-          STALL_MARK, FLAG_MARK, RAY, *RANK_COLOURS]
+          STALL_MARK, FLAG_MARK, NO_ENTRY_MARK, RAY, *RANK_COLOURS]
 
 
 @lru_cache(maxsize=1)
@@ -142,6 +143,11 @@ def _draw_x(draw: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
 
 def _draw_ring(draw: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
     draw.ellipse([cx - r, cy - r, cx + r, cy + r], outline=STALL_MARK, width=2)
+
+
+def _draw_no_entry(draw: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
+    draw.ellipse([cx - r, cy - r, cx + r, cy + r], fill=NO_ENTRY_MARK, outline=PANEL, width=1)
+    draw.rectangle([cx - 0.6 * r, cy - 0.18 * r, cx + 0.6 * r, cy + 0.18 * r], fill=PANEL)
 
 
 def _draw_flag(draw: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
@@ -243,7 +249,7 @@ class FrameRenderer:
     def _make_legend(self) -> Image.Image:
         f = self.small
         rows = [("best car", "best"), ("collided", COLLIDED), ("stalled", STALLED), ("timed out", TIMED_OUT),
-                ("route end", ROUTE_END)]
+                ("route end", ROUTE_END), ("wrong way", WRONG_WAY)]
         line = round(f.size * 1.5)
         icon = 2 * line
         width = icon + max(int(f.getlength(t)) for t, _ in rows) + 10
@@ -281,6 +287,8 @@ class FrameRenderer:
             _draw_ring(draw, cx, cy, 1.6 * r)
         elif kind == ROUTE_END:
             _draw_flag(draw, cx, cy, r)
+        elif kind == WRONG_WAY:
+            _draw_no_entry(draw, cx, cy, r)
 
     # ------------------------------------------------------------ per frame
 
@@ -421,7 +429,7 @@ class FrameRenderer:
             draw.ellipse([cx - length_px, cy - length_px, cx + length_px, cy + length_px], outline=BEST, width=2)
         r = max(5.0, 0.4 * length_px)
         for i in np.argsort(-rank, kind="stable"):
-            if end[i] in (COLLIDED, STALLED, ROUTE_END):
+            if end[i] in (COLLIDED, STALLED, ROUTE_END, WRONG_WAY):
                 self._draw_mark(draw, int(end[i]), *centres[i], r)
 
     def _draw_hud(self, draw, hud: dict[str, str]) -> None:

@@ -6,8 +6,10 @@ way gets a height profile along its arc length, ramping where it meets ways of a
 shared nodes; (3) per level, the buffered ways are unioned and cleaned into an area whose
 boundary becomes walls (z range about the local road height) and whose interior becomes surface
 triangles; (4) wall pieces of one level lying inside another level's area at about the same height
-(a ramp's foot on its street) are dropped so cars drive across the joint. Route and spawn come from
-`routing`. Imports numpy, shapely, `errors` and `scenario.{core, mesh, roads, routing}`; no Taichi.
+(a ramp's foot on its street) are dropped so cars drive across the joint; (5) one-way ways become the
+way pieces of the one-way rule (`oneway`). Route and spawn come from `routing` and `explore`, keeping
+to one-way directions; a given spawn heading against one is an error. Imports numpy, shapely,
+`errors` and `scenario.{core, mesh, oneway, roads, routing, explore}`; no Taichi.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from .mesh import (CLEAN_M, MIN_HOLE_M2, SIMPLIFY_M, WALL_ABOVE_M, WALL_BELOW_M,
                    triangulate_area)
 from .roads import RoadMap
 from .explore import auto_spawn, explore_route
+from .oneway import piece_under, way_pieces, wrong_way
 from .routing import WayIndex, road_graph, route_via, snap_spawn
 
 CREDITS = "© OpenStreetMap contributors"
@@ -341,6 +344,7 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
         faces.append(f + offset)
         offset += len(v)
     walls = level_walls(areas, surfaces)
+    pieces, piece_way = way_pieces(index, levels.level, levels.crossings, heights)
 
     graph = road_graph(index)
     kind = route[0] if route else None
@@ -360,6 +364,11 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     else:
         raise ScenarioError(f"spawn must be ('auto',) or (x, y, heading_rad), not {spawn!r}",
                             file=roadmap.source, key="spawn")
+    for x, y, z, heading in spawns:
+        if wrong_way(pieces, x, y, z, heading):
+            w = int(piece_way[piece_under(pieces, x, y, z)])
+            raise ScenarioError(f"spawn at ({x:.1f}, {y:.1f}) m heads against the one-way direction of "
+                                f"'{index.name(w)}' (way {ways[w].id})", file=roadmap.source, key="spawn")
 
     meta = dict(metadata or {})
     meta.setdefault("source", roadmap.source)
@@ -368,14 +377,15 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
                 road_km=float(sum(index.s_nodes[w][-1] for w in range(len(ways))) / 1000.0),
                 n_ways=len(ways), width_rules=dict(Counter(w.width_rule for w in ways)),
                 levels={str(k): int(v) for k, v in Counter(levels.level.tolist()).items()},
-                n_lifted=int(levels.lifted.sum()),
+                n_lifted=int(levels.lifted.sum()), n_oneway_ways=int(sum(w.oneway for w in ways)),
                 area_m2=float(shapely.union_all(list(areas.values())).area),
                 layer_height_m=layer_height_m, build_s=round(time.perf_counter() - t0, 3))
     if rt.note:
         meta["route_note"] = rt.note
     return Scenario(name=name, walls=walls, vertices=np.vstack(verts),
                     faces=np.vstack(faces).astype(np.int32),
-                    route=rt.waypoints, route_closed=rt.closed, spawns=spawns, metadata=meta, cell_m=cell_m)
+                    route=rt.waypoints, route_closed=rt.closed, spawns=spawns, metadata=meta, cell_m=cell_m,
+                    way_pieces=pieces)
 
 
 def city_parts(roadmap: RoadMap, layer_height_m: float = LAYER_HEIGHT_M, ramp_m: float = RAMP_M):

@@ -104,6 +104,9 @@ class Scenario:
     spawns: np.ndarray  # (n_spawns, 4) f64: x, y, z [m], heading [rad, 0 = east, ccw]
     metadata: dict = field(default_factory=dict)  # source, credits, origin lat/lon, build info
     cell_m: float = DEFAULT_CELL_M  # grid cell edge for walls and surface [m]
+    # (n_pieces, 8) f64 the one-way rule's way pieces: x0, y0, x1, y1 [m] (the allowed direction),
+    # z_min, z_max [m], half width [m], oneway (1, or 0: two-way or a junction area); see scenario.oneway
+    way_pieces: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
 
     def __post_init__(self):
         if len(self.route) < 2:
@@ -150,6 +153,15 @@ class Scenario:
         return build_grid(self.bounds, self.cell_m, boxes, segments=w[:, :4])
 
     @cached_property
+    def way_piece_grid(self) -> GridIndex:
+        """The way pieces by the cells their band (centre-line +- half width) may touch; the walls' grid."""
+        p = np.asarray(self.way_pieces, dtype=np.float64).reshape(-1, 8)
+        r = p[:, 6]
+        boxes = np.stack([np.minimum(p[:, 0], p[:, 2]) - r, np.minimum(p[:, 1], p[:, 3]) - r,
+                          np.maximum(p[:, 0], p[:, 2]) + r, np.maximum(p[:, 1], p[:, 3]) + r], axis=1)
+        return build_grid(self.bounds, self.cell_m, boxes)
+
+    @cached_property
     def surface_grid(self) -> GridIndex:
         tri = self.vertices[self.faces][:, :, :2]
         boxes = np.concatenate([tri.min(axis=1), tri.max(axis=1)], axis=1)
@@ -172,7 +184,7 @@ class Scenario:
 
     # ------------------------------------------------------------ persistence
 
-    _ARRAYS = ("walls", "vertices", "faces", "route", "spawns")
+    _ARRAYS = ("walls", "vertices", "faces", "route", "spawns", "way_pieces")
 
     def to_npz_bytes(self) -> bytes:
         buf = io.BytesIO()
@@ -186,6 +198,6 @@ class Scenario:
     def from_npz_bytes(cls, data: bytes) -> "Scenario":
         with np.load(io.BytesIO(data)) as z:
             meta = json.loads(z["meta"].tobytes().decode())
-            arrays = {k: z[k] for k in cls._ARRAYS}
+            arrays = {k: z[k] for k in cls._ARRAYS if k in z}  # way_pieces came later
         return cls(name=meta["name"], route_closed=meta["route_closed"], cell_m=meta["cell_m"],
                    metadata=meta["metadata"], **arrays)

@@ -2,15 +2,18 @@
 
 A loop of about `route.length_m` (1 km by default) on through roads, with no turn sharper than a car
 can take (no U-turns, no hops between the carriageways of a divided road), found by a search bounded
-in steps and seconds; the spawn on a straight stretch heading along it. When no such loop exists the
-best open path is used and the Route carries a note saying so. Imports numpy, networkx and `routing`.
+in steps and seconds; the spawn on a straight stretch heading along it. Loops and paths keep to
+one-way directions (see `routing`). When no such loop exists the best open path is used and the
+Route carries a note saying so. Imports numpy, networkx and `routing`.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import replace
+from functools import cached_property
 
 import networkx as nx
 import numpy as np
@@ -18,7 +21,7 @@ from shapely.geometry import Point
 
 from ..errors import ScenarioError
 from .roads import RoadMap
-from .routing import Route, WayIndex, _finish, _flat, _path_points, road_graph
+from .routing import Route, WayIndex, _finish, _flat, _path_points, directed, drivable, road_graph
 
 # ---------------------------------------------------------------- explored routes
 
@@ -103,9 +106,11 @@ def _heading_deg(p, span_m: float) -> float:
 class _Arcs:
     """The junction-to-junction chains near the centre as directed arcs 2c (forward) and 2c + 1.
 
-    Per arc: ends, length, width x length, minor length, twice its shoelace area and the headings
-    leaving and entering over TURN_SPANS_M[0]; whether a chain's own bends are drivable is worked
-    out when the search first reaches it, so the cost follows the search, not the map.
+    Per arc: ends, length, width x length, minor length, twice its shoelace area, the headings
+    leaving and entering over TURN_SPANS_M[0] and whether one-way directions allow it; whether a
+    chain's own bends are drivable is worked out when the search first reaches it, so the cost
+    follows the search, not the map. Walks are grown only along allowed arcs; `back` is the same
+    arcs for walks that are reversed into the route (arc i usable when i ^ 1 is allowed).
     """
 
     def __init__(self, g: nx.Graph, index: WayIndex, nodes: list, xy: np.ndarray, centre: np.ndarray,
@@ -129,7 +134,7 @@ class _Arcs:
                     seen.add((b, a))
                 self.chains.append(path)
         self.u, self.v, self.len, self.wl, self.minor, self.area2 = [], [], [], [], [], []
-        self.h_out, self.h_in = [], []
+        self.h_out, self.h_in, self.allowed = [], [], []
         span = TURN_SPANS_M[0]
         for path in self.chains:  # arc 2c runs path[0] -> path[-1], arc 2c + 1 back
             p = [tuple(g.nodes[n]["xy"]) for n in path]
@@ -147,12 +152,25 @@ class _Arcs:
             self.area2 += [area2, -area2]
             self.h_out += [h0, h1 + 180.0]
             self.h_in += [h1, h0 + 180.0]
-        self.out: dict = {}
+            self.allowed += [all(drivable(e, a, b) for e, a, b in zip(edges, path[:-1], path[1:])),
+                             all(drivable(e, b, a) for e, a, b in zip(edges, path[:-1], path[1:]))]
+        self.out_all: dict = {}  # node -> arcs leaving it, allowed or not
         for i, a in enumerate(self.u):
             if self.u[i] != self.v[i]:
-                self.out.setdefault(a, []).append(i)
+                self.out_all.setdefault(a, []).append(i)
+        self.out = {a: [i for i in arcs if self.allowed[i]] for a, arcs in self.out_all.items()}
+        self.has_oneway = not all(self.allowed)
         self._ok: dict[int, bool] = {}
         self._succ: dict[int, list] = {}
+
+    @cached_property
+    def back(self) -> "_Arcs":
+        """These arcs for walks driven in reverse: arc i may be walked when arc i ^ 1 is allowed."""
+        m = copy.copy(self)
+        m.allowed = [self.allowed[i ^ 1] for i in range(len(self.allowed))]
+        m.out = {a: [i for i in arcs if m.allowed[i]] for a, arcs in self.out_all.items()}
+        m._succ = {}
+        return m
 
     def xy(self, c: int) -> np.ndarray:
         """(n, 2) chain c's node positions [m]."""
@@ -328,9 +346,10 @@ def _loops_through(arcs: _Arcs, seed: int, target: float, max_turns: int, dist_b
     within reach: a single walk would have to try every 3-turn walk first."""
     u0, hi = arcs.u[seed], EXPLORE_LONGEST * target
     outs, used = _halves(arcs, [seed], u0, max_turns, 0.5 * hi, hi, dist_back, steps, deadline)
-    firsts = [r for r in arcs.out.get(u0, []) if r >> 1 != seed >> 1 and arcs.ok(r)
+    back = arcs.back  # the back half is walked out of u0, then driven reversed
+    firsts = [r for r in back.out.get(u0, []) if r >> 1 != seed >> 1 and arcs.ok(r)
               and arcs.turn(r ^ 1, seed) <= MAX_TURN_DEG]
-    backs, more = _halves(arcs, firsts, u0, max_turns, 0.5 * hi, hi, dist_back, steps - used, deadline)
+    backs, more = _halves(back, firsts, u0, max_turns, 0.5 * hi, hi, dist_back, steps - used, deadline)
     used += more
     by_end: dict = {}
     for b in backs:
@@ -427,14 +446,17 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
     n_chains = len(arcs.chains)
     dist = arcs.distances(centre)
     closest = float(dist.min()) if n_chains else 0.0
-    near = [c for c in np.flatnonzero(dist <= closest + EXPLORE_SEED_NEAR_M).tolist() if arcs.ok(2 * c)]
+    near = [c for c in np.flatnonzero(dist <= closest + EXPLORE_SEED_NEAR_M).tolist()
+            if arcs.ok(2 * c) and (arcs.allowed[2 * c] or arcs.allowed[2 * c + 1])]
     near.sort(key=lambda c: (-round(arcs.wl[2 * c] / max(arcs.len[2 * c], 1e-9), 1), dist[c]))
-    # a loop through a chain runs along it one way or the other: forward seeds find every loop
-    seeds = [2 * c for c in near[:EXPLORE_SEEDS] if arcs.u[2 * c] != arcs.v[2 * c]]
+    # a loop through a chain runs along it one way or the other: forward seeds find every loop, unless
+    # one-way arcs allow some loops only one way round; then each allowed direction seeds
+    seeds = [i for c in near[:EXPLORE_SEEDS] if arcs.u[2 * c] != arcs.v[2 * c]
+             for i in ((2 * c, 2 * c + 1) if arcs.has_oneway else (2 * c,)) if arcs.allowed[i]]
 
     loops: dict = {}
     for c in near:  # a ring off one junction is a loop by itself
-        i = 2 * c
+        i = 2 * c if arcs.allowed[2 * c] else 2 * c + 1
         if arcs.u[i] == arcs.v[i] and arcs.turn(i, i) <= MAX_TURN_DEG:
             thin = 0.5 * abs(arcs.area2[i]) < EXPLORE_MIN_ROUNDNESS * arcs.len[i] ** 2
             loops[frozenset([c])] = (_score(arcs.len[i], arcs.wl[i], arcs.minor[i], 0, length_m)
@@ -451,13 +473,14 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
     # no loop, or only short ones: the best open path, grown from the seeds, then back from its start
     paths: dict = {}
     t_end = t0 + EXPLORE_BUDGET_S
-    _find_paths(arcs, seeds + [i ^ 1 for i in seeds], length_m, EXPLORE_BUDGET // 2,
+    _find_paths(arcs, [i for i in dict.fromkeys(seeds + [i ^ 1 for i in seeds]) if arcs.allowed[i]],
+                length_m, EXPLORE_BUDGET // 2,
                 max(t_end - 0.5 * (t_end - time.perf_counter()), time.perf_counter() + 0.1), paths)
     best = min(paths.values(), default=None)
     if best is not None and sum(arcs.len[i] for i in best[1]) < length_m:
         walk, back_paths = best[1], {}
         start = walk[0] ^ 1  # the first arc reversed: walks from it extend the path backwards
-        _find_paths(arcs, [start], length_m - sum(arcs.len[i] for i in walk) + arcs.len[start],
+        _find_paths(arcs.back, [start], length_m - sum(arcs.len[i] for i in walk) + arcs.len[start],
                     EXPLORE_BUDGET // 4, max(t_end, time.perf_counter() + 0.1), back_paths,
                     visited0=arcs.nodes(walk))
         ext = min(back_paths.values(), default=(0.0, (start,)))[1]
@@ -472,9 +495,10 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
         return off_target
     # every path near the centre turns sharply somewhere: the longest shortest path (double sweep)
     start = min(g, key=lambda n: float(np.linalg.norm(g.nodes[n]["xy"] - centre)))
-    far = nx.single_source_dijkstra_path_length(g, start, weight="length")
+    dg = directed(g)
+    far = nx.single_source_dijkstra_path_length(dg, start, weight="length")
     a = max(far, key=far.get)
-    dist_a, sweep = nx.single_source_dijkstra(g, a, weight="length")
+    dist_a, sweep = nx.single_source_dijkstra(dg, a, weight="length")
     b = max(dist_a, key=dist_a.get)
     if a == b:
         raise ScenarioError("the road network near the centre has no path to drive", file=roadmap.source,

@@ -1,9 +1,10 @@
 """`Rollout`: every car of a population driving one scenario, in fused multi-step kernels.
 
 One launch advances every car (outer loop, parallel) by up to `episode.chunk_steps` steps
-(inner loop, serial per car): sense -> act -> integrate -> collide -> fitness -> stall. A car's
-computation reads only its own state, so results do not depend on the thread count or on the
-other cars. The host checks 'all frozen' between launches through a 0-D counter.
+(inner loop, serial per car): sense -> act -> integrate -> collide -> fitness -> stall, and the
+one-way rule (`rules.oneway: freeze`; compiled out otherwise). A car's computation reads only its
+own state, so results do not depend on the thread count or on the other cars. The host checks
+'all frozen' between launches through a 0-D counter.
 
 A car is one episode: slot i drives genome i // K from start pose i % K of the K spawn poses, so
 every genome drives every spawn in the same launch and, K = 1, slot i is genome i.
@@ -22,7 +23,7 @@ from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import TrackFields
 from ..scenario.spawns import SpawnSet, route_spawns
-from .vehicles import COLLIDED, DRIVING, ROUTE_END, STALLED, TIMED_OUT, VehicleFields
+from .vehicles import COLLIDED, DRIVING, ROUTE_END, STALLED, TIMED_OUT, WRONG_WAY, VehicleFields
 
 CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)
 
@@ -51,6 +52,8 @@ class Rollout:
         self.dt = float(cfg.episode.dt_s)
         self.observer = Observer(cfg)
         self.collide_z_m = float(cfg.sensors.height_m)  # walls are tested at the ray height
+        # rules.oneway: freeze: heading against a one-way piece freezes (a map without one has no pieces)
+        self.oneway_freeze = cfg.rules.oneway == "freeze" and self.track.n_pieces > 0
 
         self.collisions = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) wall contacts begun [-]
         self.touching = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) 1 while in contact with a wall
@@ -102,7 +105,7 @@ class Rollout:
 
     @ti.func
     def _step(self, i, keep_driving, max_steps):
-        """One physics step of car i: sense, act, integrate, collide, fitness, stall."""
+        """One physics step of car i: sense, act, integrate, collide, fitness, the freezing rules."""
         v, tr = self.vehicles, self.track
         # observe, then act
         self.observer.observe(i, tr, v, self.sensors, self.fitness_fields, self.policy)
@@ -124,9 +127,14 @@ class Rollout:
         self.fitness_fields.update(tr, i, v.x[i], v.y[i])
         v.steps[i] += 1
         stalled = self.fitness_fields.stalled(i)
+        wrong_way = False
+        if ti.static(self.oneway_freeze):
+            wrong_way = tr.wrong_way(v.x[i], v.y[i], z, v.heading[i])
         if keep_driving == 0:
             if hit:
                 v.frozen[i] = COLLIDED
+            elif wrong_way:
+                v.frozen[i] = WRONG_WAY
             elif self.fitness_fields.at_route_end(tr, i):
                 v.frozen[i] = ROUTE_END
             elif stalled:

@@ -1,8 +1,9 @@
 """`TrackFields`: one `Scenario` uploaded to Taichi once, read-only in kernels.
 
 Owns the geometry queries every car makes each step: the road height and slope under a point,
-ray-vs-wall distance (a DDA walk through the wall grid, so its cost does not grow with the map)
-and car-rectangle-vs-wall contact. Grid sizes are fixed for the object's life, so they are plain
+ray-vs-wall distance (a DDA walk through the wall grid, so its cost does not grow with the map),
+car-rectangle-vs-wall contact and the one-way rule's "wrong way here?" (the way piece under a
+point, `scenario.oneway`). Grid sizes are fixed for the object's life, so they are plain
 attributes baked into kernels. Imports only the scenario contract.
 """
 
@@ -113,6 +114,26 @@ class TrackFields:
         self._pending.append((self.surf_start, sg.start.astype(np.int32)))
         self._pending.append((self.surf_items, np.resize(sg.items.astype(np.int32), max(1, len(sg.items)))))
 
+        # one-way rule: way pieces (scenario.oneway) indexed on the walls' grid by their bands
+        pieces = np.asarray(sc.way_pieces, np.float64).reshape(-1, 8)
+        pg = sc.way_piece_grid
+        assert (pg.origin, pg.cell_m, pg.nx, pg.ny) == (wg.origin, wg.cell_m, wg.nx, wg.ny)
+        self.n_pieces = len(pieces)
+        npc = max(1, self.n_pieces)
+        self.piece_seg = ti.Vector.field(4, ti.f32, shape=npc)  # (n_pieces,) x0, y0, x1, y1 [m], the allowed direction
+        self.piece_info = ti.Vector.field(4, ti.f32, shape=npc)  # (n_pieces,) z_min, z_max, half width [m], oneway 1/0
+        self.piece_start = ti.field(ti.i32, shape=self.nx * self.ny + 1)  # (n_cells + 1,) CSR offsets
+        self.piece_items = ti.field(ti.i32, shape=max(1, len(pg.items)))  # (n_entries,) piece index
+        info = np.tile(np.array([_BIG, -_BIG, 0.0, 0.0], np.float32), (npc, 1))  # padding: holds no height
+        seg = np.zeros((npc, 4), np.float32)
+        if self.n_pieces:
+            seg[:] = pieces[:, :4]
+            info[:] = pieces[:, 4:8]
+        self._pending.append((self.piece_seg, seg))
+        self._pending.append((self.piece_info, info))
+        self._pending.append((self.piece_start, pg.start.astype(np.int32)))
+        self._pending.append((self.piece_items, np.resize(pg.items.astype(np.int32), max(1, len(pg.items)))))
+
         # route: waypoints, arc length, per-segment vectors and turn angles
         a, vec, length, turn = _route_arrays(sc)
         self.route_closed = bool(sc.route_closed)
@@ -174,6 +195,35 @@ class TrackFields:
                     best = ti.abs(zf - z_last)
                     z, gx, gy = zf, pl[3], pl[4]
         return z, gx, gy
+
+    # ------------------------------------------------------------ one-way rule
+
+    @ti.func
+    def wrong_way(self, x, y, z, heading):
+        """Is a car centred at (x, y) with road height z heading more than 90 degrees from the
+        direction of the one-way piece it is on? On: the piece with the nearest centre-line (round
+        caps) within its half width, of those whose z range holds z; ties to the lower index.
+        `scenario.oneway.wrong_way` is the NumPy reference."""
+        c = self._cell_y(y) * self.nx + self._cell_x(x)
+        best, best_p = ti.f32(_BIG), -1
+        dir_x, dir_y, one = 0.0, 0.0, 0.0
+        for e in range(self.piece_start[c], self.piece_start[c + 1]):
+            p = self.piece_items[e]
+            info = self.piece_info[p]
+            if info[0] <= z and z <= info[1]:
+                s = self.piece_seg[p]
+                dx, dy = s[2] - s[0], s[3] - s[1]
+                qx, qy = x - s[0], y - s[1]
+                l2 = dx * dx + dy * dy
+                t = 0.0
+                if l2 > 0.0:
+                    t = ti.min(ti.max((qx * dx + qy * dy) / l2, 0.0), 1.0)
+                ex, ey = qx - t * dx, qy - t * dy
+                d = ti.sqrt(ex * ex + ey * ey)
+                if d <= info[2] and (d < best or (d == best and p < best_p)):
+                    best, best_p = d, p
+                    dir_x, dir_y, one = dx, dy, info[3]
+        return one > 0.5 and ti.cos(heading) * dir_x + ti.sin(heading) * dir_y < 0.0
 
     # ------------------------------------------------------------ rays
 

@@ -17,9 +17,9 @@ G_MPS2 = 9.81
 BRAKE_ABOVE_MPS = 0.1  # accelerate < 0 brakes above this forward speed, reverses below [m/s]
 
 # frozen reasons (0 = still driving); END_NAMES are the words records and `eval` use
-DRIVING, COLLIDED, STALLED, TIMED_OUT, ROUTE_END = 0, 1, 2, 3, 4
+DRIVING, COLLIDED, STALLED, TIMED_OUT, ROUTE_END, WRONG_WAY = 0, 1, 2, 3, 4, 5
 END_NAMES = {DRIVING: "driving", COLLIDED: "collided", STALLED: "stalled", TIMED_OUT: "timed_out",
-             ROUTE_END: "route_end"}
+             ROUTE_END: "route_end", WRONG_WAY: "wrong_way"}
 
 
 @ti.data_oriented
