@@ -95,8 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--dry-run", action="store_true", help="list the runs and start nothing")
     sweep.add_argument("--force", action="store_true", help="restart runs whose config the sweep changed")
 
-    analyze = sub.add_parser("analyze", help="tables, figures and hypothesis tests from a sweep's run files")
-    analyze.add_argument("sweep_dir", type=Path)
+    analyze = sub.add_parser("analyze", help="tables, figures and tests from the run files of one sweep, or of "
+                                             "several pooled (the scenario then a factor)")
+    analyze.add_argument("sweep_dir", type=Path, nargs="+", metavar="DIR", help="sweep directories")
+    analyze.add_argument("--out", type=Path, help="analysis folder (default DIR/analysis; required with several DIRs)")
+    analyze.add_argument("--reference", type=Path, metavar="FILE",
+                         help="the thesis's reported numbers (default configs/thesis/reference.yaml)")
 
     keys = sub.add_parser("keys", help="list every config key with its meaning, unit and range")
     keys.add_argument("--grep", default="", help="only keys containing this text")
@@ -412,7 +416,7 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_analyze(args) -> int:
     from .analysis import analyze
-    out = analyze(args.sweep_dir)
+    out = analyze(args.sweep_dir, out=args.out, reference_file=args.reference)
     print(f"wrote {out}")
     return EXIT_OK
 

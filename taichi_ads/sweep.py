@@ -389,10 +389,19 @@ def plan(sweep: Sweep, out: Path, force: bool = False) -> list[tuple[SweepRun, s
 
 
 def plan_lines(sweep: Sweep, out: Path, steps) -> list[str]:
-    lines = [f"sweep {sweep.name}: {len(sweep.runs)} runs -> {out}"]
+    """`--dry-run`: the header with the resolved base config (one block), then one line per run with its
+    status and every key where its resolved config differs from the base (the seed has its own column)."""
+    base_yaml = config_mod.dump(sweep.base).rstrip("\n").replace("\n", "\n    ")
+    lines = [f"sweep {sweep.name}: {len(sweep.runs)} runs -> {out}\n"
+             f"  base config, resolved (code defaults, then the preset, then the base's keys and base.* --set):\n"
+             f"    {base_yaml}\n"
+             f"  runs: name, seed, status, what differs from the base (key: base -> run)"]
+    base = config_mod.flatten(sweep.base.to_dict())
     for run, status, detail in steps:
-        over = ", ".join(f"{k}={v}" for k, v in run.overrides.items()) or "(base)"
-        lines.append(f"  {run.name:40s} seed {run.seed:<6d} {status:8s} {detail:24s} {over}")
+        mine = config_mod.flatten(run.config.to_dict())
+        diff = ", ".join(f"{k}: {base.get(k)!r} -> {v!r}" for k, v in mine.items()
+                         if k != "seed" and base.get(k) != v) or "(same as the base)"
+        lines.append(f"  {run.name:40s} seed {run.seed:<6d} {status:8s} {detail:24s} {diff}")
     return lines
 
 

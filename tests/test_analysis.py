@@ -94,7 +94,7 @@ def test_runs_csv_has_one_row_per_complete_run_with_swept_columns(sweep):
     rows = read_csv(out / "runs.csv")
     assert len(rows) == 36
     assert list(rows[0]) == ["name", "seed", "network.neurons_per_layer", "mutation_rate", "selection",
-                             *analysis.METRICS, "run_dir"]
+                             *analysis.METRICS, "best_stop_route_m", "run_dir"]
     row = next(r for r in rows if r["name"] == "n4-r2-elitist" and r["seed"] == "2")
     best = best_fitness(4, 2, "elitist")
     assert float(row["best_max_fitness"]) == pytest.approx(best)
@@ -106,6 +106,7 @@ def test_runs_csv_has_one_row_per_complete_run_with_swept_columns(sweep):
     assert int(row["car_steps"]) == 400 * 4 + 6
     assert float(row["wall_s"]) == pytest.approx(1.0)
     assert row["network.neurons_per_layer"] == "4" and row["selection"] == "elitist"
+    assert row["best_stop_route_m"] == ""  # no recordings: where the best car stopped is not known
 
 
 def test_incomplete_run_is_skipped_and_listed(sweep):
@@ -230,16 +231,22 @@ def test_h3_selection_diversity_with_holm_corrected_pairs(sweep):
     assert "tournament less diverse than elitist" in report
 
 
-def test_correlation_and_regression_match_numpy(sweep):
+def test_correlation_matrix_is_factors_against_outcomes_matching_numpy(sweep):
     root, out = sweep
     runs = read_csv(out / "runs.csv")
     neurons = np.array([float(r["network.neurons_per_layer"]) for r in runs])
     best = np.array([float(r["best_max_fitness"]) for r in runs])
-    pear = {r["variable"]: r for r in read_csv(out / "correlation_pearson.csv")}
-    spear = {r["variable"]: r for r in read_csv(out / "correlation_spearman.csv")}
-    assert float(pear["max fitness"]["neurons per layer"]) == pytest.approx(np.corrcoef(neurons, best)[0, 1])
-    assert float(spear["max fitness"]["neurons per layer"]) == pytest.approx(stats.spearmanr(neurons, best).statistic)
-    assert "hidden layers" not in pear  # constant parameters are left out
+    pear = {r["factor"]: r for r in read_csv(out / "correlation_pearson.csv")}
+    spear = {r["factor"]: r for r in read_csv(out / "correlation_spearman.csv")}
+    assert float(pear["network.neurons_per_layer"]["best max fitness"]) == pytest.approx(
+        np.corrcoef(neurons, best)[0, 1])
+    assert float(spear["network.neurons_per_layer"]["best max fitness"]) == pytest.approx(
+        stats.spearmanr(neurons, best).statistic)
+    # factors only down, outcomes only across: no factor-factor cell (the design's, not a finding)
+    assert set(pear) == {"network.neurons_per_layer", "mutation_rate"}  # 3-level selection has no order
+    assert list(read_csv(out / "correlation_pearson.csv")[0])[1:] == [
+        "best max fitness", "final median fitness", "final mean fitness", "final diversity"]
+    assert "network.hidden_layers" not in pear  # constant parameters are left out
     _, r2 = analysis.r_squared(neurons, best, 1)
     lin = np.polyfit(neurons, best, 1)
     ref = 1 - ((best - np.polyval(lin, neurons)) ** 2).sum() / ((best - best.mean()) ** 2).sum()
@@ -253,8 +260,8 @@ def test_figures_are_nontrivial_pngs_linked_from_report(sweep):
     root, out = sweep
     report = (out / "report.md").read_text()
     names = ["fitness_curves.png", "fitness_curves_2.png", "diversity_by_selection.png", "correlation.png",
-             "regression_neurons_per_layer.png", "regression_mutation_rate.png", "boxplots_by_selection.png",
-             "exploration_by_mutation.png"]
+             "regression_neurons_per_layer.png", "regression_mutation_rate.png", "boxplots_selection.png",
+             "boxplots_network_neurons_per_layer.png", "boxplots_mutation_rate.png", "exploration_by_mutation.png"]
     for name in names:
         path = out / name
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

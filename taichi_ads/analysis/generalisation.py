@@ -4,17 +4,18 @@ Each run of such a sweep leaves `eval.csv` (its best driver on every test scenar
 run's score on a test scenario is its driver's mean route progress over the spawns; a cell is the
 mean of that score over the configuration's seeds with a 95 % bootstrap CI. Reads record files only
 (never Taichi); the caller passes the bootstrap so the analysis has one definition of it.
+Part of the analysis package since the analysis split (formerly taichi_ads/generalisation.py).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
-from . import records
+from .. import records
 
 
 @dataclass

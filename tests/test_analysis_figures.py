@@ -1,0 +1,58 @@
+"""Figures: the fitness axis names the run's unit, curve bands stay inside the data, and the plotting and
+analysis modules load without Taichi (and the replay's figures without SciPy)."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from taichi_ads import plots
+from taichi_ads.analysis import figures, resample
+
+from .conftest import REPO
+from .test_analysis import write_run
+
+
+@pytest.mark.parametrize("fitness, unit", [("route", "fitness [m of route progress]"),
+                                           ("seed", "fitness [thesis waypoint score, unitless]")])
+def test_plot_names_the_unit_of_the_runs_fitness_formula(tmp_path, monkeypatch, fitness, unit):
+    run = write_run(tmp_path, "r", 1, {"fitness": fitness}, 10.0, 0.1, distinct=1)
+    seen = {}
+
+    def keep(fig, out, tight=True):
+        seen["ylabel"] = fig.axes[0].get_ylabel()
+        return out
+
+    monkeypatch.setattr(figures, "save", keep)
+    plots.plot_fitness(run)
+    assert seen["ylabel"] == unit
+
+
+def test_pooled_fitness_kinds_say_both_units():
+    assert figures.fitness_unit(["seed", "route"]) == ("mixed: route: m of route progress; "
+                                                        "seed: thesis waypoint score, unitless")
+
+
+def test_bootstrap_band_never_leaves_the_range_of_the_runs():
+    rng = np.random.default_rng(3)
+    runs = np.clip(rng.normal(0.5, 0.4, size=(3, 50)), 0.0, 1.0)  # a metric bounded to [0, 1]
+    mean, lo, hi = resample.bootstrap_band(runs)
+    assert np.all(lo >= runs.min(axis=0) - 1e-12) and np.all(hi <= runs.max(axis=0) + 1e-12)
+    assert np.all(lo <= mean + 1e-12) and np.all(mean <= hi + 1e-12)
+    # one column is the same bootstrap as a table cell
+    assert (lo[7], hi[7]) == pytest.approx(resample.bootstrap_ci(runs[:, 7]))
+
+
+def test_band_is_nan_with_one_run():
+    mean, lo, hi = resample.bootstrap_band(np.arange(5.0)[None, :])
+    assert np.array_equal(mean, np.arange(5.0)) and np.isnan(lo).all() and np.isnan(hi).all()
+
+
+def test_analysis_and_plots_import_no_taichi_and_replay_figures_no_scipy():
+    code = ("import sys; import taichi_ads.plots, taichi_ads.analysis.figures; "
+            "assert 'scipy' not in sys.modules, 'scipy'; "
+            "import taichi_ads.analysis.report, taichi_ads.analysis.places; "
+            "assert not [m for m in sys.modules if m == 'taichi' or m.startswith('taichi.')], 'taichi'")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert proc.returncode == 0, proc.stderr
