@@ -23,27 +23,10 @@ import numpy as np
 from taichi_ads import animate
 from taichi_ads.render import RaySpec
 from taichi_ads.recordings import Recording
-from taichi_ads.scenario.spawns import project_on_route
+from taichi_ads.scenario.spawns import poses_along as route_poses, project_on_route
 from taichi_ads.scenario.store import load_scenario
 
 FPS = 25
-
-
-def route_poses(sc, s: np.ndarray, offset_m: float = 0.0) -> np.ndarray:
-    """(len(s), 5) poses at arc lengths s along the route [m], `offset_m` left of it, speed 0."""
-    r = np.vstack([sc.route, sc.route[:1]]) if sc.route_closed else sc.route
-    lap = sc.route_length_m
-
-    def at(a):
-        a = a % lap if sc.route_closed else np.clip(a, 0.0, lap)
-        return np.stack([np.interp(a, sc.route_s, r[:, c]) for c in range(3)], -1)
-
-    p, ahead, behind = at(s), at(s + 1.0), at(s - 1.0)
-    h = np.arctan2(ahead[:, 1] - behind[:, 1], ahead[:, 0] - behind[:, 0])
-    out = np.zeros((len(s), 5))
-    out[:, 0], out[:, 1] = p[:, 0] - np.sin(h) * offset_m, p[:, 1] + np.cos(h) * offset_m
-    out[:, 2], out[:, 3] = p[:, 2], h
-    return out
 
 
 def synthetic_recording(sc, n_cars: int = 20, seconds: float = 40.0, dt_s: float = 0.04, seed: int = 0) -> Recording:

@@ -13,7 +13,7 @@ from taichi_ads import animate as A
 from taichi_ads import render as R
 from taichi_ads.errors import ConfigError
 from taichi_ads.recordings import END_NAMES, Recording
-from taichi_ads.scenario.spawns import project_on_route
+from taichi_ads.scenario.spawns import poses_along as route_poses, project_on_route
 from taichi_ads.scenario.store import load_scenario
 
 SIZE = (320, 240)
@@ -22,24 +22,6 @@ SIZE = (320, 240)
 @pytest.fixture(scope="module")
 def town():
     return load_scenario("town")
-
-
-def route_poses(sc, s, offset_m=0.0):
-    """(len(s), 5) poses on the route polyline at arc lengths s [m], heading along it."""
-    s = np.asarray(s, np.float64)
-    r = np.vstack([sc.route, sc.route[:1]]) if sc.route_closed else sc.route
-    lap = sc.route_length_m
-
-    def at(a):
-        a = a % lap if sc.route_closed else np.clip(a, 0.0, lap)
-        return np.stack([np.interp(a, sc.route_s, r[:, c]) for c in range(3)], -1)
-
-    p, ahead, behind = at(s), at(s + 1.0), at(s - 1.0)
-    h = np.arctan2(ahead[:, 1] - behind[:, 1], ahead[:, 0] - behind[:, 0])
-    out = np.zeros((len(s), 5))
-    out[:, 0], out[:, 1] = p[:, 0] - np.sin(h) * offset_m, p[:, 1] + np.cos(h) * offset_m
-    out[:, 2], out[:, 3] = p[:, 2], h
-    return out
 
 
 def recording(sc, n_cars=3, n_steps=100, dt_s=0.04, generation=3, stop=None, end=None):

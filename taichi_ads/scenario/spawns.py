@@ -74,3 +74,23 @@ def route_spawns(sc: Scenario, k: int) -> SpawnSet:
         segments.append(seg)
         arc.append(s % sc.route_length_m if sc.route_closed else s)
     return SpawnSet(np.array(poses), np.array(segments, dtype=np.int32), np.array(arc))
+
+
+def poses_along(sc: Scenario, s, offset_m: float = 0.0) -> np.ndarray:
+    """(len(s), 5) poses x, y, z, heading, speed 0 at arc lengths s along the route [m] (wrapped on a
+    loop, clipped on an open route), `offset_m` to the left of it: synthetic drives for tests and
+    benchmarks of what draws or reads poses."""
+    s = np.asarray(s, np.float64)
+    r = np.vstack([sc.route, sc.route[:1]]) if sc.route_closed else sc.route
+    lap = sc.route_length_m
+
+    def at(a):
+        a = a % lap if sc.route_closed else np.clip(a, 0.0, lap)
+        return np.stack([np.interp(a, sc.route_s, r[:, c]) for c in range(3)], -1)
+
+    p, ahead, behind = at(s), at(s + 1.0), at(s - 1.0)
+    h = np.arctan2(ahead[:, 1] - behind[:, 1], ahead[:, 0] - behind[:, 0])
+    out = np.zeros((len(s), 5))
+    out[:, 0], out[:, 1] = p[:, 0] - np.sin(h) * offset_m, p[:, 1] + np.cos(h) * offset_m
+    out[:, 2], out[:, 3] = p[:, 2], h
+    return out
