@@ -443,3 +443,16 @@ def test_bad_bbox_origin_and_classes_name_the_key(tmp_path):
         with pytest.raises(ScenarioError) as err:
             read_osm(path, **kw)
         assert err.value.key == key and str(path) in err.value.line()
+
+
+def test_a_node_off_the_globe_is_named_as_such(tmp_path):
+    nodes = dict(grid_nodes())
+    first = next(iter(nodes))
+    nodes[first] = (95.0, nodes[first][1])  # latitude 95: not a missing node, a wrong one
+    way = [(1, list(nodes)[:2], {"highway": "primary"})]
+    assert_names_file(write(tmp_path, "north.osm", osm_xml(nodes, way)), rf"node {first} lies off the globe \(lat 95,")
+    elements = [{"type": "node", "id": 7, "lat": 10.0, "lon": 200.0},
+                {"type": "node", "id": 8, "lat": 10.0, "lon": 10.001},
+                {"type": "way", "id": 1, "nodes": [7, 8], "tags": {"highway": "primary"}}]
+    assert_names_file(write(tmp_path, "east.json", json.dumps({"elements": elements})),
+                      r"node 7 lies off the globe \(lat 10, lon 200\)")

@@ -213,6 +213,14 @@ def _wanted(tags, classes: frozenset) -> bool:
     return tags.get("highway") in classes or tags.get("building", "no") != "no"
 
 
+_NO_COORDINATE = 2**31 - 1  # libosmium's x of a location never set (a node missing from the file)
+
+
+def _off_the_globe(node_id: int, lat: float, lon: float, where) -> None:
+    raise ScenarioError(f"node {node_id} lies off the globe (lat {lat:.7g}, lon {lon:.7g}); latitudes run "
+                        "from -90 to 90 degrees, longitudes from -180 to 180", file=str(where))
+
+
 def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
     """Ways worth keeping and the header's bounds, from XML or PBF through pyosmium."""
     label = "OSM PBF" if fmt == "pbf" else "OSM XML"
@@ -240,6 +248,8 @@ def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
                 loc = node.location
                 if loc.valid():
                     lat[i], lon[i] = loc.lat, loc.lon
+                elif loc.x != _NO_COORDINATE:  # the node is there, but off the globe
+                    _off_the_globe(node.ref, loc.lat_without_check(), loc.lon_without_check(), path)
             ways.append((obj.id, dict(obj.tags), refs, lat, lon))
     except (RuntimeError, ValueError, osmium.InvalidLocationError) as e:
         raise ScenarioError(f"truncated or malformed {label}: {e}", file=str(path)) from None
@@ -268,6 +278,8 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
             kind = el.get("type")
             if kind == "node" and "lat" in el:
                 coords[int(el["id"])] = (float(el["lat"]), float(el["lon"]))
+                if not (-90.0 <= coords[int(el["id"])][0] <= 90.0 and -180.0 <= coords[int(el["id"])][1] <= 180.0):
+                    _off_the_globe(int(el["id"]), *coords[int(el["id"])], where)
             elif kind == "way":
                 way_elements.append((k, el))
         except (AttributeError, KeyError, TypeError, ValueError) as e:
