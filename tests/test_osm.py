@@ -456,3 +456,14 @@ def test_a_node_off_the_globe_is_named_as_such(tmp_path):
                 {"type": "way", "id": 1, "nodes": [7, 8], "tags": {"highway": "primary"}}]
     assert_names_file(write(tmp_path, "east.json", json.dumps({"elements": elements})),
                       r"node 7 lies off the globe \(lat 10, lon 200\)")
+
+
+def test_duplicate_ways_are_dropped_with_a_warning_and_conflicts_named(tmp_path, capsys):
+    nodes = grid_nodes()
+    tags = {"highway": "primary"}
+    twice = osm_xml(nodes, [(1, [1, 2, 3], tags), (1, [1, 2, 3], tags), (2, [1, 2, 3], tags), (3, [3, 4], tags)])
+    ways = read_osm(write(tmp_path, "twice.osm", twice)).ways
+    assert sorted({w.id for w in ways}) == [1, 3]  # way 1's copy and way 2 (the same road) left out
+    assert "2 duplicate way(s) left out (exact copies)" in capsys.readouterr().err
+    clash = osm_xml(nodes, [(1, [1, 2, 3], tags), (1, [1, 2, 4], tags)])
+    assert_names_file(write(tmp_path, "clash.osm", clash), "way 1 appears twice with different nodes or tags")

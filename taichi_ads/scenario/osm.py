@@ -15,6 +15,7 @@ import json
 import lzma
 import math
 import re
+import sys
 import zlib
 from collections.abc import Iterable
 from pathlib import Path
@@ -213,6 +214,33 @@ def _wanted(tags, classes: frozenset) -> bool:
     return tags.get("highway") in classes or tags.get("building", "no") != "no"
 
 
+def _without_duplicate_ways(raw: list, path: Path) -> list:
+    """The ways once each: an exact copy (the same id twice, or another id with the same nodes and
+    tags) is dropped with a one-line warning, since overlapping copies would build walls twice and
+    slow the crossing search; one id with two different contents is an error naming it."""
+    by_id: dict[int, tuple] = {}
+    by_content: dict[tuple, int] = {}
+    out, copies = [], 0
+    for way in raw:
+        way_id, tags, refs = way[0], way[1], way[2]
+        content = (tuple(refs.tolist()), tuple(sorted(tags.items())))
+        if way_id in by_id:
+            if by_id[way_id] != content:
+                raise ScenarioError(f"way {way_id} appears twice with different nodes or tags; an extract holds "
+                                    "each way once", file=str(path))
+            copies += 1
+            continue
+        by_id[way_id] = content
+        if content in by_content:
+            copies += 1
+            continue
+        by_content[content] = way_id
+        out.append(way)
+    if copies:
+        print(f"taichi-ads: warning: {path}: {copies} duplicate way(s) left out (exact copies)", file=sys.stderr)
+    return out
+
+
 _NO_COORDINATE = 2**31 - 1  # libosmium's x of a location never set (a node missing from the file)
 
 
@@ -381,6 +409,7 @@ def read_osm(path, classes: Iterable[str] = DRIVABLE_CLASSES, bbox=None, origin=
     else:
         raw, file_bounds = _read_osmium(path, fmt, comp, classes)
 
+    raw = _without_duplicate_ways(raw, path)
     roads, houses, n_incomplete = [], [], 0
     for way_id, tags, refs, lat, lon in raw:
         valid = ~np.isnan(lat)
