@@ -234,6 +234,11 @@ class RunConfig:
         return (self.scenario,) if isinstance(self.scenario, str) else tuple(self.scenario)
 
     @property
+    def records_poses(self) -> bool:
+        """Does the run record any generation (so its first scenario keeps a pose log)?"""
+        return self.record_best and (self.record.every > 0 or bool(self.record.generations))
+
+    @property
     def n_episodes(self) -> int:
         """Episodes per genome and generation: scenarios x spawns."""
         return len(self.scenarios) * self.episode.spawns

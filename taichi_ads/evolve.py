@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import records
+from . import records, recordings
 from .config import RunConfig, scenario_label
 from .errors import ConfigError
 from .ga import breed, seed_from_driver
@@ -97,10 +97,9 @@ def _evolve(cfg, name, out_dir, resume, reporters, threads, arch, initial_genome
     reporters = [Recorder(), *reporters]
     n_weights = genome_size(cfg.layer_sizes)
     pop = PopulationFields(cfg.population, n_weights)
-    recording = cfg.record_best and (cfg.record.every > 0 or bool(cfg.record.generations))
     scenarios = [(scenario_label(ref), load_scenario(ref)) for ref in cfg.scenarios]
     check_memory(cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
-    sim = EpisodeSet(cfg, scenarios, cfg.population, cfg.episode.spawns, record=recording)
+    sim = EpisodeSet(cfg, scenarios, cfg.population, cfg.episode.spawns, record=cfg.records_poses)
     by_episode = sim.n_episodes > 1
 
     state = RunState()
@@ -163,7 +162,7 @@ def _evolve(cfg, name, out_dir, resume, reporters, threads, arch, initial_genome
                 pop.set_fitness(fitness)
                 diversity = pop.diversity()
                 evaluated = pop.genomes_numpy()
-                best_i = int(np.lexsort((np.arange(len(fitness)), -fitness))[0])
+                best_i = int(recordings.ranking(fitness)[0][0])
                 if fitness[best_i] > state.best_fitness:
                     state.best_genome = evaluated[best_i].copy()
                     state.best_fitness = float(fitness[best_i])

@@ -24,6 +24,7 @@ import numpy as np
 from PIL import ImageDraw
 
 from .errors import UserError
+from .recordings import ranking
 from .reporters import Generation, Reporter
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # before pygame is first imported
@@ -186,9 +187,7 @@ class LiveView(Reporter):
     def _draw(self, job, curve: list[float]):
         generation, steps_done, cars_driving, now = job
         fitness = now["fitness"]
-        order = np.lexsort((np.arange(len(fitness)), -fitness.astype(np.float64)))
-        rank = np.empty(len(order), np.int32)
-        rank[order] = np.arange(len(order))
+        order, rank = ranking(fitness)
         best = int(order[0])
         hud = {"generation": str(generation), "time": f"{steps_done * self.cfg.episode.dt_s:.1f} s",
                "driving": f"{cars_driving}/{len(fitness)}", "best fitness": f"{fitness[best]:.1f}",

@@ -25,11 +25,10 @@ def estimate(cfg: RunConfig, n_walls: int = 0, n_faces: int = 0) -> dict[str, fl
     n_weights = sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
     cars = cfg.population * cfg.n_episodes
     width = max(sizes)
-    recording = cfg.record_best and (cfg.record.every > 0 or bool(cfg.record.generations))
     parts = {
         "cars": cars * 4.0 * (CAR_SCALARS + cfg.sensors.count + 2 * width + n_weights),
         "population": cfg.population * 4.0 * n_weights * 3,  # two GA buffers and the evaluated copy
-        "recording": cfg.population * (cfg.max_steps + 1.0) * POSE_BYTES if recording else 0.0,
+        "recording": cfg.population * (cfg.max_steps + 1.0) * POSE_BYTES if cfg.records_poses else 0.0,
         "scenario": n_walls * SCENARIO_BYTES_PER_WALL + n_faces * 64.0,
         "taichi": TAICHI_BASE_BYTES,
     }

@@ -141,10 +141,19 @@ def from_trajectory(generation: int, path: np.ndarray, dt_s: float) -> Recording
                      steps=np.array([len(t) - 1], np.int32), poses=poses)
 
 
+def ranking(fitness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(order, rank): indices best first, and each car's place in that order (0 = best); higher
+    fitness first, ties to the lower index (as best.npz and the GA rank)."""
+    order = np.lexsort((np.arange(len(fitness)), -np.asarray(fitness, np.float64)))
+    rank = np.empty(len(order), np.int32)
+    rank[order] = np.arange(len(order))
+    return order, rank
+
+
 def chosen_genomes(fitness: np.ndarray, cars: str) -> np.ndarray:
     """Population indices of the cars `record.cars` names (best, top:K, all), best first; ties keep
     the lower index first (as best.npz does)."""
-    order = np.lexsort((np.arange(len(fitness)), -np.asarray(fitness, np.float64)))
+    order, _ = ranking(fitness)
     if cars == "all":
         return order
     k = 1 if cars == "best" else int(cars.split(":", 1)[1])

@@ -83,9 +83,7 @@ class Recorder(Reporter):
         first = gen.sim.rollouts[0]
         poses = first.recorded_poses(chosen)
         first_spawn = {k: v[:, 0] for k, v in gen.episodes.items()}  # episode 0: scenario 0, spawn 0
-        order = np.lexsort((np.arange(len(gen.fitness)), -np.asarray(gen.fitness, np.float64)))
-        rank_of = np.empty(len(order), np.int32)
-        rank_of[order] = np.arange(len(order))
+        _, rank_of = recordings.ranking(gen.fitness)
         recordings.Recording(
             generation=gen.index, dt_s=gen.cfg.episode.dt_s, genome=chosen, rank=rank_of[chosen],
             fitness=np.asarray(gen.fitness)[chosen], end=first_spawn["end"][chosen],

@@ -149,10 +149,10 @@ class Rollout:
 
 
     @ti.kernel
-    def _advance(self, n_active: ti.i32, n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
+    def _advance(self, n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
                  record: ti.i32):
         self.alive[None] = 0
-        for slot in range(n_active * self.car_stride):
+        for slot in range(self.n_cars * self.car_stride):
             i = slot // self.car_stride
             if slot % self.car_stride == 0 and self.vehicles.frozen[i] == DRIVING:
                 for _ in range(n_steps):
@@ -165,10 +165,10 @@ class Rollout:
                     ti.atomic_add(self.alive[None], 1)
 
     @ti.kernel
-    def _summarize(self, n_active: ti.i32):
+    def _summarize(self):
         for k in range(4):
             self.summary[k] = 0
-        for i in range(n_active):
+        for i in range(self.n_cars):
             fz = self.vehicles.frozen[i]
             ti.atomic_max(self.summary[0], ti.cast(self.vehicles.steps[i], ti.i64))
             ti.atomic_add(self.summary[1], ti.cast(self.vehicles.steps[i], ti.i64))
@@ -208,14 +208,13 @@ class Rollout:
         done = 0
         while done < max_steps:
             n = min(chunk, max_steps - done)
-            self._advance(self.n_cars, n, int(keep_driving), max_steps, int(record))
+            self._advance(n, int(keep_driving), max_steps, int(record))
             done += n
             if on_chunk is not None:
                 on_chunk(done, int(self.alive[None]))
             if not keep_driving and self.alive[None] == 0:
                 break
-        n_active = self.n_cars
-        self._summarize(n_active)
+        self._summarize()
         s = self.summary.to_numpy()
         return {"sim_steps": int(s[0]), "car_steps": int(s[1]), "alive_at_end": int(s[2]),
                 "collisions": int(s[3])}

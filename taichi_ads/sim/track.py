@@ -69,8 +69,7 @@ class TrackFields:
         nw = max(1, self.n_walls)
         self.wall_seg = ti.Vector.field(4, ti.f32, shape=nw)  # (n_walls,) x0, y0, x1, y1 [m]
         self.wall_z = ti.Vector.field(2, ti.f32, shape=nw)  # (n_walls,) z_min, z_max [m]
-        self.wall_start = ti.field(ti.i32, shape=self.nx * self.ny + 1)  # (n_cells + 1,) CSR offsets
-        self.wall_items = ti.field(ti.i32, shape=max(1, len(wg.items)))  # (n_entries,) wall index
+        self.wall_start, self.wall_items = self._grid_fields(wg)  # CSR offsets per cell, wall index per entry
         seg = np.zeros((nw, 4), np.float32)
         zr = np.tile(np.array([_BIG, -_BIG], np.float32), (nw, 1))  # padding wall: never hit
         if self.n_walls:
@@ -78,8 +77,6 @@ class TrackFields:
             zr[:] = walls[:, 4:6]
         self._pending.append((self.wall_seg, seg))
         self._pending.append((self.wall_z, zr))
-        self._pending.append((self.wall_start, wg.start.astype(np.int32)))
-        self._pending.append((self.wall_items, np.resize(wg.items.astype(np.int32), max(1, len(wg.items)))))
 
         # surface: triangles as three inward edge lines and a plane through the first vertex
         sg = sc.surface_grid
@@ -89,8 +86,7 @@ class TrackFields:
         self.n_faces = len(tri)
         self.tri_edges = ti.Vector.field(9, ti.f32, shape=nf)  # (n_faces,) 3 x (nx, ny, offset) [m]
         self.tri_plane = ti.Vector.field(5, ti.f32, shape=nf)  # (n_faces,) ax, ay, az [m], dz/dx, dz/dy
-        self.surf_start = ti.field(ti.i32, shape=self.nx * self.ny + 1)  # (n_cells + 1,) CSR offsets
-        self.surf_items = ti.field(ti.i32, shape=max(1, len(sg.items)))  # (n_entries,) face index
+        self.surf_start, self.surf_items = self._grid_fields(sg)  # CSR offsets per cell, face index per entry
         edges = np.full((nf, 9), 0.0)
         edges[:, 2::3] = _BIG  # padding face: never contains a point
         plane = np.zeros((nf, 5))
@@ -111,8 +107,6 @@ class TrackFields:
             plane[f] = (a[0], a[1], a[2], gx, gy)
         self._pending.append((self.tri_edges, edges.astype(np.float32)))
         self._pending.append((self.tri_plane, plane.astype(np.float32)))
-        self._pending.append((self.surf_start, sg.start.astype(np.int32)))
-        self._pending.append((self.surf_items, np.resize(sg.items.astype(np.int32), max(1, len(sg.items)))))
 
         # one-way rule: way pieces (scenario.oneway) indexed on the walls' grid by their bands
         pieces = np.asarray(sc.way_pieces, np.float64).reshape(-1, 8)
@@ -122,8 +116,7 @@ class TrackFields:
         npc = max(1, self.n_pieces)
         self.piece_seg = ti.Vector.field(4, ti.f32, shape=npc)  # (n_pieces,) x0, y0, x1, y1 [m], the allowed direction
         self.piece_info = ti.Vector.field(4, ti.f32, shape=npc)  # (n_pieces,) z_min, z_max, half width [m], oneway 1/0
-        self.piece_start = ti.field(ti.i32, shape=self.nx * self.ny + 1)  # (n_cells + 1,) CSR offsets
-        self.piece_items = ti.field(ti.i32, shape=max(1, len(pg.items)))  # (n_entries,) piece index
+        self.piece_start, self.piece_items = self._grid_fields(pg)  # CSR offsets per cell, piece index per entry
         info = np.tile(np.array([_BIG, -_BIG, 0.0, 0.0], np.float32), (npc, 1))  # padding: holds no height
         seg = np.zeros((npc, 4), np.float32)
         if self.n_pieces:
@@ -131,8 +124,6 @@ class TrackFields:
             info[:] = pieces[:, 4:8]
         self._pending.append((self.piece_seg, seg))
         self._pending.append((self.piece_info, info))
-        self._pending.append((self.piece_start, pg.start.astype(np.int32)))
-        self._pending.append((self.piece_items, np.resize(pg.items.astype(np.int32), max(1, len(pg.items)))))
 
         # route: waypoints, arc length, per-segment vectors and turn angles
         a, vec, length, turn = _route_arrays(sc)
@@ -156,6 +147,16 @@ class TrackFields:
         self.spawn_segment, self.spawn_s = project_on_route(sc, self.spawn[0], self.spawn[1])
         if upload:
             self.upload()
+
+    def _grid_fields(self, grid):
+        """A grid index (walls, faces or one-way pieces on the shared cells) as two fields, queued
+        for upload: CSR offsets (n_cells + 1,) and the item index of each entry (n_entries,)."""
+        n = max(1, len(grid.items))
+        start = ti.field(ti.i32, shape=self.nx * self.ny + 1)
+        items = ti.field(ti.i32, shape=n)
+        self._pending.append((start, grid.start.astype(np.int32)))
+        self._pending.append((items, np.resize(grid.items.astype(np.int32), n)))
+        return start, items
 
     def upload(self) -> None:
         """Copy the scenario's arrays into the fields (once)."""
