@@ -465,8 +465,11 @@ def main(argv: list[str] | None = None) -> int:
         # a file the user named cannot be written or read (permissions, a folder in the way, a full disk)
         print(f"taichi-ads: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except Exception:  # a bug: keep the traceback for the report
-        traceback.print_exc()
+    except Exception:
+        if _SIGNALS_SEEN:  # the interrupt surfaced wrapped, e.g. in a RuntimeError from a class body mid-import
+            print("taichi-ads: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        traceback.print_exc()  # a bug: keep the traceback for the report
         print("taichi-ads: unexpected error (a bug: please report it with the traceback above)",
               file=sys.stderr)
         return EXIT_UNEXPECTED

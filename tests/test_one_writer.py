@@ -96,6 +96,24 @@ def test_a_file_is_not_a_run_directory(tmp_path):
         RunDir.create(f, config.resolve({}), "x")
 
 
+def test_an_interrupt_wrapped_by_python_mid_import_still_exits_130(monkeypatch, capsys):
+    """A signal landing in a class body's __set_name__ surfaces as RuntimeError (the CI failure of stop 15)."""
+    from taichi_ads import cli
+
+    def import_hit_by_sigterm(args):
+        class Descriptor:
+            def __set_name__(self, owner, name):
+                cli._on_interrupt(signal.SIGTERM, None)
+
+        class RunState:  # noqa: F841 - defining it is the point
+            history = Descriptor()
+
+    monkeypatch.setitem(cli.COMMANDS, "keys", import_hit_by_sigterm)
+    monkeypatch.setattr(cli, "_SIGNALS_SEEN", [])
+    assert cli.main(["keys"]) == 130
+    assert "Traceback" not in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("after_s", [0.4, 1.0, 2.0])
 def test_an_interrupt_at_any_moment_of_the_start_exits_130(tmp_path, sig, after_s):
