@@ -141,14 +141,16 @@ def build_parser() -> argparse.ArgumentParser:
     build = ssub.add_parser("build", help="compile a scenario (and cache it); print its size")
     build.add_argument("name")
 
-    bench = sub.add_parser("bench", help="simulator speed in car-steps per second (no GA)")
+    bench = sub.add_parser("bench", help="simulator speed in car-steps per second (no GA), and where the "
+                                         "command's wall time goes")
     bench.add_argument("--population", type=_positive_int, nargs="+", default=[20, 1024, 4096])
     bench.add_argument("--steps", type=_positive_int, default=2000, help="physics steps per population")
     bench.add_argument("--scenario", action="append", default=None,
                        help="scenario(s) every genome drives; repeatable (default: town)")
     bench.add_argument("--spawns", type=_positive_int, default=1,
                        help="episodes per scenario: cars = population x scenarios x spawns")
-    bench.add_argument("--json", action="store_true", help="print one JSON object")
+    bench.add_argument("--json", action="store_true",
+                       help="print one JSON object (results, machine, scenarios, wall: the wall-time parts)")
     bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a config key of the default config")
     _add_backend(bench)
@@ -389,17 +391,27 @@ def _cmd_fetch(args) -> int:
 
 
 def _cmd_bench(args) -> int:
+    started = time.perf_counter()
     cfg = config_mod.resolve({"scenario": args.scenario or ["town"]}, args.set)
     from .evaluate import check_spawns
     from .scenario.store import load_scenario
     check_spawns(args.spawns)
     if min(args.population) < 2:
         raise UserError("--population: each size must be at least 2")
+    t0 = time.perf_counter()
     scenarios = [load_scenario(ref) for ref in cfg.scenarios]
+    before = {"scenario_s": time.perf_counter() - t0}
+    t0 = time.perf_counter()
     _start_taichi(args.arch, args.threads)
-    from .bench import run_bench, format_table
+    before["taichi_start_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    from .bench import account_wall, format_table, run_bench
+    before["imports_s"] = time.perf_counter() - t0
     report = run_bench(cfg, scenarios, args.population, args.steps, threads=args.threads, arch=args.arch,
-                       spawns=args.spawns)
+                       spawns=args.spawns, refs=list(cfg.scenarios))
+    # the process's own start-up counts only when it was started as `taichi-ads bench`, not by a test
+    own_process = Path(sys.argv[0]).name in ("taichi-ads", "__main__.py") and "bench" in sys.argv[1:]
+    account_wall(report, started, before, from_process_start=own_process)
     if args.json:
         import json
         print(json.dumps(report))

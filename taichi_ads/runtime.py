@@ -1,10 +1,11 @@
-"""The one place that starts Taichi: backend and CPU thread cap."""
+"""The one place that starts Taichi: backend and CPU thread cap; which device it runs on."""
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import io
-
+import platform
 
 import taichi as ti
 
@@ -37,3 +38,43 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         raise ConfigError(f"--arch {arch}: Taichi has no {arch} device here; use --arch cpu")
     _started = want
     return _started
+
+
+def on_cpu() -> bool:
+    """True when Taichi runs on the CPU: CPU-only tuning (the rollout's car spacing) keys on this."""
+    return ti.lang.impl.current_cfg().arch == ti.cpu
+
+
+def cpu_name() -> str:
+    """The CPU's model name (Linux /proc/cpuinfo, else what `platform` knows)."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def cuda_device_name(ordinal: int = 0) -> str | None:
+    """The CUDA device's name from the driver (libcuda), the device Taichi's CUDA backend uses
+    (the first visible one); None where there is no driver or device."""
+    try:
+        lib = ctypes.CDLL("libcuda.so.1")
+    except OSError:
+        return None
+    dev, buf = ctypes.c_int(), ctypes.create_string_buffer(256)
+    if lib.cuInit(0) != 0 or lib.cuDeviceGet(ctypes.byref(dev), ordinal) != 0:
+        return None
+    if lib.cuDeviceGetName(buf, len(buf), dev) != 0:
+        return None
+    return buf.value.decode(errors="replace")
+
+
+def device_name() -> str:
+    """What Taichi runs on, for reports: the CPU's model or the CUDA device's name."""
+    if on_cpu():
+        return cpu_name()
+    arch = ti.lang.impl.current_cfg().arch.name
+    return (cuda_device_name() if arch == "cuda" else None) or f"a {arch} device"
