@@ -63,7 +63,7 @@ def cuda_missing() -> str | None:
     return f"no CUDA device for Taichi: {lines[-1].strip() if lines else f'the probe exited {out.returncode}'}"
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def cuda():
     """Skip (or, with TAICHI_ADS_REQUIRE_GPU=1, fail) saying why when there is no CUDA device."""
     why = cuda_missing()
@@ -114,10 +114,8 @@ def test_mlp_on_cuda_matches_numpy(cuda):
 
 
 @pytest.fixture(scope="module")
-def two_runs(tmp_path_factory):
+def two_runs(cuda, tmp_path_factory):
     """The same seeded run twice on CUDA, each in its own process."""
-    if cuda_missing():
-        pytest.skip(cuda_missing())
     base = tmp_path_factory.mktemp("gpu-runs")
     dirs = []
     for k in range(2):
