@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from .errors import ConfigError
+from .methods import MUTATIONS, SELECTIONS
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 CONFIG_DIR = PACKAGE_ROOT / "configs"
@@ -197,15 +198,14 @@ class RunConfig:
     seed: int = option(0, "random seed (0 to 2^31-1)", lo=0, hi=2**31 - 1)
     generations: int = option(50, "generations to evolve (1-1000000)", lo=1, hi=1_000_000)
     population: int = option(100, "cars per generation (2-100000)", lo=2, hi=100_000)
-    selection: str = option("tournament", "parent selection method",
-                            choices=("tournament", "elitist", "tournament_random", "roulette"))
+    selection: str = option("tournament", "parent selection method", choices=tuple(SELECTIONS))
     tournament_size: int = option(3, "cars per tournament (2-1000)", lo=2, hi=1000)
     elitist_fraction: float = option(0.5, "elitist: parents come from this best fraction (0-1)", lo=0.0, hi=1.0)
     random_fraction: float = option(
         0.2, "tournament_random: this worst fraction by rank gets fresh random genomes (0-1)", lo=0.0, hi=1.0)
     elites: int = option(1, "best genomes copied unchanged into the next generation (0-100000)", lo=0, hi=100_000)
-    mutation: str = option("multiplicative", "mutation kind: w *= U(1-r, 1+r), or w += N(0, r^2)",
-                           choices=("multiplicative", "gaussian"))
+    mutation: str = option("multiplicative", "mutation kind: " + ", or ".join(m.formula for m in MUTATIONS.values()),
+                           choices=tuple(MUTATIONS))
     mutation_chance: float = option(50.0, "chance in percent that each weight mutates (0-100)", lo=0.0, hi=100.0)
     mutation_rate: float = option(3.0, "mutation size r in percent (0-1000)", lo=0.0, hi=1000.0)
     network: NetworkConfig = section(NetworkConfig)
@@ -492,7 +492,7 @@ def _cross_checks(cfg: RunConfig, file: str | None) -> None:
                           file=file, key="vehicle.cg_to_front_m")
     if cfg.elites >= cfg.population:
         raise ConfigError(f"must be less than population ({cfg.population})", file=file, key="elites")
-    if cfg.selection in ("tournament", "tournament_random") and cfg.tournament_size > cfg.population:
+    if SELECTIONS[cfg.selection].tournament and cfg.tournament_size > cfg.population:
         raise ConfigError(f"must not exceed population ({cfg.population})", file=file, key="tournament_size")
     if cfg.selection == "elitist" and round(cfg.elitist_fraction * cfg.population) < 2:
         raise ConfigError(f"must leave at least 2 parents out of population {cfg.population}",

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from taichi_ads import config, rng
-from taichi_ads.ga import PopulationFields, breed, select, vary
+from taichi_ads.ga import PopulationFields, breed, configure, reset_count, select
 
 from . import ga_reference as ref
 
@@ -141,7 +141,8 @@ def test_state_dict_round_trip_restores_genomes_fitness_and_ranking():
 @given(data=st.data())
 def test_selection_parents_equal_reference_and_lie_in_range(data):
     cfg, pop, _, fitness, gen = data.draw(generations())
-    select.SELECTORS[cfg.selection](pop, cfg, gen)
+    configure(pop, cfg, gen)
+    select.select_parents(pop)
     parents = pop.parents.to_numpy()
     assert parents.min() >= 0 and parents.max() < cfg.population
     np.testing.assert_array_equal(parents, ref.select(cfg, fitness, gen))
@@ -151,7 +152,8 @@ def test_selection_parents_equal_reference_and_lie_in_range(data):
 @given(data=st.data())
 def test_tournament_parents_equal_reference(data):
     cfg, pop, _, fitness, gen = data.draw(generations("tournament"))
-    select.select_tournament(pop, cfg, gen)
+    configure(pop, cfg, gen)
+    select.select_parents(pop)
     np.testing.assert_array_equal(pop.parents.to_numpy(),
                                   ref.select_tournament(fitness, cfg.tournament_size, cfg.seed, gen))
 
@@ -160,7 +162,8 @@ def test_tournament_parents_equal_reference(data):
 @given(data=st.data())
 def test_elitist_parents_distinct_and_within_best_m(data):
     cfg, pop, _, fitness, gen = data.draw(generations("elitist"))
-    select.select_elitist(pop, cfg, gen)
+    configure(pop, cfg, gen)
+    select.select_parents(pop)
     parents = pop.parents.to_numpy()
     np.testing.assert_array_equal(parents, ref.select_elitist(fitness, cfg.elitist_fraction, cfg.seed, gen))
     m = select.elitist_pool_size(cfg.elitist_fraction, cfg.population)
@@ -173,7 +176,8 @@ def test_elitist_parents_distinct_and_within_best_m(data):
 @given(data=st.data())
 def test_roulette_parents_equal_reference(data):
     cfg, pop, _, fitness, gen = data.draw(generations("roulette"))
-    select.select_roulette(pop, cfg, gen)
+    configure(pop, cfg, gen)
+    select.select_parents(pop)
     np.testing.assert_array_equal(pop.parents.to_numpy(), ref.select_roulette(fitness, cfg.seed, gen, cfg.thesis_quirks))
 
 
@@ -183,7 +187,8 @@ def test_roulette_all_equal_fitness_falls_back_to_uniform(value):
     cfg = config.resolve({"population": n, "selection": "roulette", "seed": 11})
     pop = population(n, 11)
     pop.set_fitness(np.full(n, value, dtype=np.float32))
-    select.select_roulette(pop, cfg, 5)
+    configure(pop, cfg, 5)
+    select.select_parents(pop)
     i = np.arange(n)
     expect = np.stack([rng.np_randint(n, 11, 5, i, 0, rng.ROULETTE_A),
                        rng.np_randint(n, 11, 5, i, 0, rng.ROULETTE_B)], axis=1)
@@ -198,7 +203,8 @@ def test_roulette_frequencies_follow_fitness_shares():
     cfg = config.resolve({"population": n, "selection": "roulette", "seed": 3})
     pop = population(n, 3)
     pop.set_fitness(fitness)
-    select.select_roulette(pop, cfg, 0)
+    configure(pop, cfg, 0)
+    select.select_parents(pop)
     classes = (pop.parents.to_numpy().ravel() % 5)
     counts = np.bincount(classes, minlength=5)
     draws = 2 * n
@@ -246,7 +252,7 @@ def test_mutation_chance_zero_every_child_gene_comes_from_a_parent(data):
     cfg = dataclasses.replace(cfg, mutation_rate=500.0)  # a large rate must still do nothing
     breed(pop, cfg, gen)
     child, parents = pop.genomes_numpy(), pop.parents.to_numpy()
-    n_reset = vary.reset_count(cfg, cfg.population)
+    n_reset = reset_count(cfg, cfg.population)
     rank = ref.ranking(fitness)[1]
     bred = (rank >= cfg.elites) & (rank < cfg.population - n_reset)  # elite and reset slots have none
     a, b = genomes[parents[:, 0]], genomes[parents[:, 1]]
@@ -294,7 +300,8 @@ def test_quirk_roulette_second_parent_is_always_slot_0():
         cfg = config.resolve({"population": n, "selection": "roulette", "seed": 2, "thesis_quirks": quirks})
         pop = population(n, 11)
         pop.set_fitness(fitness)
-        select.select_roulette(pop, cfg, 7)
+        configure(pop, cfg, 7)
+        select.select_parents(pop)
         b = pop.parents.to_numpy()[:, 1]
         assert np.all(b == 0) == quirks
 
@@ -332,3 +339,59 @@ def test_quirk_mutation_chance_is_mc_plus_one_over_101():
         hits = int((pop.genomes_numpy() != 1.0).sum())
         p = 1 / 101 if quirks else 0.0
         assert abs(hits - n * w * p) <= 3 * np.sqrt(n * w * p * (1 - p)) + 1e-9, (quirks, hits)
+
+
+# ---------------------------------------------------------------- batches of runs
+
+
+@settings(max_examples=10, deadline=None)
+@given(data=st.data())
+def test_runs_bred_in_one_batch_equal_each_run_bred_alone(data):
+    """Runs of every method, both mutation kinds, the thesis's quirks or not, and their own rates,
+    seeds and generations share launches; each run's parents, ranking, offspring and diversity equal
+    that run's own, bit for bit."""
+    n, w = 13, 7
+    cfgs = [config.resolve({
+        "population": n, "selection": sel, "seed": data.draw(st.integers(0, 2**31 - 1)),
+        "tournament_size": data.draw(st.integers(2, n)), "elitist_fraction": data.draw(st.floats(0.2, 1.0)),
+        "random_fraction": data.draw(st.sampled_from([0.0, 0.2, 0.5])), "elites": data.draw(st.integers(0, 3)),
+        "mutation": mutation, "mutation_chance": data.draw(st.sampled_from([0.0, 10.0, 50.0, 100.0])),
+        "mutation_rate": data.draw(st.floats(0.0, 50.0)), "thesis_quirks": data.draw(st.booleans()),
+        "network": {"init_range": data.draw(st.floats(0.1, 10.0))}})
+        for sel in SELECTIONS for mutation in ("multiplicative", "gaussian")]
+    genomes = [ref.uniform_genomes(k + 1, 0, n, w, 3.0, rng.INIT) for k in range(len(cfgs))]
+    fitness = [data.draw(fitnesses(n)) for _ in cfgs]
+    gens = [data.draw(st.integers(0, 10_000)) for _ in cfgs]
+    batch = _batch(len(cfgs), n, w)
+    batch.load_genomes(np.concatenate(genomes))
+    batch.set_fitness(np.concatenate(fitness))
+    div = batch.diversities()
+    breed(batch, cfgs, gens)
+    alone = population(n, w)
+    for r, cfg in enumerate(cfgs):
+        alone.load_genomes(genomes[r])
+        alone.set_fitness(fitness[r])
+        assert alone.diversity() == div[r]
+        np.testing.assert_array_equal(batch.order.to_numpy()[r * n:(r + 1) * n], alone.order.to_numpy())
+        breed(alone, cfg, gens[r])
+        rows = slice(r * n, (r + 1) * n)
+        np.testing.assert_array_equal(batch.parents.to_numpy()[rows], alone.parents.to_numpy())
+        np.testing.assert_array_equal(bits(batch.genomes_numpy()[rows]), bits(alone.genomes_numpy()))
+
+
+def test_a_batch_of_runs_starts_each_from_its_own_seed():
+    batch = _batch(3, 5, 3)
+    batch.init_random([4, 9, 4], [1.0, 2.0, 1.0])
+    g = batch.genomes_numpy()
+    np.testing.assert_array_equal(g[0:5], ref.uniform_genomes(4, 0, 5, 3, 1.0, rng.INIT))
+    np.testing.assert_array_equal(g[5:10], ref.uniform_genomes(9, 0, 5, 3, 2.0, rng.INIT))
+    np.testing.assert_array_equal(g[10:15], g[0:5])
+
+
+_batches: dict = {}
+
+
+def _batch(runs, n, w) -> PopulationFields:
+    if (runs, n, w) not in _batches:
+        _batches[(runs, n, w)] = PopulationFields(n, w, n_runs=runs)
+    return _batches[(runs, n, w)]

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from .. import records
+from .. import methods, records
 from . import stats
 from .load import SELECTIONS
 from .stats import METHOD_WORDS, f3 as _f3, fmt_p as _fmt_p, holm, r_squared
@@ -180,7 +180,7 @@ def h3_selection_diversity(rows: list[dict]) -> Finding:
                  f"this does not show that the methods are equal.")
     values = {"H": kw.statistic, "p": kw.p, "method": kw.method, "p_min": kw.p_min, "epsilon2": eps2, "n": n,
               "pairs": pairs}
-    if "tournament_random" in used:
+    if any(methods.SELECTIONS[s].resets_worst for s in used):
         text += " " + _h3_without_resets(used, values)
     return Finding(title, text, True, values)
 
@@ -189,7 +189,7 @@ def _h3_without_resets(used: dict[str, np.ndarray], values: dict) -> str:
     """tournament_random's diversity is partly injected: its reset cars are fresh uniform genomes."""
     text = ("Caveat: tournament_random replaces its worst cars with fresh random genomes every generation, so "
             "part of its diversity is put there by construction rather than kept by selection. ")
-    rest = {s: g for s, g in used.items() if s != "tournament_random"}
+    rest = {s: g for s, g in used.items() if not methods.SELECTIONS[s].resets_worst}
     if len(rest) < 2 or len(np.unique(np.concatenate(list(rest.values())))) < 2:
         return text + "Too few other methods remain to repeat the test without it."
     kw = stats.kruskal(list(rest.values()))

@@ -8,7 +8,6 @@ optionally DIR/sweep.yaml); nothing is re-simulated. Several sweep directories p
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,12 +16,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .. import config, records
+from .. import config, methods, records
 from ..errors import ConfigError
 from ..rundir import RunDir
 
-# the selection methods, from the config's own list of allowed values (one list in the code)
-SELECTIONS: tuple[str, ...] = {f.name: f for f in dataclasses.fields(config.RunConfig)}["selection"].metadata["choices"]
+# the selection methods, from the one table of GA methods
+SELECTIONS: tuple[str, ...] = tuple(methods.SELECTIONS)
 METRICS = ("final_max_fitness", "best_max_fitness", "final_median_fitness", "final_mean_fitness",
            "final_diversity", "final_distinct_progress", "best_generation", "car_steps", "wall_s")
 

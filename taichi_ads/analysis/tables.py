@@ -10,6 +10,7 @@ import io
 
 import numpy as np
 
+from .. import methods
 from .load import METRICS, Sweep
 from .resample import bootstrap_ci
 
@@ -70,8 +71,7 @@ def extra_columns(table: list[dict]) -> list[str]:
 
 
 def selection_label(sel: str, random_fraction: float) -> str:
-    return {"tournament": "Tournament", "elitist": "Elitist", "roulette": "Roulette Wheel",
-            "tournament_random": f"Tournament + {100 * random_fraction:g}% Random"}[sel]
+    return methods.SELECTIONS[sel].title(random_fraction)
 
 
 def to_csv(rows: list[dict]) -> str:

@@ -1,27 +1,57 @@
 """The genetic algorithm on Taichi fields: population state, parent selection, variation.
 
-Imports `config` and `rng` only, never `sim/`. One generation's breeding is `breed`.
+Imports `config`, `methods` and `rng` only, never `sim/`. One generation's breeding is `breed`,
+for one run or a batch of runs bred together (each with its own settings and generation).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+from typing import Sequence
 
 import numpy as np
 
 from ..config import RunConfig
+from ..methods import MUTATIONS, SELECTIONS
 from .population import PopulationFields
-from .select import SELECTORS
+from .select import elitist_pool_size, select_parents
 from .vary import write_offspring
 
 
-def breed(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
-    """Select parents, write offspring into the spare buffer, swap: `pop.current` is gen + 1.
+def reset_count(cfg: RunConfig, n: int) -> int:
+    """Cars given fresh genomes: floor(random_fraction * n) under a method that resets its worst, else 0."""
+    return math.floor(cfg.random_fraction * n) if SELECTIONS[cfg.selection].resets_worst else 0
 
-    Needs `pop.set_fitness` for generation gen first; seed and rates come from cfg per call.
+
+def run_settings(cfg: RunConfig, n_pop: int, gen: int) -> dict:
+    """One run's `population.RunSettings` for breeding generation `gen`."""
+    method = SELECTIONS[cfg.selection]
+    if method.tournament and not 1 <= cfg.tournament_size <= n_pop:
+        raise ValueError(f"tournament_size {cfg.tournament_size} must be 1 to n_pop ({n_pop})")
+    return {"seed": int(cfg.seed), "gen": int(gen), "selection": method.code,
+            "tournament_size": int(cfg.tournament_size), "elitist_m": elitist_pool_size(cfg.elitist_fraction, n_pop),
+            "elites": min(int(cfg.elites), n_pop), "n_reset": reset_count(cfg, n_pop),
+            "mutation": MUTATIONS[cfg.mutation].code, "quirks": int(cfg.thesis_quirks),
+            "chance": float(cfg.mutation_chance), "rate": cfg.mutation_rate / 100.0,
+            "init_range": float(cfg.network.init_range)}
+
+
+def configure(pop: PopulationFields, cfgs: RunConfig | Sequence[RunConfig], gens: int | Sequence[int]) -> None:
+    """Upload each run's settings for generation gens[r] (one config and generation for a lone run)."""
+    cfgs = [cfgs] if isinstance(cfgs, RunConfig) else list(cfgs)
+    gens = [gens] * len(cfgs) if isinstance(gens, (int, np.integer)) else list(gens)
+    pop.set_runs([run_settings(c, pop.n_pop, g) for c, g in zip(cfgs, gens, strict=True)])
+
+
+def breed(pop: PopulationFields, cfgs: RunConfig | Sequence[RunConfig], gens: int | Sequence[int]) -> None:
+    """Select parents, write offspring into the spare buffer, swap: `pop.current` is each run's gen + 1.
+
+    Needs `pop.set_fitness` for the generation first; run r breeds with cfgs[r] at generation gens[r].
     """
-    SELECTORS[cfg.selection](pop, cfg, gen)
-    write_offspring(pop, cfg, gen)
+    configure(pop, cfgs, gens)
+    select_parents(pop)
+    write_offspring(pop)
     pop.swap()
 
 
@@ -31,8 +61,8 @@ SEED_COPIES_GEN = 2**31 - 1
 
 
 def seed_from_driver(pop: PopulationFields, cfg: RunConfig, genome: np.ndarray) -> None:
-    """Generation 0 from one saved driver: slot 0 holds it unchanged, every other slot a copy
-    mutated with cfg's mutation settings (the offspring kernel with both parents that driver)."""
+    """Generation 0 of a lone run from one saved driver: slot 0 holds it unchanged, every other
+    slot a copy mutated with cfg's mutation settings (the offspring kernel with both parents that driver)."""
     n = pop.n_pop
     pop.load_genomes(np.tile(np.asarray(genome, np.float32), (n, 1)))
     marks = np.zeros(n, np.float32)
@@ -40,8 +70,10 @@ def seed_from_driver(pop: PopulationFields, cfg: RunConfig, genome: np.ndarray) 
     pop.set_fitness(marks)
     pop.parents.from_numpy(np.zeros((n, 2), np.int32))
     plain = dataclasses.replace(cfg, elites=1, selection="tournament")  # no elites beyond 0, no resets
-    write_offspring(pop, plain, SEED_COPIES_GEN)
+    configure(pop, plain, SEED_COPIES_GEN)
+    write_offspring(pop)
     pop.swap()
 
 
-__all__ = ["PopulationFields", "SELECTORS", "breed", "seed_from_driver", "write_offspring"]
+__all__ = ["PopulationFields", "breed", "configure", "reset_count", "run_settings", "seed_from_driver",
+           "select_parents", "write_offspring"]

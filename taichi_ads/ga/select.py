@@ -1,109 +1,78 @@
-"""Parent selection: kernels writing `pop.parents[i, 0]`, `pop.parents[i, 1]` for every slot i.
+"""Parent selection: kernels writing `pop.parents[row, 0]`, `pop.parents[row, 1]` for every slot of every run.
 
-Each selector reads `order`, `rank` and `fitness` of a `PopulationFields` and draws from `rng`
-keyed (seed, gen, i, ...), so it repeats exactly and equals the plain reading in
-tests/ga_reference.py. The thesis's sequential loops run as serialized kernels. Imports Taichi,
-`config` (types only) and `rng`; never `sim/`.
+Each run's method comes from the one table in `methods`; its selector reads that run's slice of
+`order`, `rank` and `fitness` and draws from `rng` keyed (its seed, its gen, car i, ...), so a run
+selects the same parents in a batch as alone, and equal to the plain reading in tests/ga_reference.py.
+Two launches serve any mix of methods: one task per run for the thesis's sequential loops
+(the tournament's shared pool, the roulette's prefix sums), then one task per car.
+Imports Taichi, `config` (types only), `methods` and `rng`; never `sim/`.
 """
-
-from typing import Callable
 
 import taichi as ti
 
 from .. import rng
-from ..config import RunConfig
+from ..methods import ELITIST, ROULETTE, SELECTIONS
 from .population import PopulationFields
 
 
-@ti.kernel
-def _tournament(rank: ti.template(), parents: ti.template(), pool: ti.template(),
-                size: ti.i32, seed: ti.i32, gen: ti.i32):
-    n = rank.shape[0]
+@ti.func
+def _tournament_run(rank, parents, pool, r, n, size, seed, gen):
+    """Run r's slots in order over one shared pool (see select_parents)."""
+    base = r * n
+    left = 0  # live pool members are pool[base .. base+left-1]; the pool starts empty
     for i in range(n):
-        parents[i, 0] = rng.randint(n, seed, gen, i, 0, rng.PARENT_A)
-    left = 0  # live pool members are pool[0 .. left-1]; the pool starts empty
-    ti.loop_config(serialize=True)
-    for i in range(n):
+        parents[base + i, 0] = rng.randint(n, seed, gen, i, 0, rng.PARENT_A)
         if left < size:
             for k in range(n):
-                pool[k] = k
+                pool[base + k] = k
             left = n
         best = -1
         for d in range(size):
-            r = rng.randint(left, seed, gen, i, d, rng.TOURNAMENT)
-            member = pool[r]
+            pick = rng.randint(left, seed, gen, i, d, rng.TOURNAMENT)
+            member = pool[base + pick]
             left -= 1
-            pool[r] = pool[left]
-            if best < 0 or rank[member] < rank[best]:
+            pool[base + pick] = pool[base + left]
+            if best < 0 or rank[base + member] < rank[base + best]:
                 best = member
-        parents[i, 1] = best
-
-
-def select_tournament(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
-    """Parent A uniform over all cars; parent B wins a tournament drawn from the thesis's pool.
-
-    A[i] = randint(n, seed, gen, i, 0, PARENT_A). For B the slots run in order i = 0..n-1 over
-    one shared pool, an array of car indices whose first `left` entries are live (it starts
-    empty). Before slot i, if left < tournament_size the pool is refilled to [0, 1, ..., n-1] and
-    left = n. Then tournament_size draws d = 0.. each take r = randint(left, seed, gen, i, d,
-    TOURNAMENT), pick member pool[r], move pool[left-1] into slot r and decrement left, so drawn
-    members stay out of the pool for later slots. B is the drawn member with the best rank
-    (fitness highest, ties to the lower index).
-    """
-    if not 1 <= cfg.tournament_size <= pop.n_pop:
-        raise ValueError(f"tournament_size {cfg.tournament_size} must be 1 to n_pop ({pop.n_pop})")
-    _tournament(pop.rank, pop.parents, pop.pool, cfg.tournament_size, cfg.seed, gen)
-
-
-@ti.kernel
-def _elitist(order: ti.template(), parents: ti.template(), m: ti.i32, seed: ti.i32, gen: ti.i32):
-    for i in range(order.shape[0]):
-        ia = rng.randint(m, seed, gen, i, 0, rng.ELITIST_A)
-        r2 = rng.randint(m - 1, seed, gen, i, 0, rng.ELITIST_B)
-        ib = r2 + (1 if r2 >= ia else 0)
-        parents[i, 0] = order[ia]
-        parents[i, 1] = order[ib]
-
-
-def elitist_pool_size(fraction: float, n: int) -> int:
-    """m = max(2, round(fraction * n)), at most n: the best m cars may parent."""
-    return min(n, max(2, round(fraction * n)))
-
-
-def select_elitist(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
-    """Two distinct parents uniformly from the best m cars.
-
-    Positions ia = randint(m, .., ELITIST_A) and ib = r2 + (r2 >= ia) with
-    r2 = randint(m - 1, .., ELITIST_B), both keyed (seed, gen, i, 0); parents are order[ia], order[ib].
-    """
-    m = elitist_pool_size(cfg.elitist_fraction, pop.n_pop)
-    _elitist(pop.order, pop.parents, m, cfg.seed, gen)
-
-
-@ti.kernel
-def _roulette_prefix(fitness: ti.template(), cum: ti.template()):
-    n = fitness.shape[0]
-    lowest = fitness[0]
-    for _ in range(1):  # one serial task: min and prefix sums in index order
-        for k in range(n):
-            lowest = ti.min(lowest, fitness[k])
-        acc = ti.f64(0.0)
-        for k in range(n):
-            acc += ti.cast(fitness[k], ti.f64) - ti.cast(lowest, ti.f64)
-            cum[k] = acc
+        parents[base + i, 1] = best
 
 
 @ti.func
-def _spin(cum, n, seed, gen, i, purpose):
+def _roulette_prefix(fitness, cum, r, n):
+    """Run r's cumulative weights fitness - min(fitness), in f64 and index order."""
+    base = r * n
+    lowest = fitness[base]
+    for k in range(n):
+        lowest = ti.min(lowest, fitness[base + k])
+    acc = ti.f64(0.0)
+    for k in range(n):
+        acc += ti.cast(fitness[base + k], ti.f64) - ti.cast(lowest, ti.f64)
+        cum[base + k] = acc
+
+
+@ti.kernel
+def _per_run(fitness: ti.template(), rank: ti.template(), parents: ti.template(), pool: ti.template(),
+             cum: ti.template(), runs: ti.template()):
+    n = fitness.shape[0] // runs.shape[0]
+    for r in range(runs.shape[0]):
+        s = runs[r]
+        if s.selection == ROULETTE:
+            _roulette_prefix(fitness, cum, r, n)
+        elif s.selection != ELITIST:
+            _tournament_run(rank, parents, pool, r, n, s.tournament_size, s.seed, s.gen)
+
+
+@ti.func
+def _spin(cum, base, n, seed, gen, i, purpose):
     """First index whose cumulative weight exceeds u * total; uniform when all weights are 0."""
-    total = cum[n - 1]
+    total = cum[base + n - 1]
     out = 0
     if total > 0.0:
         target = ti.cast(rng.uniform(seed, gen, i, 0, purpose), ti.f64) * total
         lo, hi = 0, n - 1  # cum is non-decreasing and cum[n-1] > target: binary search
         while lo < hi:
             mid = (lo + hi) // 2
-            if cum[mid] > target:
+            if cum[base + mid] > target:
                 hi = mid
             else:
                 lo = mid + 1
@@ -114,33 +83,56 @@ def _spin(cum, n, seed, gen, i, purpose):
 
 
 @ti.kernel
-def _roulette(cum: ti.template(), parents: ti.template(), seed: ti.i32, gen: ti.i32, b_is_slot0: ti.i32):
-    n = cum.shape[0]
-    for i in range(n):
-        parents[i, 0] = _spin(cum, n, seed, gen, i, rng.ROULETTE_A)
-        if b_is_slot0 != 0:
-            parents[i, 1] = 0
-        else:
-            parents[i, 1] = _spin(cum, n, seed, gen, i, rng.ROULETTE_B)
+def _per_car(order: ti.template(), parents: ti.template(), cum: ti.template(), runs: ti.template()):
+    n = order.shape[0] // runs.shape[0]
+    for row in range(order.shape[0]):
+        r, i = row // n, row % n
+        s = runs[r]
+        base = r * n
+        if s.selection == ELITIST:
+            m = s.elitist_m
+            ia = rng.randint(m, s.seed, s.gen, i, 0, rng.ELITIST_A)
+            r2 = rng.randint(m - 1, s.seed, s.gen, i, 0, rng.ELITIST_B)
+            ib = r2 + (1 if r2 >= ia else 0)
+            parents[row, 0] = order[base + ia]
+            parents[row, 1] = order[base + ib]
+        elif s.selection == ROULETTE:
+            parents[row, 0] = _spin(cum, base, n, s.seed, s.gen, i, rng.ROULETTE_A)
+            if s.quirks != 0:
+                parents[row, 1] = 0
+            else:
+                parents[row, 1] = _spin(cum, base, n, s.seed, s.gen, i, rng.ROULETTE_B)
 
 
-def select_roulette(pop: PopulationFields, cfg: RunConfig, gen: int) -> None:
-    """Both parents fitness-proportional on weights w_i = fitness_i - min(fitness) (f64).
+def elitist_pool_size(fraction: float, n: int) -> int:
+    """m = max(2, round(fraction * n)), at most n: the best m cars may parent."""
+    return min(n, max(2, round(fraction * n)))
 
-    target = u * sum(w) with u = uniform(seed, gen, i, 0, ROULETTE_A) (B: ROULETTE_B); the parent
-    is the first index, in index order, whose running sum of w exceeds target (a binary search on
-    serial f64 prefix sums, equal to the linear scan). If every weight is 0 the parent is
-    randint(n) under the same key. The thesis's code always took slot 0 as the second parent
-    (its listing, Appendix 3-5, Figure 3-6, fills CarPairs[i][1] from the first wheel slot);
-    here B is drawn like A unless `thesis_quirks` asks for that defect.
+
+def select_parents(pop: PopulationFields) -> None:
+    """Each run's parents by its own method; `pop.runs` holds the settings (see `ga.breed`).
+
+    - tournament and tournament_random: parent A uniform over all cars, A[i] = randint(n, seed,
+      gen, i, 0, PARENT_A). For B the slots run in order i = 0..n-1 over one shared pool, an
+      array of car indices whose first `left` entries are live (it starts empty). Before slot i,
+      if left < tournament_size the pool is refilled to [0, 1, ..., n-1] and left = n. Then
+      tournament_size draws d = 0.. each take r = randint(left, seed, gen, i, d, TOURNAMENT), pick
+      member pool[r], move pool[left-1] into slot r and decrement left, so drawn members stay out
+      of the pool for later slots. B is the drawn member with the best rank (fitness highest, ties
+      to the lower index).
+    - elitist: two distinct parents uniformly from the best m = elitist_pool_size cars: positions
+      ia = randint(m, .., ELITIST_A) and ib = r2 + (r2 >= ia) with r2 = randint(m - 1, .., ELITIST_B),
+      both keyed (seed, gen, i, 0); parents are order[ia], order[ib].
+    - roulette: both parents fitness-proportional on weights w_i = fitness_i - min(fitness) (f64).
+      target = u * sum(w) with u = uniform(seed, gen, i, 0, ROULETTE_A) (B: ROULETTE_B); the parent
+      is the first index, in index order, whose running sum of w exceeds target (a binary search
+      on serial f64 prefix sums, equal to the linear scan). If every weight is 0 the parent is
+      randint(n) under the same key. The thesis's code always took slot 0 as the second parent
+      (its listing, Appendix 3-5, Figure 3-6, fills CarPairs[i][1] from the first wheel slot);
+      here B is drawn like A unless `thesis_quirks` asks for that defect.
     """
-    _roulette_prefix(pop.fitness, pop.cum_weight)
-    _roulette(pop.cum_weight, pop.parents, cfg.seed, gen, int(cfg.thesis_quirks))
+    _per_run(pop.fitness, pop.rank, pop.parents, pop.pool, pop.cum_weight, pop.runs)
+    _per_car(pop.order, pop.parents, pop.cum_weight, pop.runs)
 
 
-SELECTORS: dict[str, Callable[[PopulationFields, RunConfig, int], None]] = {
-    "tournament": select_tournament,
-    "tournament_random": select_tournament,  # same parents; vary.py resets the worst cars
-    "elitist": select_elitist,
-    "roulette": select_roulette,
-}
+assert set(SELECTIONS) == {"tournament", "tournament_random", "elitist", "roulette"}, "a new method needs a branch above"
