@@ -39,6 +39,7 @@ RAMP_CLEARANCE_M = 3.0  # a ramp reaches its level this far before the kerb of a
 WALL_PIECE_M = 5.0  # longest wall segment, so each piece's z range follows the road [m]
 JOINT_DZ_M = 1.5  # boundary pieces inside another level's area within this height are a joint [m]
 SURFACE_CELL_M = 5.0  # sloped levels are cut into cells this size before triangulation [m]
+CELL_MARGIN_M = 2.0  # a level's area reaches at most this far beyond its ways' half widths [m]
 PROFILE_STEP_M = 5.0  # height profiles are sampled at least this often [m]
 MAX_LIFT_ROUNDS = 8
 
@@ -194,6 +195,7 @@ class LevelSurface:
     def __init__(self, index: WayIndex, heights: WayHeights, ways: np.ndarray):
         self.ways = np.asarray(ways, dtype=np.int64)
         self.lines = np.array([index.lines[w] for w in self.ways], dtype=object)
+        self.half_m = np.array([0.5 * index.ways[w].width_m for w in self.ways])  # (n,) f64 [m]
         self.tree = shapely.STRtree(self.lines)
         self.heights = heights
 
@@ -201,16 +203,53 @@ class LevelSurface:
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         if len(xy) == 0:
             return np.zeros(0)
+        xy, back = np.unique(xy, axis=0, return_inverse=True)  # wall pieces share their ends
         pts = shapely.points(xy)
-        near = self.tree.query_nearest(pts, all_matches=False)
-        way_of = np.empty(len(xy), dtype=np.int64)
-        way_of[near[0]] = near[1]
+        # every point asked about lies on this level's road: the ways within reach, their distances in
+        # one vectorised call and the nearest per point (ties: the lowest index) took a third of the
+        # time of STRtree.query_nearest (1.9 s for 100,000 points on 1,000 km of road, shapely 2.2);
+        # a point beyond reach (none seen) falls back to query_nearest
+        near = self.tree.query(pts, predicate="dwithin", distance=float(self.half_m.max()) + CELL_MARGIN_M)
+        dist = shapely.distance(self.lines[near[1]], pts[near[0]])
+        order = np.lexsort((near[1], dist, near[0]))
+        found, first = np.unique(near[0][order], return_index=True)
+        way_of = np.full(len(xy), -1, dtype=np.int64)
+        way_of[found] = near[1][order][first]
+        far = np.flatnonzero(way_of < 0)
+        if len(far):
+            near = self.tree.query_nearest(pts[far], all_matches=False)
+            way_of[far[near[0]]] = near[1]
         s = shapely.line_locate_point(self.lines[way_of], pts)
         z = np.empty(len(xy))
-        for k in np.unique(way_of):
-            m = way_of == k
+        # points grouped by way with one sort: a mask per way made this quadratic (13 s of a 1,000 km build)
+        order = np.argsort(way_of, kind="stable")
+        ks, first = np.unique(way_of[order], return_index=True)
+        for k, a, b in zip(ks.tolist(), first.tolist(), [*first[1:].tolist(), len(order)]):
+            m = order[a:b]
             z[m] = self.heights(int(self.ways[k]), s[m])
-        return z
+        return z[back.ravel()]
+
+    def cells(self, origin: tuple[float, float], cell_m: float, shape: tuple[int, int]) -> np.ndarray:
+        """Sorted ids iy * nx + ix of the cells of a grid (lower-left corner origin, shape (ny, nx)) that
+        may meet this level's road: those within half a width (plus a margin for the area's cleaning)
+        of a centre-line, found per piece of centre-line at most one cell long."""
+        ny, nx = shape
+        lines = shapely.segmentize(self.lines, cell_m)
+        coords, line_of = shapely.get_coordinates(lines, return_index=True)
+        same = line_of[1:] == line_of[:-1]  # consecutive points of one line: a segment
+        a, b = coords[:-1][same], coords[1:][same]
+        reach = self.half_m[line_of[:-1][same]] + CELL_MARGIN_M
+        lo = np.floor((np.minimum(a, b) - reach[:, None] - origin) / cell_m).astype(np.int64)
+        hi = np.floor((np.maximum(a, b) + reach[:, None] - origin) / cell_m).astype(np.int64)
+        lo = np.clip(lo, 0, [nx - 1, ny - 1])
+        hi = np.clip(hi, 0, [nx - 1, ny - 1])
+        span = hi - lo + 1
+        n = span[:, 0] * span[:, 1]
+        seg = np.repeat(np.arange(len(n)), n)
+        k = np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n)  # rank within a segment's block
+        ix = lo[seg, 0] + k % span[seg, 0]
+        iy = lo[seg, 1] + k // span[seg, 0]
+        return np.unique(iy * nx + ix)
 
 
 def buffer_ways(index: WayIndex, ways) -> list:
@@ -275,7 +314,8 @@ def level_walls(areas: dict, surfaces: dict) -> np.ndarray:
             for o, a in areas.items():
                 if o == lv:
                     continue
-                cover = shapely.covers(a.buffer(1e-6), shapely.points(mid))
+                # within 1e-6 m of the area: its 1e-6 m buffer, which took a fifth of the buffering
+                cover = shapely.dwithin(a, shapely.points(mid), 1e-6)
                 if cover.any():
                     dz = np.abs(surfaces[o].z_at(mid[cover]) - z_here[cover])
                     joint[np.flatnonzero(cover)[dz < JOINT_DZ_M]] = True
@@ -297,8 +337,11 @@ def level_surface(area, surface: LevelSurface, flat_z: float | None,
     x0, y0, x1, y1 = area.bounds
     xs = np.arange(np.floor(x0 / cell_m) * cell_m, x1, cell_m)
     ys = np.arange(np.floor(y0 / cell_m) * cell_m, y1, cell_m)
-    gx, gy = np.meshgrid(xs, ys)
-    boxes = shapely.box(gx.ravel(), gy.ravel(), gx.ravel() + cell_m, gy.ravel() + cell_m)
+    # only cells near the level's ways, in the bounding box's row-major order: the whole box made
+    # 4 M cells for a 10 x 10 km map, 13 GB for a 30 x 35 km one
+    ids = surface.cells((xs[0], ys[0]), cell_m, (len(ys), len(xs)))
+    gx, gy = xs[ids % len(xs)], ys[ids // len(xs)]
+    boxes = shapely.box(gx, gy, gx + cell_m, gy + cell_m)
     shapely.prepare(area)
     boxes = boxes[shapely.intersects(area, boxes)]
     pieces = [p for g in shapely.intersection(boxes, area) for p in _polygons(g) if p.area > 1e-6]
