@@ -273,3 +273,14 @@ def test_roads_from_refuses_roads_too_and_a_missing_file(tmp_path):
                                      "roads: [{name: x, width_m: 8, points: [[0, 0], [10, 0]]}]\n")
     with pytest.raises(ScenarioError, match="not both"):
         store.build_scenario_file(tmp_path / "b.yaml")
+
+
+def test_a_route_shorter_than_the_car_is_refused_naming_the_scenario(tmp_path):
+    path = tmp_path / "stub.yaml"
+    path.write_text("name: stub\nroads:\n  - name: stub\n    width_m: 8\n    points: [[0, 0], [3, 0]]\n"
+                    "route: {roads: [stub], closed: false}\nspawn: {x: 0, y: 0, heading_deg: 0}\n")
+    assert store.load_scenario(str(path), use_cache=False, car_length_m=2.5).route_length_m == pytest.approx(3.0)
+    with pytest.raises(ScenarioError, match=r"scenario 'stub': its route is 3.00 m long, shorter than the car "
+                                            r"\(vehicle.length_m 4.5 m\)") as err:
+        store.load_scenario(str(path), use_cache=False, car_length_m=4.5)
+    assert str(path) in err.value.line() and "\n" not in err.value.line()

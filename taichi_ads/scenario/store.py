@@ -92,11 +92,29 @@ def build_scenario_file(path) -> Scenario:
     return dataclasses.replace(scenario, metadata=meta)
 
 
-def load_scenario(ref, use_cache: bool = True) -> Scenario:
+def check_route_fits(scenario: Scenario, car_length_m: float, where=None) -> None:
+    """A route shorter than one car cannot be driven along (the car starts past its end): a
+    ScenarioError naming the scenario, the route's length and the car's."""
+    if scenario.route_length_m < car_length_m:
+        raise ScenarioError(f"scenario '{scenario.name}': its route is {scenario.route_length_m:.2f} m long, "
+                            f"shorter than the car (vehicle.length_m {car_length_m:g} m); a route holds at "
+                            "least one car length", file=None if where is None else str(where), key="route")
+
+
+def load_scenario(ref, use_cache: bool = True, car_length_m: float | None = None) -> Scenario:
     """The `Scenario` for a name or path, from the cache when the file is unchanged.
 
     A cache entry that cannot be read is rebuilt; a cache that cannot be written is skipped.
+    car_length_m: the run's car length [m] (`vehicle.length_m`); given, a route shorter than it is
+    a ScenarioError (`check_route_fits`).
     """
+    scenario = _load_scenario(ref, use_cache)
+    if car_length_m is not None:
+        check_route_fits(scenario, float(car_length_m), resolve_scenario_path(ref))
+    return scenario
+
+
+def _load_scenario(ref, use_cache: bool) -> Scenario:
     path = resolve_scenario_path(ref)
     try:
         data = path.read_bytes()
