@@ -467,3 +467,25 @@ def test_duplicate_ways_are_dropped_with_a_warning_and_conflicts_named(tmp_path,
     assert "2 duplicate way(s) left out (exact copies)" in capsys.readouterr().err
     clash = osm_xml(nodes, [(1, [1, 2, 3], tags), (1, [1, 2, 4], tags)])
     assert_names_file(write(tmp_path, "clash.osm", clash), "way 1 appears twice with different nodes or tags")
+
+
+def test_duplicate_nodes_are_dropped_with_a_warning_and_conflicts_named(tmp_path, capsys):
+    nodes = grid_nodes()
+    tags = {"highway": "primary"}
+    text = osm_xml(nodes, [(1, [1, 2, 3, 4], tags)])
+    lat, lon = nodes[2]
+    copy = f'  <node id="2" version="1" lat="{lat:.7f}" lon="{lon:.7f}"/>\n'
+    twice = text.replace("  <way ", copy + "  <way ", 1)
+    way = read_osm(write(tmp_path, "twice.osm", twice)).ways[0]
+    assert way.node_ids.tolist() == [1, 2, 3, 4]
+    assert "1 duplicate node(s) left out (exact copies)" in capsys.readouterr().err
+    moved = text.replace("  <way ", copy.replace(f'lat="{lat:.7f}"', f'lat="{lat + 0.001:.7f}"') + "  <way ", 1)
+    assert_names_file(write(tmp_path, "moved.osm", moved), "node 2 appears twice with different positions")
+    elements = [{"type": "node", "id": k, "lat": a, "lon": b} for k, (a, b) in nodes.items()]
+    elements += [{"type": "node", "id": 2, "lat": lat, "lon": lon},
+                 {"type": "way", "id": 1, "nodes": [1, 2, 3], "tags": tags}]
+    assert len(read_osm(write(tmp_path, "twice.json", json.dumps({"elements": elements}))).ways) == 1
+    assert "1 duplicate node(s) left out" in capsys.readouterr().err
+    elements[-2] = {"type": "node", "id": 2, "lat": lat, "lon": lon, "tags": {"highway": "traffic_signals"}}
+    assert_names_file(write(tmp_path, "tagged.json", json.dumps({"elements": elements})),
+                      "node 2 appears twice with different tags")

@@ -17,6 +17,7 @@ import math
 import re
 import sys
 import zlib
+from array import array
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -241,6 +242,43 @@ def _without_duplicate_ways(raw: list, path: Path) -> list:
     return out
 
 
+class _NodeLog:
+    """Every node's id, position and a digest of its tags, kept in flat arrays (8 bytes a field) so
+    that a node id given twice can be told apart: an exact copy is left out with a one-line warning,
+    one id at two positions (or with two sets of tags) is an error naming it. Without this check the
+    last copy silently won."""
+
+    def __init__(self):
+        self.ids, self.a, self.b, self.tags = (array("q") for _ in range(4))
+
+    def add(self, node_id: int, a: int, b: int, tags) -> None:
+        """a, b: the position as two integers (libosmium's fixed-point x, y, or the float's bits)."""
+        self.ids.append(node_id)
+        self.a.append(a)
+        self.b.append(b)
+        self.tags.append(hash(tuple(sorted(tags))) if tags else 0)
+
+    def check(self, path: Path, describe) -> None:
+        """describe(row) -> text of one copy, for the error."""
+        ids = np.frombuffer(self.ids, dtype=np.int64)
+        if len(ids) < 2:
+            return
+        order = np.argsort(ids, kind="stable")
+        same = ids[order][1:] == ids[order][:-1]
+        if not same.any():
+            return
+        rows = np.stack([np.frombuffer(v, dtype=np.int64) for v in (self.a, self.b, self.tags)], 1)
+        first, second = order[:-1][same], order[1:][same]  # consecutive copies of one id
+        clash = np.flatnonzero((rows[first] != rows[second]).any(axis=1))
+        if len(clash):
+            i, j = int(first[clash[0]]), int(second[clash[0]])
+            what = "positions" if (rows[i, :2] != rows[j, :2]).any() else "tags"
+            raise ScenarioError(f"node {int(ids[i])} appears twice with different {what} ({describe(i)} and "
+                                f"{describe(j)}); an extract holds each node once", file=str(path))
+        print(f"taichi-ads: warning: {path}: {int(same.sum())} duplicate node(s) left out (exact copies)",
+              file=sys.stderr)
+
+
 _NO_COORDINATE = 2**31 - 1  # libosmium's x of a location never set (a node missing from the file)
 
 
@@ -253,18 +291,21 @@ def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
     """Ways worth keeping and the header's bounds, from XML or PBF through pyosmium."""
     label = "OSM PBF" if fmt == "pbf" else "OSM XML"
     ways: list[_RawWay] = []
+    nodes = _NodeLog()
     try:
         if comp == ".xz":  # libosmium reads gzip and bzip2 itself, not xz
             source = osmium.io.FileBuffer(_decompressed(path, comp), "osm")
         else:
             source = osmium.io.File(str(path), "pbf" if fmt == "pbf" else "osm" + comp)
-        fp = (osmium.FileProcessor(source, osmium.osm.NODE | osmium.osm.WAY)
-              .with_locations()
-              .with_filter(osmium.filter.EntityFilter(osmium.osm.WAY)))  # nodes feed the cache only
+        fp = osmium.FileProcessor(source, osmium.osm.NODE | osmium.osm.WAY).with_locations()
         box = fp.header.box()
         bounds = ((box.bottom_left.lat, box.bottom_left.lon, box.top_right.lat, box.top_right.lon)
                   if box.valid() else None)
         for obj in fp:
+            if obj.is_node():  # nodes feed the location cache, and the duplicate check
+                loc = obj.location
+                nodes.add(obj.id, loc.x, loc.y, [(t.k, t.v) for t in obj.tags])
+                continue
             if not _wanted(obj.tags, classes):
                 continue
             n = len(obj.nodes)
@@ -281,6 +322,7 @@ def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
             ways.append((obj.id, dict(obj.tags), refs, lat, lon))
     except (RuntimeError, ValueError, osmium.InvalidLocationError) as e:
         raise ScenarioError(f"truncated or malformed {label}: {e}", file=str(path)) from None
+    nodes.check(path, lambda k: f"lat {nodes.b[k] / 1e7:.7f}, lon {nodes.a[k] / 1e7:.7f}")
     return ways, bounds
 
 
@@ -300,12 +342,16 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
         raise ScenarioError(f"Overpass reported an error, the extract is incomplete: {remark}",
                             file=where)
     coords: dict[int, tuple[float, float]] = {}
+    nodes = _NodeLog()
     way_elements = []
     for k, el in enumerate(elements):
         try:
             kind = el.get("type")
             if kind == "node" and "lat" in el:
                 coords[int(el["id"])] = (float(el["lat"]), float(el["lon"]))
+                bits = np.array(coords[int(el["id"])]).view(np.int64)
+                nodes.add(int(el["id"]), int(bits[1]), int(bits[0]),
+                          [(str(a), str(b)) for a, b in (el.get("tags") or {}).items()])
                 if not (-90.0 <= coords[int(el["id"])][0] <= 90.0 and -180.0 <= coords[int(el["id"])][1] <= 180.0):
                     _off_the_globe(int(el["id"]), *coords[int(el["id"])], where)
             elif kind == "way":
@@ -313,6 +359,8 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
         except (AttributeError, KeyError, TypeError, ValueError) as e:
             message = f"malformed Overpass JSON: element {k}: {e!r}"
             raise ScenarioError(message, file=where) from None
+    as_float = lambda v: float(np.int64(v).view(np.float64))  # noqa: E731
+    nodes.check(path, lambda k: f"lat {as_float(nodes.b[k]):.7f}, lon {as_float(nodes.a[k]):.7f}")
     ways: list[_RawWay] = []
     for k, el in way_elements:
         try:
