@@ -327,3 +327,36 @@ def test_spawn_far_from_roads_is_an_error():
 def test_draw_city_writes_a_png(built, tmp_path):
     out = draw_scenario(built["motorway"][0], tmp_path / "motorway.png")
     assert out.stat().st_size > 10_000
+
+
+def test_a_sloped_levels_cells_follow_its_ways_not_its_bounding_box(tmp_path):
+    """Two short streets 20 km apart: the cells are the few near them (the whole box would be 16 M),
+    and every cell that meets a street's footprint is among them."""
+    import shapely as _shapely
+
+    from taichi_ads.scenario.city import LevelSurface, WayHeights, way_levels
+    from taichi_ads.scenario.osm import read_osm
+    from taichi_ads.scenario.routing import WayIndex
+    from tests.test_osm import osm_xml, write
+
+    nodes = {1: (27.95, -82.46), 2: (27.95, -82.459), 3: (28.13, -82.26), 4: (28.13, -82.259)}
+    path = write(tmp_path, "far.osm", osm_xml(nodes, [(1, [1, 2], {"highway": "primary"}),
+                                                       (2, [3, 4], {"highway": "primary"})]))
+    index = WayIndex(read_osm(path))
+    levels = way_levels(index)
+    surface = LevelSurface(index, WayHeights(index, levels), np.arange(2))
+    x0, y0, x1, y1 = _shapely.union_all(index.lines).bounds
+    cell = 5.0
+    ox, oy = np.floor(x0 / cell) * cell - 20, np.floor(y0 / cell) * cell - 20
+    nx, ny = int((x1 - ox) / cell) + 5, int((y1 - oy) / cell) + 5
+    ids = surface.cells((ox, oy), cell, (ny, nx))
+    assert nx * ny > 10_000_000 and len(ids) < 2_000
+    foot = _shapely.union_all([ln.buffer(0.5 * w.width_m) for ln, w in zip(index.lines, index.ways)])
+    for part in _shapely.get_parts(foot):  # the cells of each footprint's own box, tested exactly
+        bx0, by0, bx1, by1 = part.bounds
+        kx = np.arange(int((bx0 - ox) // cell) - 1, int((bx1 - ox) // cell) + 2)
+        ky = np.arange(int((by0 - oy) // cell) - 1, int((by1 - oy) // cell) + 2)
+        gx, gy = np.meshgrid(kx, ky)
+        boxes = _shapely.box(ox + gx * cell, oy + gy * cell, ox + gx * cell + cell, oy + gy * cell + cell)
+        hit = _shapely.intersects(part, boxes.ravel())
+        assert set((gy.ravel() * nx + gx.ravel())[hit].tolist()) <= set(ids.tolist())
