@@ -34,6 +34,7 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         kwargs["cpu_max_num_threads"] = threads
     with contextlib.redirect_stdout(io.StringIO()):  # Taichi prints its arch banner
         ti.init(**kwargs)
+    _attach_cheap_source_positions()
     if arch != "cpu" and ti.lang.impl.current_cfg().arch == ti.cpu:
         raise ConfigError(f"--arch {arch}: Taichi has no {arch} device here; use --arch cpu")
     _started = want
@@ -78,3 +79,22 @@ def device_name() -> str:
         return cpu_name()
     arch = ti.lang.impl.current_cfg().arch.name
     return (cuda_device_name() if arch == "cuda" else None) or f"a {arch} device"
+
+
+def _attach_cheap_source_positions() -> None:
+    """Compile faster: Taichi 1.7 formats a source excerpt with a caret line (textwrap) for every
+    AST node of every kernel it compiles, only to keep it for an error message, and that formatting
+    took about a third of a kernel's compile time here (a known upstream cost, fixed the same way in
+    the Quadrants fork). Each node now carries just 'File "...", line N, in fn:'; a compile error
+    still names its file, line and function. The kernels compiled are the same."""
+    from taichi.lang.ast import ast_transformer_utils as atu
+    ctx = getattr(atu, "ASTTransformerContext", None)
+    if ctx is None or not hasattr(ctx, "get_pos_info") or getattr(ctx, "_cheap_positions", False):
+        return
+
+    def position_header(self, node):
+        return f'File "{self.file}", line {node.lineno + self.lineno_offset}, in {self.func.func.__name__}:\n'
+
+    ctx.get_pos_info = position_header
+    ctx._cheap_positions = True
+
