@@ -1,8 +1,9 @@
 """`Rollout`: every car of a population driving one scenario, in fused multi-step kernels.
 
 One launch advances every car (outer loop, parallel) by up to `episode.chunk_steps` steps
-(inner loop, serial per car): sense -> act -> integrate -> collide -> fitness -> stall, and the
-one-way rule (`rules.oneway: freeze`; compiled out otherwise). A car's computation reads only its
+(inner loop, serial per car), each step the named stages observe -> act -> integrate -> collide ->
+score -> freeze, each owned by its module (observe, policy, vehicles, contact, fitness, vehicles);
+the one-way rule (`rules.oneway: freeze`) is compiled out where it does not apply. A car's computation reads only its
 own state, so results do not depend on the thread count or on the other cars. The host checks
 'all frozen' between launches through a 0-D counter.
 
@@ -17,15 +18,18 @@ import taichi as ti
 
 from ..config import RunConfig
 from ..scenario.core import Scenario
+from .contact import ContactFields
 from .fitness import FitnessFields
 from .observe import Observer
 from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import TrackFields
 from ..scenario.spawns import SpawnSet, route_spawns
-from .vehicles import COLLIDED, DRIVING, ROUTE_END, STALLED, TIMED_OUT, WRONG_WAY, VehicleFields
+from .vehicles import DRIVING, IDLE, ROUTE_END, TIMED_OUT, VehicleFields
+from .. import runtime
 
-CAR_STRIDE = 1024  # outer-loop iterations per car (see __init__)
+CAR_STRIDE = 1024  # outer-loop iterations per car on the CPU (see __init__)
+ROLLOUT_BLOCK_DIM = 128  # GPU threads per block of the fused loop, one car per thread (not yet tuned on a device)
 
 
 @ti.data_oriented
@@ -47,16 +51,14 @@ class Rollout:
         self.sensors = SensorFields(cfg, self.n_cars, upload=False)
         self.policy = PolicyFields(cfg, self.n_cars)
         self.fitness_fields = FitnessFields(cfg, self.n_cars)
+        self.contacts = ContactFields(cfg, self.n_cars)
         self.n_weights = self.policy.n_weights
         # constants baked into the kernels
         self.dt = float(cfg.episode.dt_s)
         self.observer = Observer(cfg)
-        self.collide_z_m = float(cfg.sensors.height_m)  # walls are tested at the ray height
         # rules.oneway: freeze: heading against a one-way piece freezes (a map without one has no pieces)
         self.oneway_freeze = cfg.rules.oneway == "freeze" and self.track.n_pieces > 0
 
-        self.collisions = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) wall contacts begun [-]
-        self.touching = ti.field(ti.i32, shape=self.n_cars)  # (n_cars,) 1 while in contact with a wall
         self.alive = ti.field(ti.i32, shape=())  # 0-D cars still driving after the last launch
         self.spawn_pose = ti.Vector.field(4, ti.f32, shape=self.n_spawns)  # (K,) x, y, z [m], heading [rad]
         self.spawn_segment = ti.field(ti.i32, shape=self.n_spawns)  # (K,) route segment of each pose
@@ -64,7 +66,11 @@ class Rollout:
         # Taichi 1.7's CPU range-for hands out blocks of >= 512 iterations whatever loop_config says,
         # so 20 cars would run on one thread. Spacing cars CAR_STRIDE iterations apart puts each in
         # its own block (the empty iterations cost ~1 ns); large populations fill blocks anyway.
-        self.car_stride = CAR_STRIDE if self.n_cars < 8192 else 1
+        # On a GPU a car is one thread.
+        on_cpu = runtime.on_cpu()
+        self.car_stride = CAR_STRIDE if on_cpu and self.n_cars < 8192 else 1
+        self.block_dim = None if on_cpu else ROLLOUT_BLOCK_DIM  # None: Taichi's default
+        self.idle = ti.field(ti.i32, shape=self.n_genomes)  # (n_genomes,) 1: this genome's cars sit out (IDLE)
         # The kernels read this one genome field, so they compile once, not once per GA buffer.
         self.genomes = ti.field(ti.f32, shape=(self.n_cars, self.n_weights))  # (n_cars, n_weights) f32 weights [-]
         # record: each genome's first-spawn car logs its pose every step of a recorded run (a drive
@@ -92,7 +98,9 @@ class Rollout:
             self.vehicles.z[i] = z
             self.vehicles.slope_x[i], self.vehicles.slope_y[i] = gx, gy
             self.fitness_fields.reset_car(self.track, i, x0, y0, self.spawn_segment[k])
-            self.collisions[i], self.touching[i] = 0, 0
+            self.contacts.reset_car(i)
+            if self.idle[i // self.n_spawns] != 0:
+                self.vehicles.frozen[i] = IDLE
         self.alive[None] = self.n_cars
 
     @ti.func
@@ -105,42 +113,21 @@ class Rollout:
 
     @ti.func
     def _step(self, i, keep_driving, max_steps):
-        """One physics step of car i: sense, act, integrate, collide, fitness, the freezing rules."""
+        """One physics step of car i, stage by stage."""
         v, tr = self.vehicles, self.track
-        # observe, then act
-        self.observer.observe(i, tr, v, self.sensors, self.fitness_fields, self.policy)
-        steer, accel = self.policy.forward(self.genomes, i)
-        # integrate, then the road under the new position
+        self.observer.observe(i, tr, v, self.sensors, self.fitness_fields, self.policy)  # observe
+        steer, accel = self.policy.forward(self.genomes, i)  # act
         px, py, ph = v.x[i], v.y[i], v.heading[i]
-        v.integrate(i, steer, accel, self.dt, v.grade_sin(i))
-        z, gx, gy = tr.surface_height_and_grad(v.x[i], v.y[i], v.z[i])
-        v.z[i], v.slope_x[i], v.slope_y[i] = z, gx, gy
-        # collide
-        hit = tr.rect_hits_wall(v.x[i], v.y[i], v.heading[i], v.half_len, v.half_wid, z + self.collide_z_m)
-        if hit and self.touching[i] == 0:
-            self.collisions[i] += 1
-        self.touching[i] = ti.cast(hit, ti.i32)
-        if hit and keep_driving != 0:  # benchmark mode: the wall stops the car instead of freezing it
-            v.x[i], v.y[i], v.heading[i] = px, py, ph
-            v.vx[i], v.vy[i], v.yaw_rate[i] = 0.0, 0.0, 0.0
-        # fitness and the freezing rules
-        self.fitness_fields.update(tr, i, v.x[i], v.y[i])
+        v.drive_on(i, tr, steer, accel, self.dt)  # integrate
+        hit = self.contacts.collide(i, tr, v, px, py, ph, keep_driving)  # collide (bench: the wall stops it)
+        self.fitness_fields.update(tr, i, v.x[i], v.y[i])  # score
         v.steps[i] += 1
         stalled = self.fitness_fields.stalled(i)
-        wrong_way = False
-        if ti.static(self.oneway_freeze):
-            wrong_way = tr.wrong_way(v.x[i], v.y[i], z, v.heading[i])
-        if keep_driving == 0:
-            if hit:
-                v.frozen[i] = COLLIDED
-            elif wrong_way:
-                v.frozen[i] = WRONG_WAY
-            elif self.fitness_fields.at_route_end(tr, i):
-                v.frozen[i] = ROUTE_END
-            elif stalled:
-                v.frozen[i] = STALLED
-            elif v.steps[i] >= max_steps:
-                v.frozen[i] = TIMED_OUT
+        if keep_driving == 0:  # freeze
+            wrong_way = False
+            if ti.static(self.oneway_freeze):
+                wrong_way = tr.wrong_way(v.x[i], v.y[i], v.z[i], v.heading[i])
+            v.freeze(i, hit, wrong_way, self.fitness_fields.at_route_end(tr, i), stalled, max_steps)
 
     @ti.kernel
     def _copy_genomes(self, src: ti.template()):
@@ -152,6 +139,7 @@ class Rollout:
     def _advance(self, n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
                  record: ti.i32):
         self.alive[None] = 0
+        ti.loop_config(block_dim=self.block_dim)
         for slot in range(self.n_cars * self.car_stride):
             i = slot // self.car_stride
             if slot % self.car_stride == 0 and self.vehicles.frozen[i] == DRIVING:
@@ -174,9 +162,14 @@ class Rollout:
             ti.atomic_add(self.summary[1], ti.cast(self.vehicles.steps[i], ti.i64))
             if fz == DRIVING or fz == TIMED_OUT or fz == ROUTE_END:
                 ti.atomic_add(self.summary[2], 1)
-            ti.atomic_add(self.summary[3], ti.cast(self.collisions[i], ti.i64))
+            ti.atomic_add(self.summary[3], ti.cast(self.contacts.collisions[i], ti.i64))
 
     # ------------------------------------------------------------ host API
+
+    def set_idle(self, idle: np.ndarray) -> None:
+        """(n_genomes,) bool: genomes whose cars are frozen as IDLE from the start of every run until
+        changed (a batch's finished runs); their results are meaningless."""
+        self.idle.from_numpy(np.asarray(idle, np.int32))
 
     def reset(self) -> None:
         """Every car at its spawn pose (z from the surface), at rest, unfrozen, progress 0."""
@@ -253,7 +246,7 @@ class Rollout:
         return {"fitness": self.fitness().reshape(shape), "progress_m": self.progress().reshape(shape),
                 "distance_m": self.vehicles.odometer.to_numpy().reshape(shape),
                 "steps": self.vehicles.steps.to_numpy().reshape(shape),
-                "end": self.frozen().reshape(shape), "collisions": self.collisions.to_numpy().reshape(shape)}
+                "end": self.frozen().reshape(shape), "collisions": self.contacts.collisions.to_numpy().reshape(shape)}
 
     def poses_now(self) -> dict[str, np.ndarray]:
         """Every car now, for a live view between launches: poses (n_cars, 5) x, y, z, heading,

@@ -17,9 +17,10 @@ G_MPS2 = 9.81
 BRAKE_ABOVE_MPS = 0.1  # accelerate < 0 brakes above this forward speed, reverses below [m/s]
 
 # frozen reasons (0 = still driving); END_NAMES are the words records and `eval` use
-DRIVING, COLLIDED, STALLED, TIMED_OUT, ROUTE_END, WRONG_WAY = 0, 1, 2, 3, 4, 5
+# IDLE: a car of a batched run that has finished its generations, frozen from the start
+DRIVING, COLLIDED, STALLED, TIMED_OUT, ROUTE_END, WRONG_WAY, IDLE = 0, 1, 2, 3, 4, 5, 6
 END_NAMES = {DRIVING: "driving", COLLIDED: "collided", STALLED: "stalled", TIMED_OUT: "timed_out",
-             ROUTE_END: "route_end", WRONG_WAY: "wrong_way"}
+             ROUTE_END: "route_end", WRONG_WAY: "wrong_way", IDLE: "idle"}
 
 
 @ti.data_oriented
@@ -86,6 +87,29 @@ class VehicleFields:
         self.slope_x[i], self.slope_y[i] = 0.0, 0.0
         self.frozen[i], self.steps[i] = 0, 0
         self.odometer[i] = 0.0
+
+    @ti.func
+    def drive_on(self, i, track: ti.template(), steer_cmd, accel_cmd, dt):
+        """One step of car i on the road: integrate on the grade under it, then settle onto the
+        surface (height and slope) at the new position."""
+        self.integrate(i, steer_cmd, accel_cmd, dt, self.grade_sin(i))
+        z, gx, gy = track.surface_height_and_grad(self.x[i], self.y[i], self.z[i])
+        self.z[i], self.slope_x[i], self.slope_y[i] = z, gx, gy
+
+    @ti.func
+    def freeze(self, i, hit, wrong_way, at_route_end, stalled, max_steps):
+        """The freezing rules, first match wins: a wall, against a one-way street, the route's end,
+        a stall, the episode's time."""
+        if hit:
+            self.frozen[i] = COLLIDED
+        elif wrong_way:
+            self.frozen[i] = WRONG_WAY
+        elif at_route_end:
+            self.frozen[i] = ROUTE_END
+        elif stalled:
+            self.frozen[i] = STALLED
+        elif self.steps[i] >= max_steps:
+            self.frozen[i] = TIMED_OUT
 
     @ti.func
     def grade_sin(self, i):
