@@ -94,6 +94,10 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
     sweep.add_argument("--dry-run", action="store_true", help="list the runs and start nothing")
     sweep.add_argument("--force", action="store_true", help="restart runs whose config the sweep changed")
+    sweep.add_argument("--batch", default="auto", metavar="auto|off|N",
+                       help="runs simulated together in one process: auto (default: as few batches as keep the "
+                            "workers busy), off (one run at a time) or N runs per batch; results are the same")
+    _add_backend(sweep)
 
     analyze = sub.add_parser("analyze", help="tables, figures and tests from the run files of one sweep, or of "
                                              "several pooled (the scenario then a factor)")
@@ -194,7 +198,7 @@ def _cmd_run(args) -> int:
             init = initial_population(cfg, cfg.init_from.run)
             cfg = init.cfg
     from .scenario.store import load_scenario
-    scenarios = [load_scenario(ref) for ref in cfg.scenarios]  # a bad scenario fails before Taichi starts
+    scenarios = [load_scenario(ref, car_length_m=cfg.vehicle.length_m) for ref in cfg.scenarios]  # a bad scenario fails before Taichi starts
     from .memory import check as check_memory
     check_memory(cfg, scenarios)  # a run that cannot fit is refused before anything is written
 
@@ -423,7 +427,7 @@ def _cmd_bench(args) -> int:
 def _cmd_sweep(args) -> int:
     from .sweep import run_sweep_command
     return run_sweep_command(args.sweep_file, args.set, args.out, args.executor, args.workers, args.scheduler,
-                             args.dry_run, args.force, print)
+                             args.dry_run, args.force, print, batch=args.batch, arch=args.arch, threads=args.threads)
 
 
 def _cmd_analyze(args) -> int:

@@ -281,6 +281,22 @@ class RunConfig:
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
+    def batch_key(self) -> str:
+        """Hash of what runs simulated together must share (scenarios, cars, sensors, episodes, network
+        shape, population): everything but the GA's settings, seed, length and records."""
+        d = self.to_dict()
+        for key in GA_ONLY_KEYS:
+            d.pop(key)
+        d["network"].pop("init_range")
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# Keys that only the GA, the run's length or its records read: runs that differ only in them batch together.
+GA_ONLY_KEYS = ("seed", "generations", "selection", "tournament_size", "elitist_fraction", "random_fraction",
+                "elites", "mutation", "mutation_chance", "mutation_rate", "init_from", "thesis_quirks",
+                "checkpoint_every", "record", "record_best")
+
+
 # Keys added after runs were first recorded, with their defaults: left out of the digest at the default.
 LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
                   "init_from.genomes_sha256": None, "episode.stall_measure": "progress",

@@ -3,11 +3,18 @@
 One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed;
 reporters (progress lines, recordings, live views) are called at fixed points of it.
 A checkpoint holds the bred population, so a resumed run repeats the uninterrupted one exactly.
+
+The loop drives a batch of runs as one simulation (`evolve_batch`): runs sharing scenarios, cars,
+sensors, episodes, network shape and population (`RunConfig.batch_key`) put their cars into the same
+launches and breed in the same GA launches, each with its own settings, seed and generation. A car
+reads only its own state and a run's GA only its own rows, so every run's records equal those of the
+run made alone (`evolve` is a batch of one). Each run keeps its own directory, checkpoints and resume.
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import signal
 import threading
 import time
@@ -26,7 +33,7 @@ from .memory import check as check_memory
 from .reporters import Generation, Recorder, Reporter
 from .rundir import RunDir, lock_directory, unlock_directory
 from .scenario.store import load_scenario
-from .sim.episodes import EpisodeSet, aggregate
+from .sim.episodes import EpisodeSet, RunSlice, aggregate, run_stats
 from .sim.policy import genome_size
 
 
@@ -85,122 +92,265 @@ def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
     A new run's generation 0 (`--init-from`): initial_genomes (population, n_weights) as they are, or
     initial_driver (n_weights,) unchanged plus mutated copies; else random genomes.
     """
-    out_dir = Path(out_dir)
-    lock_directory(out_dir)  # held already when RunDir.create made it; released when evolve returns
+    job = RunJob(cfg, name, Path(out_dir), resume, tuple(reporters), initial_genomes, initial_driver)
+    outcome = evolve_batch([job], threads=threads, arch=arch)[0]
+    if isinstance(outcome, BaseException):
+        raise outcome
+    return outcome
+
+
+@dataclass
+class RunJob:
+    """One run of a batch: what `evolve` is given for it."""
+
+    cfg: RunConfig
+    name: str
+    out_dir: Path
+    resume: bool = False
+    reporters: Sequence[Reporter] = ()
+    initial_genomes: np.ndarray | None = None
+    initial_driver: np.ndarray | None = None
+
+
+def evolve_batch(jobs: Sequence[RunJob], threads: int | None = None, arch: str = "cpu") -> list:
+    """Run (or continue) every job as one simulation; returns, per job, its summary or the exception
+    that stopped it before its first generation (a damaged checkpoint, a directory another process
+    holds): one run's bad start never stops the others. Ctrl-C or SIGTERM checkpoints every run and
+    raises `Interrupted`. The jobs must share `RunConfig.batch_key`."""
+    if len({job.cfg.batch_key() for job in jobs}) != 1:
+        raise ValueError("runs batched together must share scenarios, cars, sensors, episodes, network and population")
+    outcomes: list = [None] * len(jobs)
+    runs: list[_Run] = []
     try:
-        return _evolve(cfg, name, out_dir, resume, reporters, threads, arch, initial_genomes, initial_driver)
+        for k, job in enumerate(jobs):
+            try:
+                lock_directory(job.out_dir)  # held already when RunDir.create made it; released when the run ends
+                runs.append(_Run(job, k, len(runs)))
+            except Exception as exc:  # this run's own start failed; the others go on
+                outcomes[k] = exc
+                unlock_directory(job.out_dir)
+        if runs:
+            _drive(runs, threads, arch, outcomes)
     finally:
-        unlock_directory(out_dir)
+        for job in jobs:
+            unlock_directory(job.out_dir)
+    return outcomes
 
 
-def _evolve(cfg, name, out_dir, resume, reporters, threads, arch, initial_genomes, initial_driver) -> dict:
-    reporters = [Recorder(), *reporters]
-    n_weights = genome_size(cfg.layer_sizes)
-    pop = PopulationFields(cfg.population, n_weights)
-    scenarios = [(scenario_label(ref), load_scenario(ref)) for ref in cfg.scenarios]
-    check_memory(cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
-    sim = EpisodeSet(cfg, scenarios, cfg.population, cfg.episode.spawns, record=cfg.records_poses)
-    by_episode = sim.n_episodes > 1
+class _Run:
+    """One run's side of the batched loop: its config, state, reporters and records.
 
-    state = RunState()
-    start_gen = 0
-    if resume:
-        ckpt = RunDir(out_dir).checkpoint()
-        if ckpt.config_digest != cfg.digest() or ckpt.genomes.shape != (cfg.population, n_weights):
-            raise ConfigError("the checkpoint belongs to a different config", file=str(out_dir / "checkpoint.npz"))
-        pop.load_genomes(ckpt.genomes)
-        state = RunState(history=ckpt.history, best_genome=ckpt.best_genome, best_fitness=ckpt.best_fitness,
-                         best_generation=ckpt.best_generation, wall_s=ckpt.wall_s,
-                         episode_history=list(ckpt.episode_history or []))
-        start_gen = ckpt.generation
-        # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
-        # checkpoint's own copy is the truth, written back before anything else
-        records.write_atomic(out_dir / "history.csv", records.history_csv(state.history))
-        if by_episode:
-            records.write_atomic(out_dir / "history_by_episode.csv",
-                                 records.episode_history_csv(state.episode_history))
-    elif initial_genomes is not None:
-        pop.load_genomes(initial_genomes)
-    elif initial_driver is not None:
-        seed_from_driver(pop, cfg, initial_driver)
-    else:
-        pop.init_random(cfg.seed, cfg.network.init_range)
-    evaluated = np.zeros((cfg.population, n_weights), np.float32)  # the genomes `fitness` belongs to
-    if resume and ckpt.evaluated_genomes is not None:
-        evaluated = ckpt.evaluated_genomes
+    Its genomes are rows slot * population .. (slot + 1) * population of the batch's population."""
 
-    def checkpoint(generation: int) -> None:
-        records.Checkpoint(generation=generation, genomes=pop.genomes_numpy(), fitness=pop.fitness.to_numpy(),
-                           config_digest=cfg.digest(), history=state.history,
-                           best_genome=state.best_genome if state.best_genome is not None
-                           else np.zeros(n_weights, np.float32),
-                           best_fitness=state.best_fitness, best_generation=state.best_generation,
-                           wall_s=state.wall_s, evaluated_genomes=evaluated,
-                           episode_history=state.episode_history if by_episode else None).save(out_dir)
+    def __init__(self, job: RunJob, index: int, slot: int):
+        self.job, self.index, self.slot = job, index, slot
+        self.cfg, self.out_dir = job.cfg, Path(job.out_dir)
+        self.reporters = [Recorder(), *job.reporters]
+        self.n_weights = genome_size(self.cfg.layer_sizes)
+        self.state = RunState()
+        self.gen = 0
+        self.genomes: np.ndarray | None = None  # generation 0 or the checkpoint's, until loaded into the batch
+        self.evaluated = np.zeros((self.cfg.population, self.n_weights), np.float32)  # the genomes `fitness` belongs to
+        if job.resume:
+            ckpt = RunDir(self.out_dir).checkpoint()
+            if ckpt.config_digest != self.cfg.digest() or ckpt.genomes.shape != (self.cfg.population, self.n_weights):
+                raise ConfigError("the checkpoint belongs to a different config",
+                                  file=str(self.out_dir / "checkpoint.npz"))
+            self.genomes = ckpt.genomes
+            self.state = RunState(history=ckpt.history, best_genome=ckpt.best_genome, best_fitness=ckpt.best_fitness,
+                                  best_generation=ckpt.best_generation, wall_s=ckpt.wall_s,
+                                  episode_history=list(ckpt.episode_history or []))
+            self.gen = ckpt.generation
+            if ckpt.evaluated_genomes is not None:
+                self.evaluated = ckpt.evaluated_genomes
+        elif job.initial_genomes is not None:
+            self.genomes = np.asarray(job.initial_genomes, np.float32)
+        self.start_gen = self.gen
+        self.log = records.HistoryLog(self.state.history)
+        self.by_episode = False
+
+    @property
+    def rows(self) -> slice:
+        n = self.cfg.population
+        return slice(self.slot * n, (self.slot + 1) * n)
+
+    @property
+    def active(self) -> bool:
+        return self.gen < self.cfg.generations
+
+    def start(self, by_episode: bool) -> None:
+        """Records agree with the checkpoint before anything else; reporters learn the run starts."""
+        self.by_episode = by_episode
+        if self.job.resume:
+            # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
+            # checkpoint's own copy is the truth, written back before anything else
+            records.write_atomic(self.out_dir / "history.csv", self.log.csv())
+            if by_episode:
+                records.write_atomic(self.out_dir / "history_by_episode.csv",
+                                     records.episode_history_csv(self.state.episode_history))
+        for r in self.reporters:
+            r.on_run_start(self.cfg, self.out_dir, self.start_gen)
+
+    def checkpoint(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        """The run's checkpoint at self.gen, from the batch's bulk reads (this run's rows taken here)."""
+        st = self.state
+        records.Checkpoint(generation=self.gen, genomes=genomes[self.rows], fitness=fitness[self.rows],
+                           config_digest=self.cfg.digest(), history=st.history,
+                           best_genome=st.best_genome if st.best_genome is not None
+                           else np.zeros(self.n_weights, np.float32),
+                           best_fitness=st.best_fitness, best_generation=st.best_generation,
+                           wall_s=st.wall_s, evaluated_genomes=self.evaluated,
+                           episode_history=st.episode_history if self.by_episode else None
+                           ).save(self.out_dir, history_json=self.log.json())
+
+    def score(self, report: Generation, episodes: dict, diversity: float, evaluated: np.ndarray,
+              wall_s: float) -> None:
+        """The run's records of the generation just driven (its rows of the batch's results)."""
+        cfg, st, gen = self.cfg, self.state, self.gen
+        fitness, route_progress = report.fitness, aggregate(episodes["progress_m"], "mean")
+        stats = run_stats(episodes)
+        self.evaluated = evaluated[self.rows]
+        best_i = int(recordings.ranking(fitness)[0][0])
+        if fitness[best_i] > st.best_fitness:
+            st.best_genome = self.evaluated[best_i].copy()
+            st.best_fitness = float(fitness[best_i])
+            st.best_generation = gen
+            records.save_best(self.out_dir, st.best_genome, st.best_fitness, gen, cfg.layer_sizes)
+        st.wall_s += wall_s
+        row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
+                                     stats["sim_steps"], stats["car_steps"], wall_s)
+        self.log.append(row)
+        records.write_atomic(self.out_dir / "history.csv", self.log.csv())
+        if self.by_episode:
+            st.episode_history += records.episode_rows(gen, report.sim.labels, episodes["fitness"],
+                                                       episodes["progress_m"])
+            records.write_atomic(self.out_dir / "history_by_episode.csv",
+                                 records.episode_history_csv(st.episode_history))
+        report.row, report.run_wall_s = row, st.wall_s
+        for r in self.reporters:  # before the checkpoint: a resumed run never lacks a recording
+            r.on_generation_end(report)
+        self.gen += 1
+
+    def checkpoint_due(self) -> bool:
+        return self.gen % self.cfg.checkpoint_every == 0 or self.gen == self.cfg.generations
+
+    def finish(self, threads, arch) -> dict:
+        summary = _write_summary(self.cfg, self.job.name, self.out_dir, self.state, threads, arch)
+        for r in self.reporters:
+            r.on_run_end(summary)
+        return summary
+
+
+def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
+    """The batched generation loop over `runs` (already started); fills outcomes[run.index]."""
+    cfg = runs[0].cfg
+    n_pop, n_weights = cfg.population, runs[0].n_weights
+    scenarios = [(scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios]
+    recording = next((r.cfg for r in runs if r.cfg.records_poses), None)
+    batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
+    check_memory(batch_cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
+    pop = PopulationFields(n_pop, n_weights, n_runs=len(runs))
+    sim = EpisodeSet(cfg, scenarios, n_pop * len(runs), cfg.episode.spawns, record=recording is not None)
+    views = [sim.slice(r.slot * n_pop, n_pop) for r in runs]
+    _load_generation(pop, runs)
+    for run in runs:
+        run.start(sim.n_episodes > 1)
 
     old_term = signal.signal(signal.SIGTERM, _raise_on_term) if _on_main_thread() else None
-    gen = start_gen
-    for r in reporters:
-        r.on_run_start(cfg, out_dir, start_gen)
+    def finish_those_done() -> None:  # a run resumed at its last generation is done before the loop
+        for run in runs:
+            if not run.active and outcomes[run.index] is None:
+                with _interrupts_deferred():
+                    outcomes[run.index] = run.finish(threads, arch)
+                unlock_directory(run.out_dir)
+
     try:
-        for gen in range(start_gen, cfg.generations):
-            t0 = time.perf_counter()
-            report = Generation(index=gen, cfg=cfg, out_dir=out_dir, sim=sim, run_wall_s=state.wall_s)
-            for r in reporters:
-                r.on_generation_start(report)
-
-            def on_chunk(steps_done: int, cars_driving: int) -> None:
-                for r in reporters:
-                    r.on_chunk(report, steps_done, cars_driving)
-
-            stats = sim.run(pop.current, record=report.record, on_chunk=on_chunk, chunk_steps=report.chunk_steps)
-            episodes = sim.results()
-            fitness = aggregate(episodes["fitness"], cfg.fitness_aggregate)
-            report.fitness, report.episodes = fitness, episodes
-            route_progress = aggregate(episodes["progress_m"], "mean")
-            with _interrupts_deferred():
-                pop.set_fitness(fitness)
-                diversity = pop.diversity()
-                evaluated = pop.genomes_numpy()
-                best_i = int(recordings.ranking(fitness)[0][0])
-                if fitness[best_i] > state.best_fitness:
-                    state.best_genome = evaluated[best_i].copy()
-                    state.best_fitness = float(fitness[best_i])
-                    state.best_generation = gen
-                    records.save_best(out_dir, state.best_genome, state.best_fitness, gen, cfg.layer_sizes)
-                breed(pop, cfg, gen)
-                wall = time.perf_counter() - t0
-                state.wall_s += wall
-                row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
-                                             stats["sim_steps"], stats["car_steps"], wall)
-                state.history.append(row)
-                records.write_atomic(out_dir / "history.csv", records.history_csv(state.history))
-                if by_episode:
-                    state.episode_history += records.episode_rows(gen, sim.labels, episodes["fitness"],
-                                                                  episodes["progress_m"])
-                    records.write_atomic(out_dir / "history_by_episode.csv",
-                                         records.episode_history_csv(state.episode_history))
-                report.row, report.run_wall_s = row, state.wall_s
-                for r in reporters:  # before the checkpoint: a resumed run never lacks a recording
-                    r.on_generation_end(report)
-                done = gen + 1
-                if done % cfg.checkpoint_every == 0 or done == cfg.generations:
-                    checkpoint(done)
+        finish_those_done()
+        while any(run.active for run in runs):
+            _generation(pop, sim, views, runs)
+            finish_those_done()
     except KeyboardInterrupt:
-        # pop.current holds generation `gen` before evaluation (breeding is never interrupted midway).
+        # pop.current holds each run's generation run.gen before evaluation (breeding is never
+        # interrupted midway, and run.gen moves on with its records, in the same deferred block)
         with _interrupts_deferred():
-            if len(state.history) > 0 and state.history[-1]["generation"] == gen:
-                gen += 1  # the signal came after this generation's records were complete
-            checkpoint(gen)
-            _write_summary(cfg, name, out_dir, state, threads, arch)
+            genomes, fitness = pop.genomes_numpy(), pop.fitness.to_numpy()
+            for run in runs:
+                if outcomes[run.index] is None:
+                    run.checkpoint(genomes, fitness)
+                    _write_summary(run.cfg, run.job.name, run.out_dir, run.state, threads, arch)
         raise Interrupted from None
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
-    summary = _write_summary(cfg, name, out_dir, state, threads, arch)
-    for r in reporters:
-        r.on_run_end(summary)
-    return summary
+
+
+def _load_generation(pop: PopulationFields, runs: list[_Run]) -> None:
+    """Each run's first generation to evaluate into its rows: its checkpoint's or given genomes, a
+    saved driver's mutated copies, or random genomes from its own seed."""
+    pop.init_random([r.cfg.seed for r in runs], [r.cfg.network.init_range for r in runs])
+    drivers = [r for r in runs if r.genomes is None and r.job.initial_driver is not None]
+    if drivers:
+        if len(runs) > 1:
+            raise ValueError("a run seeded from a saved driver runs alone, not in a batch")
+        seed_from_driver(pop, runs[0].cfg, runs[0].job.initial_driver)
+        return
+    given = [r for r in runs if r.genomes is not None]
+    if given:
+        genomes = pop.genomes_numpy()
+        for r in given:
+            genomes[r.rows] = r.genomes
+        pop.load_genomes(genomes)
+
+
+def _generation(pop: PopulationFields, sim: EpisodeSet, views: list[RunSlice], runs: list[_Run]) -> None:
+    """Drive, score, record and breed one generation of every active run of the batch."""
+    t0 = time.perf_counter()
+    active = [run.active for run in runs]
+    sim.set_idle(np.repeat(np.logical_not(active), pop.n_pop))
+    reports = {}
+    for run, view in zip(runs, views):
+        if run.active:
+            reports[run.slot] = report = Generation(index=run.gen, cfg=run.cfg, out_dir=run.out_dir, sim=view,
+                                                    run_wall_s=run.state.wall_s)
+            for r in run.reporters:
+                r.on_generation_start(report)
+    record = any(rep.record for rep in reports.values())
+    chunks = [rep.chunk_steps for rep in reports.values() if rep.chunk_steps]
+
+    def on_chunk(steps_done: int, cars_driving: int) -> None:  # cars_driving: in the whole batch
+        for run in runs:
+            if run.slot in reports:
+                for r in run.reporters:
+                    r.on_chunk(reports[run.slot], steps_done, cars_driving)
+
+    sim.run(pop.current, record=record, on_chunk=on_chunk, chunk_steps=min(chunks) if chunks else None)
+    results = sim.results()
+    parts = {run.slot: view.part(results) for run, view in zip(runs, views)}
+    fitness = np.zeros(pop.n_runs * pop.n_pop, np.float32)  # a finished run's rows: unused, bred harmlessly
+    for run in runs:
+        if run.slot in reports:
+            fitness[run.rows] = aggregate(parts[run.slot]["fitness"], run.cfg.fitness_aggregate)
+            reports[run.slot].fitness, reports[run.slot].episodes = fitness[run.rows], parts[run.slot]
+    with _interrupts_deferred():
+        pop.set_fitness(fitness)
+        diversity = pop.diversities()
+        evaluated = pop.genomes_numpy()
+        breed(pop, [run.cfg for run in runs], [min(run.gen, run.cfg.generations) for run in runs])
+        wall = time.perf_counter() - t0
+        # the generation's wall time, shared among the batch's runs by their car-steps
+        steps = {slot: int(parts[slot]["steps"].sum(dtype=np.int64)) for slot in reports}
+        total = sum(steps.values())
+        due = []
+        for run in runs:
+            if run.slot in reports:
+                share = steps[run.slot] / total if total > 0 else 1.0 / len(reports)
+                run.score(reports[run.slot], parts[run.slot], float(diversity[run.slot]), evaluated, wall * share)
+                if run.checkpoint_due():
+                    due.append(run)
+        if due:
+            genomes, bred_fitness = pop.genomes_numpy(), pop.fitness.to_numpy()
+            for run in due:
+                run.checkpoint(genomes, bred_fitness)
 
 
 def _write_summary(cfg: RunConfig, name: str, out_dir: Path, state: RunState, threads, arch) -> dict:

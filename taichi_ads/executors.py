@@ -1,11 +1,13 @@
-"""Executors for sweeps: run a list of `sweep.Task`s and yield (task, outcome) as each one finishes.
+"""Executors for sweeps: run batches of `sweep.Task`s and yield (task, outcome) as each run finishes.
 
+A batch is a list of runs simulated together (`evolve.evolve_batch`): one car launch and one GA launch
+serve all of them, and each run's records equal the run made alone. A batch of one is a run on its own.
 An outcome is {"ok": True, "summary": dict, "wall_s": s} or {"ok": False, "error": one line, "wall_s": s}.
 A run's exception is caught where it ran and becomes its error line, so one bad run never stops the others.
 - `local`: a pool of worker processes (spawn), each starting one Taichi runtime with its share of the cores.
-- `dask`: one task per run on a dask.distributed cluster; the worker runs in a scratch folder and returns
-  the run's files, which the client writes under DIR/runs/<run>/ (workers share no filesystem).
-The per-run functions are module-level so they pickle. Taichi is imported only inside workers.
+- `dask`: one task per batch on a dask.distributed cluster; the worker runs in a scratch folder and returns
+  the runs' files, which the client writes under DIR/runs/<run>/ (workers share no filesystem).
+The per-batch functions are module-level so they pickle. Taichi is imported only inside workers.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from .errors import ConfigError, UserError
 from .rundir import RunDir, lock_directory, unlock_directory
 
 INSTALL_DASK = "pip install 'taichi-ads[distributed]'"
-RUNS_PER_WORKER = 50  # runs a local worker process makes before a fresh one takes over
+RUNS_PER_WORKER = 50  # batches a local worker process makes before a fresh one takes over
 
 
 def _error_line(exc: BaseException) -> str:
@@ -38,31 +40,52 @@ def _error_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def execute(task, threads: int | None) -> dict:
-    """Run one task in this process (Taichi must be started); never raises for the run's own errors."""
+def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
+    """Run one batch of tasks in this process (Taichi must be started); an outcome per task, in order.
+    Never raises for a run's own errors; Ctrl-C or SIGTERM checkpoints every run, then KeyboardInterrupt."""
     from . import config as config_mod
     from . import evolve as evolve_mod
 
     t0 = time.perf_counter()
+    outcomes: list = [None] * len(tasks)
+    jobs, where = [], []
     try:
-        cfg = config_mod.resolve(task.config, [])
-        run_dir = Path(task.run_dir)
-        lock_directory(run_dir)
-        if task.resume:
-            cfg = RunDir(run_dir).resume_config(
-                [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"])
-        else:
-            RunDir.create(run_dir, cfg, task.label)
-        summary = evolve_mod.evolve(cfg, task.label, run_dir, resume=task.resume, threads=threads)
-        if task.eval:
-            _evaluate_best(run_dir, task.eval)
-        return {"ok": True, "summary": summary, "wall_s": time.perf_counter() - t0}
-    except evolve_mod.Interrupted:  # its checkpoint is written; the sweep stops, not just this run
-        raise KeyboardInterrupt from None
-    except Exception as exc:  # reported as this run's failure; the sweep goes on
-        return {"ok": False, "error": _error_line(exc), "wall_s": time.perf_counter() - t0}
+        for k, task in enumerate(tasks):
+            try:
+                cfg = config_mod.resolve(task.config, [])
+                run_dir = Path(task.run_dir)
+                lock_directory(run_dir)
+                if task.resume:
+                    cfg = RunDir(run_dir).resume_config(
+                        [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"])
+                else:
+                    RunDir.create(run_dir, cfg, task.label)
+                jobs.append(evolve_mod.RunJob(cfg, task.label, run_dir, resume=task.resume))
+                where.append(k)
+            except Exception as exc:  # reported as this run's failure; the batch goes on
+                outcomes[k] = {"ok": False, "error": _error_line(exc), "wall_s": time.perf_counter() - t0}
+        if jobs:
+            try:
+                results = evolve_mod.evolve_batch(jobs, threads=threads, arch=arch)
+            except evolve_mod.Interrupted:  # every run's checkpoint is written; the sweep stops
+                raise KeyboardInterrupt from None
+            except Exception as exc:  # the batch's own loop failed: each of its runs reports it
+                results = [exc] * len(jobs)
+            for k, result in zip(where, results):
+                task = tasks[k]
+                if isinstance(result, BaseException):
+                    outcomes[k] = {"ok": False, "error": _error_line(result), "wall_s": time.perf_counter() - t0}
+                    continue
+                try:
+                    if task.eval:
+                        _evaluate_best(Path(task.run_dir), task.eval)
+                    outcomes[k] = {"ok": True, "summary": result, "wall_s": time.perf_counter() - t0}
+                except Exception as exc:
+                    outcomes[k] = {"ok": False, "error": _error_line(exc), "wall_s": time.perf_counter() - t0}
     finally:
-        unlock_directory(Path(task.run_dir))  # a worker process runs many tasks
+        for task in tasks:
+            unlock_directory(Path(task.run_dir))  # a worker process runs many batches
+    return outcomes
 
 
 def _evaluate_best(run_dir: Path, spec: dict) -> None:
@@ -98,60 +121,66 @@ def _die_with_parent(parent: int) -> None:
             os._exit(1)  # the run in hand did not stop within a minute
 
 
-def _init_local_worker(threads: int) -> None:
-    global _worker_threads
+_worker_arch = "cpu"
+
+
+def _init_local_worker(threads: int, arch: str = "cpu") -> None:
+    global _worker_threads, _worker_arch
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
     threading.Thread(target=_die_with_parent, args=(os.getppid(),), daemon=True).start()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the sweep, which stops its workers
     from . import runtime
-    runtime.init("cpu", threads=threads)
-    _worker_threads = threads
+    runtime.init(arch, threads=threads)
+    _worker_threads, _worker_arch = threads, arch
 
 
-def _run_local(task) -> dict:
+def _run_local(batch) -> list[dict]:
     if _parent_gone.is_set():
         os._exit(1)
     try:
-        outcome = execute(task, _worker_threads)
-    except KeyboardInterrupt:  # SIGTERM from the stopping sweep: the run checkpointed; take no next task
+        outcomes = execute(batch, _worker_threads, _worker_arch)
+    except KeyboardInterrupt:  # SIGTERM from the stopping sweep: the runs checkpointed; take no next batch
         os._exit(1)
     if _parent_gone.is_set():  # nobody is left to report to
         os._exit(1)
-    return outcome
+    return outcomes
 
 
-def run_local(tasks, workers: int, scheduler: str | None = None) -> Iterator[tuple]:
-    """A process pool of `workers` (spawn), threads split so the cores are not oversubscribed.
+def run_local(batches, workers: int, scheduler: str | None = None, arch: str = "cpu",
+              threads: int | None = None) -> Iterator[tuple]:
+    """A process pool of `workers` (spawn), threads split so the cores are not oversubscribed
+    (`threads` caps each worker's share).
 
-    With one worker the runs go in this process (Taichi started here, with whatever threads it has).
+    With one worker the batches go in this process (Taichi started here, with whatever threads it has).
     """
     if scheduler:
         raise ConfigError("--scheduler needs --executor dask")
-    if not tasks:
+    if not batches:
         return
-    n = min(workers, len(tasks))
-    threads = max(1, (os.cpu_count() or 1) // n)
+    n = min(workers, len(batches))
+    share = max(1, (os.cpu_count() or 1) // n)
+    share = min(share, threads) if threads else share
     if n == 1:
         from . import runtime
-        runtime.init("cpu", None)  # keeps the threads of a runtime already started
-        for task in tasks:
-            yield task, execute(task, threads)
+        runtime.init(arch, threads)  # keeps the threads of a runtime already started
+        for batch in batches:
+            yield from zip(batch, execute(batch, share, arch))
         return
     ctx = multiprocessing.get_context("spawn")
-    # A fresh worker every RUNS_PER_WORKER runs: Taichi never frees a field's SNode tree and holds at
-    # most 512 per process (a run takes 2 or 3), so a long sweep must not run in one process forever.
+    # A fresh worker every RUNS_PER_WORKER batches: Taichi never frees a field's SNode tree and holds at
+    # most 512 per process (a batch takes 2 or 3), so a long sweep must not run in one process forever.
     recycle = {"max_tasks_per_child": RUNS_PER_WORKER} if sys.version_info >= (3, 11) else {}
     pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_local_worker,
-                                  initargs=(threads,), **recycle)
+                                  initargs=(share, arch), **recycle)
     try:
-        futures = {pool.submit(_run_local, t): t for t in tasks}
+        futures = {pool.submit(_run_local, b): b for b in batches}
         for fut in cf.as_completed(futures):
-            task = futures[fut]
+            batch = futures[fut]
             try:
-                outcome = fut.result()
+                outcomes = fut.result()
             except Exception as exc:  # the worker process died (crash, out of memory)
-                outcome = {"ok": False, "error": f"worker died: {_error_line(exc)}", "wall_s": 0.0}
-            yield task, outcome
+                outcomes = [{"ok": False, "error": f"worker died: {_error_line(exc)}", "wall_s": 0.0}] * len(batch)
+            yield from zip(batch, outcomes)
     except BaseException:  # Ctrl-C or SIGTERM: each worker checkpoints its run and exits, then the pool ends
         procs = list(getattr(pool, "_processes", {}).values())
         for proc in procs:
@@ -191,31 +220,35 @@ def _threads_here(threads_by_host: dict) -> int | None:
     return max(1, (os.cpu_count() or 1) // max(1, threads_by_host.get(host, 1)))
 
 
-def run_dask_task(task, files: dict, threads_by_host: dict) -> dict:
-    """On a worker: run `task` in a scratch folder seeded with `files`; return the outcome and new files."""
-    with _task_lock, tempfile.TemporaryDirectory(prefix="taichi-ads-run-") as scratch:
+def run_dask_batch(tasks, files: list[dict], threads_by_host: dict, arch: str = "cpu") -> list[dict]:
+    """On a worker: run a batch, each task in its own scratch folder seeded with its `files`;
+    return each task's outcome with its new files."""
+    with _task_lock, tempfile.TemporaryDirectory(prefix="taichi-ads-batch-") as scratch:
         os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
         from dataclasses import replace
 
         from . import runtime
         threads = _threads_here(threads_by_host)
         try:
-            runtime.init("cpu", threads)
+            runtime.init(arch, threads)
         except RuntimeError:  # already started in this worker with its own share
             threads = None
-        scratch = Path(scratch)
-        for rel, data in files.items():
-            (scratch / rel).parent.mkdir(parents=True, exist_ok=True)
-            (scratch / rel).write_bytes(data)
-        outcome = execute(replace(task, run_dir=str(scratch)), threads)
-        back = {}
-        for p in sorted(scratch.rglob("*")):
-            rel = p.relative_to(scratch).as_posix()
-            if p.is_file() and not p.name.startswith("."):
-                data = p.read_bytes()
-                if files.get(rel) != data:
-                    back[rel] = data
-        return {**outcome, "files": back}
+        dirs = [Path(scratch) / f"run{k}" for k in range(len(tasks))]
+        for run_dir, sent in zip(dirs, files):
+            for rel, data in sent.items():
+                (run_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+                (run_dir / rel).write_bytes(data)
+        outcomes = execute([replace(t, run_dir=str(d)) for t, d in zip(tasks, dirs)], threads, arch)
+        for outcome, run_dir, sent in zip(outcomes, dirs, files):
+            back = {}
+            for p in sorted(run_dir.rglob("*")) if run_dir.is_dir() else []:
+                rel = p.relative_to(run_dir).as_posix()
+                if p.is_file() and not p.name.startswith("."):
+                    data = p.read_bytes()
+                    if sent.get(rel) != data:
+                        back[rel] = data
+            outcome["files"] = back
+        return outcomes
 
 
 def _files_to_send(task) -> dict:
@@ -231,10 +264,11 @@ def write_run_files(run_dir: Path, files: dict) -> None:
         records.write_atomic(Path(run_dir) / rel, files[rel])
 
 
-def run_dask(tasks, workers: int, scheduler: str | None = None) -> Iterator[tuple]:
-    """Submit every run to a cluster at `scheduler`, or to a LocalCluster of `workers` processes."""
+def run_dask(batches, workers: int, scheduler: str | None = None, arch: str = "cpu",
+             threads: int | None = None) -> Iterator[tuple]:
+    """Submit every batch to a cluster at `scheduler`, or to a LocalCluster of `workers` processes."""
     dd = require_dask()
-    if not tasks:
+    if not batches:
         return
     with contextlib.ExitStack() as stack:
         if scheduler:
@@ -245,7 +279,7 @@ def run_dask(tasks, workers: int, scheduler: str | None = None) -> Iterator[tupl
                     from None
         else:
             cluster = stack.enter_context(dd.LocalCluster(
-                n_workers=min(workers, len(tasks)), threads_per_worker=1, processes=True,
+                n_workers=min(workers, len(batches)), threads_per_worker=1, processes=True,
                 dashboard_address=None, silence_logs=40))
             client = stack.enter_context(dd.Client(cluster))
         hosts: dict = {}
@@ -254,18 +288,21 @@ def run_dask(tasks, workers: int, scheduler: str | None = None) -> Iterator[tupl
             host = urlparse(addr).hostname
             hosts[host] = hosts.get(host, 0) + 1
         token = uuid.uuid4().hex[:8]
-        futures = {client.submit(run_dask_task, t, _files_to_send(t), hosts, key=f"taichi-ads-{t.name}-{token}",
-                                 pure=False, retries=0): t for t in tasks}
+        futures = {client.submit(run_dask_batch, b, [_files_to_send(t) for t in b], hosts, arch,
+                                 key=f"taichi-ads-{b[0].name}-{len(b)}-{token}", pure=False, retries=0): b
+                   for b in batches}
         for fut in dd.as_completed(futures):
-            task = futures[fut]
+            batch = futures[fut]
             try:
-                outcome = fut.result()
+                outcomes = fut.result()
             except Exception as exc:  # the worker died or the task could not be unpickled
-                outcome = {"ok": False, "error": f"dask task failed: {_error_line(exc)}", "wall_s": 0.0}
-            files = outcome.pop("files", {})
-            if files:
-                write_run_files(Path(task.run_dir), files)
-            yield task, outcome
+                outcomes = [{"ok": False, "error": f"dask task failed: {_error_line(exc)}", "wall_s": 0.0}
+                            for _ in batch]
+            for task, outcome in zip(batch, outcomes):
+                files = outcome.pop("files", {})
+                if files:
+                    write_run_files(Path(task.run_dir), files)
+                yield task, outcome
 
 
 EXECUTORS = {"local": run_local, "dask": run_dask}

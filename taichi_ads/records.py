@@ -98,6 +98,34 @@ def history_csv(rows: list[dict]) -> str:
     return rows_csv(rows, HISTORY_COLUMNS)
 
 
+class HistoryLog:
+    """A run's history rows with their history.csv lines and checkpoint JSON kept as rows are appended,
+    so a generation formats only its own row (re-formatting every row made long runs quadratic: 7 ms
+    a generation at 300 rows). `csv()` equals history_csv(rows), `json()` equals json.dumps(rows)."""
+
+    _HEADER = rows_csv([], HISTORY_COLUMNS)
+
+    def __init__(self, rows: list[dict]):
+        self.rows = rows  # appended to in place: the caller's list stays the run's history
+        self._lines = [self._line(r) for r in rows]
+        self._items = [json.dumps(r) for r in rows]
+
+    @classmethod
+    def _line(cls, row: dict) -> str:
+        return rows_csv([row], HISTORY_COLUMNS)[len(cls._HEADER):]
+
+    def append(self, row: dict) -> None:
+        self.rows.append(row)
+        self._lines.append(self._line(row))
+        self._items.append(json.dumps(row))
+
+    def csv(self) -> str:
+        return self._HEADER + "".join(self._lines)
+
+    def json(self) -> str:
+        return "[" + ", ".join(self._items) + "]"
+
+
 def read_history(path: Path) -> list[dict]:
     """The rows of a history.csv; ValueError naming the line and column of a damaged one."""
     ints = {"generation", "alive_at_end", "sim_steps", "car_steps", "distinct_progress"}
@@ -166,13 +194,15 @@ class Checkpoint:
     KEYS = ("generation", "genomes", "fitness", "config_digest", "history", "best_genome", "best_fitness",
             "best_generation", "wall_s")  # evaluated_genomes is optional: checkpoints before it lack it
 
-    def save(self, run_dir: Path) -> None:
+    def save(self, run_dir: Path, history_json: str | None = None) -> None:
+        """history_json: json.dumps(self.history) when the caller keeps it already (`HistoryLog`)."""
         extra = {} if self.evaluated_genomes is None else {"evaluated_genomes": self.evaluated_genomes}
         if self.episode_history is not None:
             extra["episode_history"] = np.array(json.dumps(self.episode_history))
         write_atomic(Path(run_dir) / "checkpoint.npz", npz_bytes(
             generation=np.int64(self.generation), genomes=self.genomes, fitness=self.fitness,
-            config_digest=np.array(self.config_digest), history=np.array(json.dumps(self.history)),
+            config_digest=np.array(self.config_digest),
+            history=np.array(json.dumps(self.history) if history_json is None else history_json),
             best_genome=self.best_genome, best_fitness=np.float64(self.best_fitness),
             best_generation=np.int64(self.best_generation), wall_s=np.float64(self.wall_s), **extra))
 

@@ -336,6 +336,43 @@ class Task:
     run_dir: str
     resume: bool  # continue from run_dir/checkpoint.npz
     eval: dict | None = None  # the sweep's eval block: drive the best driver there once the run is done
+    batch_key: str = ""  # RunConfig.batch_key(): runs with the same key may be simulated together
+
+
+BATCH_CARS_MAX = 65_536  # car slots in one batch: beyond this a batch gains no speed, only memory [cars]
+
+
+def parse_batch(text: str) -> int | None:
+    """--batch: auto (None), off (1) or N runs per batch (N >= 1)."""
+    if text == "auto":
+        return None
+    if text == "off":
+        return 1
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ConfigError(f"--batch {text!r}: allowed: auto, off or a number of runs per batch (1 or more)")
+    return value
+
+
+def make_batches(tasks: list[Task], per_batch: int | None, workers: int, cars_per_run: dict[str, int]) -> list[list[Task]]:
+    """Runs that can share a simulation (same batch_key), in batches of `per_batch` runs; auto (None):
+    as few batches as keep every worker busy, each at most BATCH_CARS_MAX cars. Sweep order is kept
+    within a batch, and batches go out in the order of their first run."""
+    groups: dict[str, list[Task]] = {}
+    for task in tasks:
+        groups.setdefault(task.batch_key, []).append(task)
+    if per_batch is None:
+        per_batch = max(1, -(-len(tasks) // max(1, workers)))
+    out = []
+    for key, group in groups.items():
+        size = max(1, min(per_batch, BATCH_CARS_MAX // max(1, cars_per_run.get(key, 1))))
+        n_batches = -(-len(group) // size)
+        size = -(-len(group) // n_batches)  # even batches: 12 runs at most 5 each go 4 + 4 + 4
+        out += [group[i:i + size] for i in range(0, len(group), size)]
+    return out
 
 
 def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
@@ -449,13 +486,17 @@ def _stderr(line: str) -> None:
 
 def run_sweep_command(path, overrides=(), out=None, executor: str = "local", workers: int | None = None,
                       scheduler: str | None = None, dry_run: bool = False, force: bool = False,
-                      print_fn: Callable[[str], None] | None = None) -> int:
+                      print_fn: Callable[[str], None] | None = None, batch: str = "auto", arch: str = "cpu",
+                      threads: int | None = None) -> int:
     """`taichi-ads sweep`: 0 when every run finished, 1 when any failed, 130 when interrupted.
 
-    Bad input raises ConfigError before anything starts (the CLI prints it and exits 2).
+    batch: auto, off or N runs simulated together (see `make_batches`); arch and threads: the Taichi
+    backend and each worker's thread cap. Bad input raises ConfigError before anything starts (the CLI
+    prints it and exits 2).
     """
     from . import executors
     print_fn = print_fn or _stderr
+    per_batch = parse_batch(str(batch))
     sweep = load_sweep(path, list(overrides))
     if executor not in executors.EXECUTORS:
         raise ConfigError(f"unknown --executor {executor!r}; allowed: {', '.join(executors.EXECUTORS)}")
@@ -482,17 +523,23 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
         if status == "restart" and run_dir.exists():
             shutil.rmtree(run_dir)
         tasks.append(Task(name=run.name, label=run.label, seed=run.seed, config=run.config.to_dict(),
-                          run_dir=str(run_dir), resume=status == "resume", eval=sweep.eval))
+                          run_dir=str(run_dir), resume=status == "resume", eval=sweep.eval,
+                          batch_key=run.config.batch_key()))
     n_done = len(steps) - len(tasks)
     n_resume = sum(t.resume for t in tasks)
-    workers = workers or os.cpu_count() or 1
+    workers = workers or (1 if arch != "cpu" else os.cpu_count() or 1)  # one GPU: one worker drives it
+    cars = {run.config.batch_key(): run.config.population * run.config.n_episodes for run, _, _ in steps}
+    batches = make_batches(tasks, per_batch, workers, cars)
     where = f"dask at {scheduler}" if scheduler else f"{executor} x{workers}"
+    in_batches = (f", in {len(batches)} batch{'es' if len(batches) != 1 else ''} of up to "
+                  f"{max((len(b) for b in batches), default=0)} runs" if len(batches) < len(tasks) else "")
     print_fn(f"sweep {sweep.name}: {len(steps)} runs ({len(tasks) - n_resume} to start, {n_resume} to resume, "
-             f"{n_done} already done) on {where} -> {out}")
+             f"{n_done} already done) on {where}{in_batches} -> {out}")
     progress = Progress(len(tasks), print_fn)
     failed = 0
     try:
-        for task, outcome in executors.EXECUTORS[executor](tasks, workers=workers, scheduler=scheduler):
+        for task, outcome in executors.EXECUTORS[executor](batches, workers=workers, scheduler=scheduler,
+                                                           arch=arch, threads=threads):
             failed += not outcome["ok"]
             progress.finished(task, outcome)
     except KeyboardInterrupt:
@@ -508,5 +555,5 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
     return 1 if failed else 0
 
 
-__all__ = ["Sweep", "SweepRun", "Task", "load_sweep", "plan", "plan_lines", "point_name", "run_status",
-           "run_sweep_command"]
+__all__ = ["Sweep", "SweepRun", "Task", "load_sweep", "make_batches", "parse_batch", "plan", "plan_lines",
+           "point_name", "run_status", "run_sweep_command"]

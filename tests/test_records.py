@@ -58,3 +58,17 @@ def test_checkpoint_round_trips(tmp_path):
     assert back.generation == 4 and back.config_digest == "abc" and back.history == ck.history
     assert np.array_equal(back.genomes, ck.genomes) and back.genomes.dtype == np.float32
     assert back.best_fitness == 9.5 and back.best_generation == 2
+
+
+def test_history_log_keeps_the_same_text_as_formatting_every_row_again():
+    import json
+
+    rng = np.random.default_rng(3)
+    rows = [records.generation_row(g, rng.normal(size=20).astype(np.float32), rng.uniform(0, 300, 20), 3,
+                                   float(rng.uniform()), 500, 4000 + g, float(rng.uniform())) for g in range(7)]
+    log = records.HistoryLog(rows[:2])
+    for row in rows[2:]:
+        log.append(row)
+    assert log.rows == rows
+    assert log.csv() == records.history_csv(rows) and log.json() == json.dumps(rows)
+    assert records.HistoryLog([]).csv() == records.history_csv([])

@@ -284,3 +284,14 @@ def test_a_route_shorter_than_the_car_is_refused_naming_the_scenario(tmp_path):
                                             r"\(vehicle.length_m 4.5 m\)") as err:
         store.load_scenario(str(path), use_cache=False, car_length_m=4.5)
     assert str(path) in err.value.line() and "\n" not in err.value.line()
+
+
+def test_run_on_a_route_shorter_than_the_car_exits_2_in_one_line(tmp_path, capsys):
+    from taichi_ads.cli import main
+    path = tmp_path / "stub.yaml"
+    path.write_text("name: stub\nroads:\n  - name: stub\n    width_m: 8\n    points: [[0, 0], [3, 0]]\n"
+                    "route: {roads: [stub], closed: false}\nspawn: {x: 0, y: 0, heading_deg: 0}\n")
+    code = main(["run", "--set", f"scenario={path}", "--out", str(tmp_path / "r"), "--quiet"])
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "shorter than the car" in lines[0] and "stub" in lines[0]
+    assert not (tmp_path / "r").exists()

@@ -177,9 +177,9 @@ def test_rerun_skips_finished_runs_and_resumes_unfinished_ones(tmp_path, monkeyp
     done_dir, part_dir = out / "runs" / "selection-elitist-s0", out / "runs" / "selection-roulette-s0"
     mtimes = {p: p.stat().st_mtime_ns for p in done_dir.iterdir()}
     calls = []
-    real = evolve_mod.evolve
-    monkeypatch.setattr(evolve_mod, "evolve", lambda cfg, name, d, **k: calls.append((name, k.get("resume")))
-                        or real(cfg, name, d, **k))
+    real = evolve_mod.evolve_batch
+    monkeypatch.setattr(evolve_mod, "evolve_batch", lambda jobs, **k: calls.extend((j.name, j.resume) for j in jobs)
+                        or real(jobs, **k))
     assert sweep(path, "base.generations=3", out=out) == 0
     assert calls == [("selection-roulette", True)]
     assert {p: p.stat().st_mtime_ns for p in done_dir.iterdir()} == mtimes
@@ -244,3 +244,36 @@ def test_dask_executor_without_dask_says_how_to_install(tmp_path, monkeypatch):
     with pytest.raises(ConfigError, match=r"pip install 'taichi-ads\[distributed\]'"):
         sweep(path, out=tmp_path / "out", executor="dask")
     assert not (tmp_path / "out").exists()
+
+
+# ---------------------------------------------------------------- batched runs
+
+
+def test_a_batched_sweep_gives_the_histories_of_one_run_at_a_time(tmp_path):
+    """Two selection methods x two network shapes x two seeds: auto batches them by shape (two
+    batches of four), and every run's history equals the same run swept with --batch off."""
+    path = write_sweep(tmp_path, {"base": {**BASE, "population": 6},
+                                  "grid": {"selection": ["roulette", "elitist"], "network.hidden_layers": [1, 2]},
+                                  "seeds": [1, 2]})
+    lines = []
+    assert sweep(path, out=tmp_path / "batched", lines=lines) == 0
+    assert "in 2 batches of up to 4 runs" in lines[0]
+    assert sweep(path, out=tmp_path / "alone", batch="off") == 0
+    names = sorted(p.name for p in (tmp_path / "alone" / "runs").iterdir())
+    assert len(names) == 8
+    for name in names:
+        assert history(tmp_path / "batched" / "runs" / name) == history(tmp_path / "alone" / "runs" / name), name
+
+
+def test_batch_sizes_follow_the_option_and_keep_unlike_runs_apart():
+    from taichi_ads.sweep import Task, make_batches, parse_batch
+    tasks = [Task(f"r{k}", "x", k, {}, f"d{k}", False, batch_key="AB"[k % 2]) for k in range(10)]
+    assert [len(b) for b in make_batches(tasks, parse_batch("off"), 2, {})] == [1] * 10
+    assert [[t.name for t in b] for b in make_batches(tasks, parse_batch("3"), 2, {})] == [
+        ["r0", "r2", "r4"], ["r6", "r8"], ["r1", "r3", "r5"], ["r7", "r9"]]
+    auto = make_batches(tasks, parse_batch("auto"), 2, {})
+    assert [len(b) for b in auto] == [5, 5] and all(len({t.batch_key for t in b}) == 1 for b in auto)
+    assert [len(b) for b in make_batches(tasks, None, 2, {"A": 30_000, "B": 30_000})] == [2, 2, 1, 2, 2, 1]
+    for bad in ("0", "-2", "many"):
+        with pytest.raises(ConfigError, match="--batch"):
+            parse_batch(bad)

@@ -60,7 +60,8 @@ def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
                              "grid": {"selection": ["elitist", "roulette", "tournament", "tournament_random"]}})
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(sweep), "--out", str(out),
-                             "--workers", "1"], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--workers", "1", "--batch", "2"],  # two batches: the first finishes, then the kill
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 300
     while time.time() < deadline and not list((out / "runs").glob("*/summary.json")):
         time.sleep(0.1)

@@ -24,12 +24,12 @@ def reset_count(cfg: RunConfig, n: int) -> int:
     return math.floor(cfg.random_fraction * n) if SELECTIONS[cfg.selection].resets_worst else 0
 
 
-def run_settings(cfg: RunConfig, n_pop: int, gen: int) -> dict:
-    """One run's `population.RunSettings` for breeding generation `gen`."""
+def run_settings(cfg: RunConfig, n_pop: int) -> dict:
+    """One run's `population.RunSettings`."""
     method = SELECTIONS[cfg.selection]
     if method.tournament and not 1 <= cfg.tournament_size <= n_pop:
         raise ValueError(f"tournament_size {cfg.tournament_size} must be 1 to n_pop ({n_pop})")
-    return {"seed": int(cfg.seed), "gen": int(gen), "selection": method.code,
+    return {"seed": int(cfg.seed), "selection": method.code,
             "tournament_size": int(cfg.tournament_size), "elitist_m": elitist_pool_size(cfg.elitist_fraction, n_pop),
             "elites": min(int(cfg.elites), n_pop), "n_reset": reset_count(cfg, n_pop),
             "mutation": MUTATIONS[cfg.mutation].code, "quirks": int(cfg.thesis_quirks),
@@ -41,7 +41,9 @@ def configure(pop: PopulationFields, cfgs: RunConfig | Sequence[RunConfig], gens
     """Upload each run's settings for generation gens[r] (one config and generation for a lone run)."""
     cfgs = [cfgs] if isinstance(cfgs, RunConfig) else list(cfgs)
     gens = [gens] * len(cfgs) if isinstance(gens, (int, np.integer)) else list(gens)
-    pop.set_runs([run_settings(c, pop.n_pop, g) for c, g in zip(cfgs, gens, strict=True)])
+    if len(cfgs) != len(gens):
+        raise ValueError(f"{len(cfgs)} configs for {len(gens)} generations")
+    pop.set_runs([run_settings(c, pop.n_pop) for c in cfgs], gens)
 
 
 def breed(pop: PopulationFields, cfgs: RunConfig | Sequence[RunConfig], gens: int | Sequence[int]) -> None:

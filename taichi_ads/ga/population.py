@@ -83,10 +83,10 @@ def ranking_per_run(fitness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, rank
 
 
-# Each run's GA settings, one struct per run: uploaded with its generation before every breeding,
-# so runs of different methods, rates and seeds breed in the same launches.
+# Each run's GA settings, one struct per run (uploaded when they change), and its generation (uploaded
+# before every breeding), so runs of different methods, rates, seeds and ages breed in the same launches.
 RunSettings = ti.types.struct(
-    seed=ti.i32, gen=ti.i32, selection=ti.i32, tournament_size=ti.i32, elitist_m=ti.i32, elites=ti.i32,
+    seed=ti.i32, selection=ti.i32, tournament_size=ti.i32, elitist_m=ti.i32, elites=ti.i32,
     n_reset=ti.i32, mutation=ti.i32, quirks=ti.i32, chance=ti.f32, rate=ti.f32, init_range=ti.f32)
 
 
@@ -117,8 +117,10 @@ class PopulationFields:
         self.cum_weight = ti.field(ti.f64, shape=rows)  # (rows,) f64 scratch: roulette prefix sums
         self.gene_std = ti.field(ti.f64, shape=(n_runs, n_weights))  # (n_runs, n_weights) f64 scratch: per-gene std
         self.run_diversity = ti.field(ti.f64, shape=n_runs)  # (n_runs,) f64 mean gene std of each run
-        self.runs = RunSettings.field(shape=n_runs)      # (n_runs,) each run's GA settings and generation
+        self.runs = RunSettings.field(shape=n_runs)      # (n_runs,) each run's GA settings
+        self.run_gen = ti.field(ti.i32, shape=n_runs)    # (n_runs,) i32 the generation each run breeds from
         self._active = 0
+        self._uploaded: list | None = None
 
     # ------------------------------------------------------------ buffers
 
@@ -136,13 +138,17 @@ class PopulationFields:
         """Make the freshly bred buffer the current one."""
         self._active = 1 - self._active
 
-    def set_runs(self, settings: list[dict]) -> None:
-        """Upload each run's settings (a dict of RunSettings members per run; see ga.run_settings)."""
-        if len(settings) != self.n_runs:
-            raise ValueError(f"need settings for {self.n_runs} runs, got {len(settings)}")
-        self.runs.from_numpy({k: np.array([st[k] for st in settings],
-                                          dtype=np.float32 if k in ("chance", "rate", "init_range") else np.int32)
-                              for k in settings[0]})
+    def set_runs(self, settings: list[dict], gens) -> None:
+        """Each run's settings (a dict of RunSettings members per run; see ga.run_settings), uploaded
+        only when they differ from the last ones, and each run's generation."""
+        if len(settings) != self.n_runs or len(gens) != self.n_runs:
+            raise ValueError(f"need settings and generations for {self.n_runs} runs, got {len(settings)}, {len(gens)}")
+        if settings != self._uploaded:
+            self.runs.from_numpy({k: np.array([st[k] for st in settings],
+                                              dtype=np.float32 if k in ("chance", "rate", "init_range") else np.int32)
+                                  for k in RunSettings.members})
+            self._uploaded = [dict(st) for st in settings]
+        self.run_gen.from_numpy(np.asarray(gens, np.int32))
 
     # ------------------------------------------------------------ generation boundaries
 
@@ -151,7 +157,8 @@ class PopulationFields:
         are one value, or one per run."""
         seeds = np.broadcast_to(np.asarray(seed, np.int64), (self.n_runs,))
         ranges = np.broadcast_to(np.asarray(init_range, np.float64), (self.n_runs,))
-        self.set_runs([{**_NO_GA, "seed": int(s), "init_range": float(a)} for s, a in zip(seeds, ranges)])
+        self.set_runs([{**_NO_GA, "seed": int(s), "init_range": float(a)} for s, a in zip(seeds, ranges)],
+                      [0] * self.n_runs)
         _fill_uniform(self.current, self.runs, 0, rng.INIT)
 
     def set_fitness(self, fitness_np: np.ndarray) -> None:

@@ -52,14 +52,14 @@ def _roulette_prefix(fitness, cum, r, n):
 
 @ti.kernel
 def _per_run(fitness: ti.template(), rank: ti.template(), parents: ti.template(), pool: ti.template(),
-             cum: ti.template(), runs: ti.template()):
+             cum: ti.template(), runs: ti.template(), run_gen: ti.template()):
     n = fitness.shape[0] // runs.shape[0]
     for r in range(runs.shape[0]):
         s = runs[r]
         if s.selection == ROULETTE:
             _roulette_prefix(fitness, cum, r, n)
         elif s.selection != ELITIST:
-            _tournament_run(rank, parents, pool, r, n, s.tournament_size, s.seed, s.gen)
+            _tournament_run(rank, parents, pool, r, n, s.tournament_size, s.seed, run_gen[r])
 
 
 @ti.func
@@ -83,25 +83,26 @@ def _spin(cum, base, n, seed, gen, i, purpose):
 
 
 @ti.kernel
-def _per_car(order: ti.template(), parents: ti.template(), cum: ti.template(), runs: ti.template()):
+def _per_car(order: ti.template(), parents: ti.template(), cum: ti.template(), runs: ti.template(),
+             run_gen: ti.template()):
     n = order.shape[0] // runs.shape[0]
     for row in range(order.shape[0]):
         r, i = row // n, row % n
-        s = runs[r]
+        s, gen = runs[r], run_gen[r]
         base = r * n
         if s.selection == ELITIST:
             m = s.elitist_m
-            ia = rng.randint(m, s.seed, s.gen, i, 0, rng.ELITIST_A)
-            r2 = rng.randint(m - 1, s.seed, s.gen, i, 0, rng.ELITIST_B)
+            ia = rng.randint(m, s.seed, gen, i, 0, rng.ELITIST_A)
+            r2 = rng.randint(m - 1, s.seed, gen, i, 0, rng.ELITIST_B)
             ib = r2 + (1 if r2 >= ia else 0)
             parents[row, 0] = order[base + ia]
             parents[row, 1] = order[base + ib]
         elif s.selection == ROULETTE:
-            parents[row, 0] = _spin(cum, base, n, s.seed, s.gen, i, rng.ROULETTE_A)
+            parents[row, 0] = _spin(cum, base, n, s.seed, gen, i, rng.ROULETTE_A)
             if s.quirks != 0:
                 parents[row, 1] = 0
             else:
-                parents[row, 1] = _spin(cum, base, n, s.seed, s.gen, i, rng.ROULETTE_B)
+                parents[row, 1] = _spin(cum, base, n, s.seed, gen, i, rng.ROULETTE_B)
 
 
 def elitist_pool_size(fraction: float, n: int) -> int:
@@ -110,7 +111,7 @@ def elitist_pool_size(fraction: float, n: int) -> int:
 
 
 def select_parents(pop: PopulationFields) -> None:
-    """Each run's parents by its own method; `pop.runs` holds the settings (see `ga.breed`).
+    """Each run's parents by its own method; `pop.runs` and `pop.run_gen` hold the settings and generations (see `ga.breed`).
 
     - tournament and tournament_random: parent A uniform over all cars, A[i] = randint(n, seed,
       gen, i, 0, PARENT_A). For B the slots run in order i = 0..n-1 over one shared pool, an
@@ -131,8 +132,8 @@ def select_parents(pop: PopulationFields) -> None:
       (its listing, Appendix 3-5, Figure 3-6, fills CarPairs[i][1] from the first wheel slot);
       here B is drawn like A unless `thesis_quirks` asks for that defect.
     """
-    _per_run(pop.fitness, pop.rank, pop.parents, pop.pool, pop.cum_weight, pop.runs)
-    _per_car(pop.order, pop.parents, pop.cum_weight, pop.runs)
+    _per_run(pop.fitness, pop.rank, pop.parents, pop.pool, pop.cum_weight, pop.runs, pop.run_gen)
+    _per_car(pop.order, pop.parents, pop.cum_weight, pop.runs, pop.run_gen)
 
 
 assert set(SELECTIONS) == {"tournament", "tournament_random", "elitist", "roulette"}, "a new method needs a branch above"

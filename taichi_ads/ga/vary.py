@@ -21,14 +21,14 @@ GENE_BLOCK = 32
 
 
 @ti.func
-def _offspring_gene(src, parents, base, i, j, p, n, s):
+def _offspring_gene(src, parents, base, i, j, p, n, s, gen):
     """Gene j of slot i (rank p) of the run whose rows start at `base` and settings are s:
     an elite copy, a reset, or crossover then mutation.
 
     One function returning one value, stored once: the same branches each storing into dst,
     or calling a separate crossover function, measured 3x slower on the CPU (Taichi 1.7.4).
     """
-    seed, gen = s.seed, s.gen
+    seed = s.seed
     out = 0.0
     reset_pos = p  # the worst slots by rank; the thesis's tool took the last slots by index
     if s.quirks != 0:
@@ -56,19 +56,19 @@ def _offspring_gene(src, parents, base, i, j, p, n, s):
 
 @ti.kernel
 def _write_offspring(src: ti.template(), dst: ti.template(), parents: ti.template(),
-                     rank: ti.template(), runs: ti.template()):
+                     rank: ti.template(), runs: ti.template(), run_gen: ti.template()):
     n_w = src.shape[1]
     n = src.shape[0] // runs.shape[0]
     for row, b in ti.ndrange(src.shape[0], (n_w + GENE_BLOCK - 1) // GENE_BLOCK):
         r, i = row // n, row % n
-        s = runs[r]
+        s, gen = runs[r], run_gen[r]
         p = rank[row]
         for j in range(b * GENE_BLOCK, ti.min(b * GENE_BLOCK + GENE_BLOCK, n_w)):
-            dst[row, j] = _offspring_gene(src, parents, r * n, i, j, p, n, s)
+            dst[row, j] = _offspring_gene(src, parents, r * n, i, j, p, n, s, gen)
 
 
 def write_offspring(pop: PopulationFields) -> None:
-    """Write each run's offspring into `pop.spare`, with the settings in `pop.runs` (see `ga.breed`):
+    """Write each run's offspring into `pop.spare`, with the settings in `pop.runs` and generations in `pop.run_gen` (see `ga.breed`):
     uniform crossover, then mutation of each weight when uniform * 100 < mutation_chance,
     multiplicative w *= 1 + r (2u - 1) (the thesis's U(1-r, 1+r)) or gaussian w += r N(0, 1), with
     r = mutation_rate / 100.
@@ -83,4 +83,4 @@ def write_offspring(pop: PopulationFields) -> None:
     floor(random_fraction * n) slots by index, not the worst by rank (its WorstRandom class,
     Appendix Figure 3-4, resets slots from the end of the array). Elites are still kept first.
     """
-    _write_offspring(pop.current, pop.spare, pop.parents, pop.rank, pop.runs)
+    _write_offspring(pop.current, pop.spare, pop.parents, pop.rank, pop.runs, pop.run_gen)

@@ -15,6 +15,7 @@ from ..config import RunConfig
 from ..scenario.core import Scenario
 from ..scenario.spawns import route_spawns
 from .rollout import Rollout
+from .vehicles import DRIVING, ROUTE_END, TIMED_OUT
 
 RESULT_KEYS = ("fitness", "progress_m", "distance_m", "steps", "end", "collisions")
 
@@ -43,6 +44,7 @@ class EpisodeSet:
         self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0)
                          for n, ((_, sc), sp) in enumerate(zip(scenarios, self.spawn_sets))]
         self.labels = [(name, k) for name in self.names for k in range(self.n_spawns)]  # (scenario, spawn)
+        self._idle: np.ndarray | None = None  # what set_idle last uploaded (the fields start all 0)
 
     @property
     def n_episodes(self) -> int:
@@ -70,3 +72,60 @@ class EpisodeSet:
         """Each of RESULT_KEYS as (n_genomes, E), episodes in `labels` order (bulk reads)."""
         parts = [ro.episodes() for ro in self.rollouts]
         return {k: np.concatenate([p[k] for p in parts], axis=1) for k in RESULT_KEYS}
+
+    def set_idle(self, idle: np.ndarray) -> None:
+        """(n_genomes,) bool: genomes that sit out the next runs (see `Rollout.set_idle`); uploaded when it changes."""
+        idle = np.asarray(idle, bool)
+        if self._idle is not None and np.array_equal(idle, self._idle):
+            return
+        for ro in self.rollouts:
+            ro.set_idle(idle)
+        self._idle = idle.copy()
+
+    def slice(self, first: int, n_genomes: int) -> "RunSlice":
+        """The view one batched run has of this set: genomes first .. first + n_genomes - 1."""
+        return RunSlice(self, first, n_genomes)
+
+
+def run_stats(results: dict[str, np.ndarray]) -> dict:
+    """A drive's figures from its per-episode results (of one run, or of a whole set): the longest
+    car's steps, all car-steps, cars still going at the end (driving, timed out or at the route's
+    end) and wall contacts."""
+    ends = results["end"]
+    return {"sim_steps": int(results["steps"].max(initial=0)), "car_steps": int(results["steps"].sum(dtype=np.int64)),
+            "alive_at_end": int(np.isin(ends, (DRIVING, TIMED_OUT, ROUTE_END)).sum()),
+            "collisions": int(results["collisions"].sum(dtype=np.int64))}
+
+
+class RunSlice:
+    """One batched run's genomes in an EpisodeSet, seen as if they were the whole set: what reporters
+    (recordings, live views) read through `Generation.sim`."""
+
+    def __init__(self, episodes: EpisodeSet, first: int, n_genomes: int):
+        self.first, self.n_genomes = int(first), int(n_genomes)
+        self.names, self.labels, self.n_spawns = episodes.names, episodes.labels, episodes.n_spawns
+        self.rollouts = [_RolloutSlice(ro, self.first, self.n_genomes) for ro in episodes.rollouts]
+
+    @property
+    def n_episodes(self) -> int:
+        return len(self.labels)
+
+    def part(self, results: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """This run's rows of a batched `EpisodeSet.results()`."""
+        return {k: v[self.first:self.first + self.n_genomes] for k, v in results.items()}
+
+
+class _RolloutSlice:
+    """A run's cars in one scenario's Rollout: genome rows shift by the run's first genome."""
+
+    def __init__(self, rollout: Rollout, first: int, n_genomes: int):
+        self._rollout, self._first, self.n_genomes = rollout, first, n_genomes
+        self.scenario, self.spawn_set, self.n_spawns = rollout.scenario, rollout.spawn_set, rollout.n_spawns
+        self.n_cars = n_genomes * rollout.n_spawns
+
+    def recorded_poses(self, genome_rows) -> np.ndarray:
+        return self._rollout.recorded_poses(np.asarray(genome_rows, np.int64) + self._first)
+
+    def poses_now(self) -> dict[str, np.ndarray]:
+        cars = slice(self._first * self.n_spawns, (self._first + self.n_genomes) * self.n_spawns)
+        return {k: v[cars] for k, v in self._rollout.poses_now().items()}

@@ -1,0 +1,12 @@
+# The batching benchmark's small sweep (benchmarks/batching.sh): 2 x 2 configurations x 3 seeds,
+# 20 cars, 30 generations on the built-in town. Every run shares one network shape, so `--batch auto`
+# simulates them together; `--batch off` runs them one at a time.
+name: small-sweep
+base:
+  scenario: town
+  population: 20
+  generations: 30
+grid:
+  selection: [tournament, elitist]
+  mutation_chance: [30, 70]
+seeds: [1, 2, 3]
