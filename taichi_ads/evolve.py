@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import signal
 import threading
 import time
@@ -249,8 +250,7 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     recording = next((r.cfg for r in runs if r.cfg.records_poses), None)
     batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
     check_memory(batch_cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
-    pop = PopulationFields(n_pop, n_weights, n_runs=len(runs))
-    sim = EpisodeSet(cfg, scenarios, n_pop * len(runs), cfg.episode.spawns, record=recording is not None)
+    pop, sim = _fields_for(cfg, scenarios, n_pop, n_weights, len(runs), recording is not None)
     views = [sim.slice(r.slot * n_pop, n_pop) for r in runs]
     _load_generation(pop, runs)
     for run in runs:
@@ -282,6 +282,28 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     finally:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
+
+
+# A process keeps the fields (and so the compiled kernels) of the batches it made: Taichi never frees
+# a field and compiles every kernel afresh for new fields, about 2 s warm and 6 s with a cold cache.
+# A later batch of the same simulation, size and recording reuses them; every run resets all they hold.
+_FIELDS: dict[tuple, tuple[PopulationFields, EpisodeSet]] = {}
+FIELD_SETS_KEPT = 8  # distinct simulations a process keeps (each also holds its memory)
+
+
+def _fields_for(cfg: RunConfig, scenarios, n_pop: int, n_weights: int, n_runs: int, record: bool):
+    maps = hashlib.sha256()
+    for _, sc in scenarios:
+        for part in (sc.walls, sc.vertices, sc.faces, sc.route, sc.spawns, sc.way_pieces):
+            maps.update(np.ascontiguousarray(part).tobytes())
+        maps.update(repr((sc.route_closed, sc.cell_m)).encode())
+    key = (cfg.batch_key(), maps.hexdigest(), n_pop, n_weights, n_runs, record)
+    if key not in _FIELDS:
+        if len(_FIELDS) >= FIELD_SETS_KEPT:
+            _FIELDS.pop(next(iter(_FIELDS)))
+        _FIELDS[key] = (PopulationFields(n_pop, n_weights, n_runs=n_runs),
+                        EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record))
+    return _FIELDS[key]
 
 
 def _load_generation(pop: PopulationFields, runs: list[_Run]) -> None:
