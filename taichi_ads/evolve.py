@@ -168,7 +168,7 @@ class _Run:
             self.genomes = np.asarray(job.initial_genomes, np.float32)
         self.start_gen = self.gen
         self.log = records.HistoryLog(self.state.history)
-        self.by_episode = False
+        self.view: RunSlice | None = None  # its genomes in the batch's simulation, once it starts
 
     @property
     def rows(self) -> slice:
@@ -179,14 +179,19 @@ class _Run:
     def active(self) -> bool:
         return self.gen < self.cfg.generations
 
-    def start(self, by_episode: bool) -> None:
-        """Records agree with the checkpoint before anything else; reporters learn the run starts."""
-        self.by_episode = by_episode
+    @property
+    def by_episode(self) -> bool:
+        return self.view.n_episodes > 1
+
+    def start(self, sim: EpisodeSet) -> None:
+        """Its view of the batch's simulation; records agree with the checkpoint before anything else;
+        reporters learn the run starts."""
+        self.view = sim.slice(self.rows.start, self.cfg.population)
         if self.job.resume:
             # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
             # checkpoint's own copy is the truth, written back before anything else
             records.write_atomic(self.out_dir / "history.csv", self.log.csv())
-            if by_episode:
+            if self.by_episode:
                 records.write_atomic(self.out_dir / "history_by_episode.csv",
                                      records.episode_history_csv(self.state.episode_history))
         for r in self.reporters:
@@ -204,10 +209,9 @@ class _Run:
                            episode_history=st.episode_history if self.by_episode else None
                            ).save(self.out_dir, history_json=self.log.json())
 
-    def score(self, report: Generation, episodes: dict, diversity: float, evaluated: np.ndarray,
-              wall_s: float) -> None:
-        """The run's records of the generation just driven (its rows of the batch's results)."""
-        cfg, st, gen = self.cfg, self.state, self.gen
+    def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:
+        """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
+        cfg, st, gen, episodes = self.cfg, self.state, self.gen, report.episodes
         fitness, route_progress = report.fitness, aggregate(episodes["progress_m"], "mean")
         stats = run_stats(episodes)
         self.evaluated = evaluated[self.rows]
@@ -251,10 +255,9 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
     check_memory(batch_cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
     pop, sim = _fields_for(cfg, scenarios, n_pop, n_weights, len(runs), recording is not None)
-    views = [sim.slice(r.slot * n_pop, n_pop) for r in runs]
     _load_generation(pop, runs)
     for run in runs:
-        run.start(sim.n_episodes > 1)
+        run.start(sim)
 
     old_term = signal.signal(signal.SIGTERM, _raise_on_term) if _on_main_thread() else None
     def finish_those_done() -> None:  # a run resumed at its last generation is done before the loop
@@ -267,7 +270,7 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     try:
         finish_those_done()
         while any(run.active for run in runs):
-            _generation(pop, sim, views, runs)
+            _generation(pop, sim, runs)
             finish_those_done()
     except KeyboardInterrupt:
         # pop.current holds each run's generation run.gen before evaluation (breeding is never
@@ -310,8 +313,7 @@ def _load_generation(pop: PopulationFields, runs: list[_Run]) -> None:
     """Each run's first generation to evaluate into its rows: its checkpoint's or given genomes, a
     saved driver's mutated copies, or random genomes from its own seed."""
     pop.init_random([r.cfg.seed for r in runs], [r.cfg.network.init_range for r in runs])
-    drivers = [r for r in runs if r.genomes is None and r.job.initial_driver is not None]
-    if drivers:
+    if any(r.genomes is None and r.job.initial_driver is not None for r in runs):
         if len(runs) > 1:
             raise ValueError("a run seeded from a saved driver runs alone, not in a batch")
         seed_from_driver(pop, runs[0].cfg, runs[0].job.initial_driver)
@@ -324,35 +326,33 @@ def _load_generation(pop: PopulationFields, runs: list[_Run]) -> None:
         pop.load_genomes(genomes)
 
 
-def _generation(pop: PopulationFields, sim: EpisodeSet, views: list[RunSlice], runs: list[_Run]) -> None:
+def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> None:
     """Drive, score, record and breed one generation of every active run of the batch."""
     t0 = time.perf_counter()
-    active = [run.active for run in runs]
-    sim.set_idle(np.repeat(np.logical_not(active), pop.n_pop))
+    sim.set_idle(np.repeat([not run.active for run in runs], pop.n_pop))
+    active = [run for run in runs if run.active]
     reports = {}
-    for run, view in zip(runs, views):
-        if run.active:
-            reports[run.slot] = report = Generation(index=run.gen, cfg=run.cfg, out_dir=run.out_dir, sim=view,
-                                                    run_wall_s=run.state.wall_s)
-            for r in run.reporters:
-                r.on_generation_start(report)
-    record = any(rep.record for rep in reports.values())
+    for run in active:
+        reports[run.slot] = report = Generation(index=run.gen, cfg=run.cfg, out_dir=run.out_dir, sim=run.view,
+                                                run_wall_s=run.state.wall_s)
+        for r in run.reporters:
+            r.on_generation_start(report)
     chunks = [rep.chunk_steps for rep in reports.values() if rep.chunk_steps]
 
     def on_chunk(steps_done: int, cars_driving: int) -> None:  # cars_driving: in the whole batch
-        for run in runs:
-            if run.slot in reports:
-                for r in run.reporters:
-                    r.on_chunk(reports[run.slot], steps_done, cars_driving)
+        for run in active:
+            for r in run.reporters:
+                r.on_chunk(reports[run.slot], steps_done, cars_driving)
 
-    sim.run(pop.current, record=record, on_chunk=on_chunk, chunk_steps=min(chunks) if chunks else None)
+    sim.run(pop.current, record=any(rep.record for rep in reports.values()), on_chunk=on_chunk,
+            chunk_steps=min(chunks) if chunks else None)
     results = sim.results()
-    parts = {run.slot: view.part(results) for run, view in zip(runs, views)}
     fitness = np.zeros(pop.n_runs * pop.n_pop, np.float32)  # a finished run's rows: unused, bred harmlessly
-    for run in runs:
-        if run.slot in reports:
-            fitness[run.rows] = aggregate(parts[run.slot]["fitness"], run.cfg.fitness_aggregate)
-            reports[run.slot].fitness, reports[run.slot].episodes = fitness[run.rows], parts[run.slot]
+    for run in active:
+        report = reports[run.slot]
+        report.episodes = run.view.part(results)
+        fitness[run.rows] = aggregate(report.episodes["fitness"], run.cfg.fitness_aggregate)
+        report.fitness = fitness[run.rows]
     with _interrupts_deferred():
         pop.set_fitness(fitness)
         diversity = pop.diversities()
@@ -360,15 +360,12 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, views: list[RunSlice], r
         breed(pop, [run.cfg for run in runs], [min(run.gen, run.cfg.generations) for run in runs])
         wall = time.perf_counter() - t0
         # the generation's wall time, shared among the batch's runs by their car-steps
-        steps = {slot: int(parts[slot]["steps"].sum(dtype=np.int64)) for slot in reports}
+        steps = {run.slot: int(reports[run.slot].episodes["steps"].sum(dtype=np.int64)) for run in active}
         total = sum(steps.values())
-        due = []
-        for run in runs:
-            if run.slot in reports:
-                share = steps[run.slot] / total if total > 0 else 1.0 / len(reports)
-                run.score(reports[run.slot], parts[run.slot], float(diversity[run.slot]), evaluated, wall * share)
-                if run.checkpoint_due():
-                    due.append(run)
+        for run in active:
+            share = steps[run.slot] / total if total > 0 else 1.0 / len(active)
+            run.score(reports[run.slot], float(diversity[run.slot]), evaluated, wall * share)
+        due = [run for run in active if run.checkpoint_due()]
         if due:
             genomes, bred_fitness = pop.genomes_numpy(), pop.fitness.to_numpy()
             for run in due:

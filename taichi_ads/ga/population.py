@@ -145,8 +145,8 @@ class PopulationFields:
             raise ValueError(f"need settings and generations for {self.n_runs} runs, got {len(settings)}, {len(gens)}")
         if settings != self._uploaded:
             self.runs.from_numpy({k: np.array([st[k] for st in settings],
-                                              dtype=np.float32 if k in ("chance", "rate", "init_range") else np.int32)
-                                  for k in RunSettings.members})
+                                              dtype=np.float32 if kind == ti.f32 else np.int32)
+                                  for k, kind in RunSettings.members.items()})
             self._uploaded = [dict(st) for st in settings]
         self.run_gen.from_numpy(np.asarray(gens, np.int32))
 

@@ -15,7 +15,7 @@ from ..config import RunConfig
 from ..scenario.core import Scenario
 from ..scenario.spawns import route_spawns
 from .rollout import Rollout
-from .vehicles import DRIVING, ROUTE_END, TIMED_OUT
+from .vehicles import STILL_GOING
 
 RESULT_KEYS = ("fitness", "progress_m", "distance_m", "steps", "end", "collisions")
 
@@ -93,7 +93,7 @@ def run_stats(results: dict[str, np.ndarray]) -> dict:
     end) and wall contacts."""
     ends = results["end"]
     return {"sim_steps": int(results["steps"].max(initial=0)), "car_steps": int(results["steps"].sum(dtype=np.int64)),
-            "alive_at_end": int(np.isin(ends, (DRIVING, TIMED_OUT, ROUTE_END)).sum()),
+            "alive_at_end": int(np.isin(ends, STILL_GOING).sum()),
             "collisions": int(results["collisions"].sum(dtype=np.int64))}
 
 

@@ -25,7 +25,7 @@ from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import TrackFields
 from ..scenario.spawns import SpawnSet, route_spawns
-from .vehicles import DRIVING, IDLE, ROUTE_END, TIMED_OUT, VehicleFields
+from .vehicles import DRIVING, IDLE, STILL_GOING, VehicleFields
 from .. import runtime
 
 CAR_STRIDE = 1024  # outer-loop iterations per car on the CPU (see __init__)
@@ -160,8 +160,9 @@ class Rollout:
             fz = self.vehicles.frozen[i]
             ti.atomic_max(self.summary[0], ti.cast(self.vehicles.steps[i], ti.i64))
             ti.atomic_add(self.summary[1], ti.cast(self.vehicles.steps[i], ti.i64))
-            if fz == DRIVING or fz == TIMED_OUT or fz == ROUTE_END:
-                ti.atomic_add(self.summary[2], 1)
+            for code in ti.static(STILL_GOING):
+                if fz == code:
+                    ti.atomic_add(self.summary[2], 1)
             ti.atomic_add(self.summary[3], ti.cast(self.contacts.collisions[i], ti.i64))
 
     # ------------------------------------------------------------ host API

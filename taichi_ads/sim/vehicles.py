@@ -21,6 +21,7 @@ BRAKE_ABOVE_MPS = 0.1  # accelerate < 0 brakes above this forward speed, reverse
 DRIVING, COLLIDED, STALLED, TIMED_OUT, ROUTE_END, WRONG_WAY, IDLE = 0, 1, 2, 3, 4, 5, 6
 END_NAMES = {DRIVING: "driving", COLLIDED: "collided", STALLED: "stalled", TIMED_OUT: "timed_out",
              ROUTE_END: "route_end", WRONG_WAY: "wrong_way", IDLE: "idle"}
+STILL_GOING = (DRIVING, TIMED_OUT, ROUTE_END)  # the ends a drive's alive_at_end counts
 
 
 @ti.data_oriented
