@@ -220,15 +220,18 @@ def _threads_here(threads_by_host: dict) -> int | None:
     return max(1, (os.cpu_count() or 1) // max(1, threads_by_host.get(host, 1)))
 
 
-def run_dask_batch(tasks, files: list[dict], threads_by_host: dict, arch: str = "cpu") -> list[dict]:
+def run_dask_batch(tasks, files: list[dict], threads_by_host: dict, arch: str = "cpu",
+                   max_threads: int | None = None) -> list[dict]:
     """On a worker: run a batch, each task in its own scratch folder seeded with its `files`;
-    return each task's outcome with its new files."""
+    return each task's outcome with its new files. max_threads: `--threads`, a cap on the worker's share."""
     with _task_lock, tempfile.TemporaryDirectory(prefix="taichi-ads-batch-") as scratch:
         os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
         from dataclasses import replace
 
         from . import runtime
         threads = _threads_here(threads_by_host)
+        if max_threads:
+            threads = min(threads, max_threads) if threads else max_threads
         try:
             runtime.init(arch, threads)
         except RuntimeError:  # already started in this worker with its own share
@@ -288,7 +291,7 @@ def run_dask(batches, workers: int, scheduler: str | None = None, arch: str = "c
             host = urlparse(addr).hostname
             hosts[host] = hosts.get(host, 0) + 1
         token = uuid.uuid4().hex[:8]
-        futures = {client.submit(run_dask_batch, b, [_files_to_send(t) for t in b], hosts, arch,
+        futures = {client.submit(run_dask_batch, b, [_files_to_send(t) for t in b], hosts, arch, threads,
                                  key=f"taichi-ads-{b[0].name}-{len(b)}-{token}", pure=False, retries=0): b
                    for b in batches}
         for fut in dd.as_completed(futures):
