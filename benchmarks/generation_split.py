@@ -57,7 +57,7 @@ def instrument(spent: dict) -> None:
             setattr(holder, name, _wrap(spent, phase, getattr(holder, name)))
 
 
-def measure(runs: int, generations: int, scenario: str) -> None:
+def measure(runs: int, generations: int, scenario: str, layers: int = 2, neurons: int = 3) -> None:
     from taichi_ads import config, evolve
     from taichi_ads.rundir import RunDir
     spent: dict = defaultdict(float)
@@ -65,7 +65,7 @@ def measure(runs: int, generations: int, scenario: str) -> None:
     instrument(spent)
     cfgs = [config.resolve({"preset": "thesis", "scenario": scenario, "population": 20, "generations": generations,
                             "seed": seed, "mutation_chance": 60, "mutation_rate": 2, "selection": "tournament",
-                            "network": {"hidden_layers": 2, "neurons_per_layer": 3}}) for seed in range(runs)]
+                            "network": {"hidden_layers": layers, "neurons_per_layer": neurons}}) for seed in range(runs)]
     with tempfile.TemporaryDirectory() as tmp:
         jobs = []
         for k, cfg in enumerate(cfgs):
@@ -86,7 +86,7 @@ def measure(runs: int, generations: int, scenario: str) -> None:
         total = time.perf_counter() - gen_start["t"]
         car_steps = sum(sum(r["car_steps"] for r in _history(j.out_dir)[2:]) for j in jobs)
     per = 1e3 / (runs * (generations - 2))
-    print(f"\n{runs} run(s) of 20 cars on {scenario}, generations 2-{generations - 1}: "
+    print(f"\n{runs} run(s) of 20 cars, {layers} x {neurons} network, on {scenario}, generations 2-{generations - 1}: "
           f"{total * per:.2f} ms per run-generation, {car_steps / total / 1e6:.2f} M car-steps/s")
     named = 0.0
     for phase in PHASES:
@@ -107,11 +107,13 @@ def main() -> None:
     ap.add_argument("--generations", type=int, default=60)
     ap.add_argument("--scenario", default="tampa")
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--layers", type=int, default=2, help="hidden layers (TSim2: 2)")
+    ap.add_argument("--neurons", type=int, default=3, help="neurons per hidden layer (TSim2: 3)")
     args = ap.parse_args()
     runtime.init("cpu", args.threads)
     print(f"{runtime.device_name()}, Taichi CPU backend, threads: {args.threads or 'all'}")
     for runs in args.runs:
-        measure(runs, args.generations, args.scenario)
+        measure(runs, args.generations, args.scenario, args.layers, args.neurons)
 
 
 if __name__ == "__main__":

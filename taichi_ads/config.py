@@ -224,7 +224,8 @@ class RunConfig:
         False, "reproduce the thesis tool's known defects for exact comparison (ga/select.py, ga/vary.py): "
         "roulette's second parent is slot 0, tournament_random resets the last slots by index, mutation "
         "chance is (MC + 1) / 101")
-    checkpoint_every: int = option(1, "write a checkpoint every N generations (1-1000000)", lo=1, hi=1_000_000)
+    checkpoint_every: int = option(1, "write the records and checkpoint only at multiples of N generations (1-1000000); "
+                                   "they are written at most every 2 s, and at the end", lo=1, hi=1_000_000)
     record: RecordConfig = section(RecordConfig)
     record_best: bool = option(True, "false records nothing (the older switch; `record` says what is recorded)")
 
@@ -283,7 +284,11 @@ class RunConfig:
 
     def batch_key(self) -> str:
         """Hash of what runs simulated together must share (scenarios, cars, sensors, episodes, network
-        shape, population): everything but the GA's settings, seed, length and records."""
+        shape, population): everything but the GA's settings, seed, length and records.
+
+        Network shapes stay apart: a launch compiled for several shapes gave the same cars other
+        low bits than each shape's own kernel (LLVM's fast-math optimises each kernel on its own),
+        so a run in it would not repeat its lone history; fast_math off cost 5-25 % of the speed."""
         d = self.to_dict()
         for key in GA_ONLY_KEYS:
             d.pop(key)

@@ -3,6 +3,10 @@
 One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed;
 reporters (progress lines, recordings, live views) are called at fixed points of it.
 A checkpoint holds the bred population, so a resumed run repeats the uninterrupted one exactly.
+A run's files (history, best, recordings, checkpoint, together) are written at most every
+RECORDS_EVERY_S and at its end or interruption: a generation of 20 cars takes tens of milliseconds,
+and writing every one of them cost a quarter of a thesis run. A killed run redoes the few seconds
+since its last records, to the same results.
 
 The loop drives a batch of runs as one simulation (`evolve_batch`): runs sharing scenarios, cars,
 sensors, episodes, network shape and population (`RunConfig.batch_key`) put their cars into the same
@@ -36,6 +40,8 @@ from .rundir import RunDir, lock_directory, unlock_directory
 from .scenario.store import load_scenario
 from .sim.episodes import EpisodeSet, RunSlice, aggregate, run_stats
 from .sim.policy import genome_size
+
+RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
 
 
 @dataclass
@@ -146,7 +152,10 @@ class _Run:
     def __init__(self, job: RunJob, index: int, slot: int):
         self.job, self.index, self.slot = job, index, slot
         self.cfg, self.out_dir = job.cfg, Path(job.out_dir)
-        self.reporters = [Recorder(), *job.reporters]
+        self.recorder = Recorder()
+        self.reporters = [self.recorder, *job.reporters]
+        self.last_write: float | None = None  # perf_counter of the last records written; None: none yet
+        self.best_unsaved = False
         self.n_weights = genome_size(self.cfg.layer_sizes)
         self.state = RunState()
         self.gen = 0
@@ -197,9 +206,19 @@ class _Run:
         for r in self.reporters:
             r.on_run_start(self.cfg, self.out_dir, self.start_gen)
 
-    def checkpoint(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        """The run's checkpoint at self.gen, from the batch's bulk reads (this run's rows taken here)."""
+    def write_records(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        """Everything the run has not written yet, its checkpoint last (a resumed run never lacks a
+        recording, and history.csv always agrees with the checkpoint), from the batch's bulk reads
+        (this run's rows taken here)."""
         st = self.state
+        self.recorder.flush(self.out_dir)
+        if self.best_unsaved:
+            records.save_best(self.out_dir, st.best_genome, st.best_fitness, st.best_generation, self.cfg.layer_sizes)
+            self.best_unsaved = False
+        records.write_atomic(self.out_dir / "history.csv", self.log.csv())
+        if self.by_episode:
+            records.write_atomic(self.out_dir / "history_by_episode.csv",
+                                 records.episode_history_csv(st.episode_history))
         records.Checkpoint(generation=self.gen, genomes=genomes[self.rows], fitness=fitness[self.rows],
                            config_digest=self.cfg.digest(), history=st.history,
                            best_genome=st.best_genome if st.best_genome is not None
@@ -208,6 +227,7 @@ class _Run:
                            wall_s=st.wall_s, evaluated_genomes=self.evaluated,
                            episode_history=st.episode_history if self.by_episode else None
                            ).save(self.out_dir, history_json=self.log.json())
+        self.last_write = time.perf_counter()
 
     def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:
         """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
@@ -220,24 +240,27 @@ class _Run:
             st.best_genome = self.evaluated[best_i].copy()
             st.best_fitness = float(fitness[best_i])
             st.best_generation = gen
-            records.save_best(self.out_dir, st.best_genome, st.best_fitness, gen, cfg.layer_sizes)
+            self.best_unsaved = True
         st.wall_s += wall_s
         row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
                                      stats["sim_steps"], stats["car_steps"], wall_s)
         self.log.append(row)
-        records.write_atomic(self.out_dir / "history.csv", self.log.csv())
         if self.by_episode:
             st.episode_history += records.episode_rows(gen, report.sim.labels, episodes["fitness"],
                                                        episodes["progress_m"])
-            records.write_atomic(self.out_dir / "history_by_episode.csv",
-                                 records.episode_history_csv(st.episode_history))
         report.row, report.run_wall_s = row, st.wall_s
-        for r in self.reporters:  # before the checkpoint: a resumed run never lacks a recording
+        for r in self.reporters:
             r.on_generation_end(report)
         self.gen += 1
 
-    def checkpoint_due(self) -> bool:
-        return self.gen % self.cfg.checkpoint_every == 0 or self.gen == self.cfg.generations
+    def records_due(self) -> bool:
+        """After a generation: at its end, and at multiples of checkpoint_every once RECORDS_EVERY_S
+        have passed since the last records (the first generation's are written at once)."""
+        if self.gen == self.cfg.generations:
+            return True
+        if self.gen % self.cfg.checkpoint_every != 0:
+            return False
+        return self.last_write is None or time.perf_counter() - self.last_write >= RECORDS_EVERY_S
 
     def finish(self, threads, arch) -> dict:
         summary = _write_summary(self.cfg, self.job.name, self.out_dir, self.state, threads, arch)
@@ -249,8 +272,8 @@ class _Run:
 def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     """The batched generation loop over `runs` (already started); fills outcomes[run.index]."""
     cfg = runs[0].cfg
-    n_pop, n_weights = cfg.population, runs[0].n_weights
     scenarios = [(scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios]
+    n_pop, n_weights = cfg.population, runs[0].n_weights
     recording = next((r.cfg for r in runs if r.cfg.records_poses), None)
     batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
     check_memory(batch_cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
@@ -279,7 +302,7 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
             genomes, fitness = pop.genomes_numpy(), pop.fitness.to_numpy()
             for run in runs:
                 if outcomes[run.index] is None:
-                    run.checkpoint(genomes, fitness)
+                    run.write_records(genomes, fitness)
                     _write_summary(run.cfg, run.job.name, run.out_dir, run.state, threads, arch)
         raise Interrupted from None
     finally:
@@ -365,11 +388,11 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> Non
         for run in active:
             share = steps[run.slot] / total if total > 0 else 1.0 / len(active)
             run.score(reports[run.slot], float(diversity[run.slot]), evaluated, wall * share)
-        due = [run for run in active if run.checkpoint_due()]
+        due = [run for run in active if run.records_due()]
         if due:
             genomes, bred_fitness = pop.genomes_numpy(), pop.fitness.to_numpy()
             for run in due:
-                run.checkpoint(genomes, bred_fitness)
+                run.write_records(genomes, bred_fitness)
 
 
 def _write_summary(cfg: RunConfig, name: str, out_dir: Path, state: RunState, threads, arch) -> dict:

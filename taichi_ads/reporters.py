@@ -6,7 +6,8 @@ history.csv, summary.json and the plots:
     on_run_start(cfg, out_dir, first_generation)
     on_generation_start(gen)   before the drive: set gen.record to log poses, gen.chunk_steps for shorter launches
     on_chunk(gen, steps_done, cars_driving)   between kernel launches (poses: gen.sim.rollouts[0])
-    on_generation_end(gen)     scored, bred and written (gen.fitness, gen.episodes, gen.row are set)
+    on_generation_end(gen)     scored and bred (gen.fitness, gen.episodes, gen.row are set); its files
+                               are written with the run's next records (at most every 2 s, and at the end)
     on_run_end(summary)
 
 A user's own reporter, from Python:
@@ -68,8 +69,17 @@ class Reporter:
 
 
 class Recorder(Reporter):
-    """Writes recordings/gen_*.npz for the generations and cars the config's `record` block names,
-    from the poses the population's own drive logged."""
+    """Recordings/gen_*.npz for the generations and cars the config's `record` block names, from the
+    poses the population's own drive logged; held until the run writes its records (`flush`)."""
+
+    def __init__(self):
+        self.pending: list[recordings.Recording] = []
+
+    def flush(self, out_dir: Path) -> None:
+        """Write the recordings made since the last flush."""
+        while self.pending:
+            self.pending[0].save(out_dir)
+            self.pending.pop(0)
 
     def on_generation_start(self, gen: Generation) -> None:
         cfg = gen.cfg
@@ -84,10 +94,10 @@ class Recorder(Reporter):
         poses = first.recorded_poses(chosen)
         first_spawn = {k: v[:, 0] for k, v in gen.episodes.items()}  # episode 0: scenario 0, spawn 0
         _, rank_of = recordings.ranking(gen.fitness)
-        recordings.Recording(
+        self.pending.append(recordings.Recording(
             generation=gen.index, dt_s=gen.cfg.episode.dt_s, genome=chosen, rank=rank_of[chosen],
             fitness=np.asarray(gen.fitness)[chosen], end=first_spawn["end"][chosen],
-            steps=first_spawn["steps"][chosen], poses=poses).save(gen.out_dir)
+            steps=first_spawn["steps"][chosen], poses=poses))
 
 
 def _clock(seconds: float) -> str:

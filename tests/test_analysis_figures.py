@@ -44,6 +44,20 @@ def test_bootstrap_band_never_leaves_the_range_of_the_runs():
     assert (lo[7], hi[7]) == pytest.approx(resample.bootstrap_ci(runs[:, 7]))
 
 
+def test_bootstrap_band_without_gaps_equals_the_nan_aware_band_bit_for_bit():
+    """The fast path for runs of equal length gives the very values of the NaN-aware path."""
+    runs = np.random.default_rng(5).normal(500.0, 120.0, size=(5, 40))
+    mean, lo, hi = resample.bootstrap_band(runs)
+    idx = resample._indices(5, resample.N_BOOT, resample.BOOT_SEED)
+    want = np.nanpercentile(np.nanmean(runs[idx], axis=1), [2.5, 97.5], axis=0)
+    assert np.array_equal(lo, want[0]) and np.array_equal(hi, want[1])
+    gappy = runs.copy()
+    gappy[0, -3:] = np.nan  # a shorter run: the NaN-aware path
+    _, lo2, hi2 = resample.bootstrap_band(gappy)  # its full columns: the same values again
+    assert np.array_equal(lo2[:-3], lo[:-3]) and np.array_equal(hi2[:-3], hi[:-3])
+    assert not np.array_equal(lo2[-3:], lo[-3:])
+
+
 def test_band_is_nan_with_one_run():
     mean, lo, hi = resample.bootstrap_band(np.arange(5.0)[None, :])
     assert np.array_equal(mean, np.arange(5.0)) and np.isnan(lo).all() and np.isnan(hi).all()

@@ -182,3 +182,33 @@ def test_rerunning_the_saved_config_reproduces_the_run(tmp_path):
     again = cli("run", str(first / "config.yaml"), "--quiet", "--out", str(tmp_path / "again"))
     assert again.returncode == 0, again.stderr
     assert history_without_timing(first) == history_without_timing(tmp_path / "again")
+
+
+def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_path, monkeypatch):
+    """With a long RECORDS_EVERY_S only generation 0's records and the last ones are written while the
+    run goes; an interrupt writes everything done so far, so a resume still repeats the whole run."""
+    from taichi_ads import evolve as evolve_mod
+    from taichi_ads.reporters import Reporter
+    monkeypatch.setattr(evolve_mod, "RECORDS_EVERY_S", 1e9)
+    overrides = ["population=12", "generations=6", "episode.max_s=4", "record.every=1"]
+    _, full, _ = run_in_process(tmp_path, "full", overrides)
+    seen = []
+
+    class Watch(Reporter):  # what is on disk as each generation starts
+        def on_generation_start(self, gen):
+            seen.append(len(records.read_history(gen.out_dir / "history.csv"))
+                        if (gen.out_dir / "history.csv").exists() else 0)
+            if gen.index == 4:
+                raise KeyboardInterrupt
+
+    cfg = config.resolve({}, overrides)
+    part = tmp_path / "part"
+    RunDir.create(part, cfg, "part")
+    with pytest.raises(evolve_mod.Interrupted):
+        evolve(cfg, "part", part, reporters=[Watch()])
+    assert seen == [0, 1, 1, 1, 1]  # generation 0's records at once, then none until the interrupt
+    assert RunDir(part).checkpoint().generation == len(RunDir(part).history()) == 4
+    assert sorted(recordings.recorded_generations(part)) == [0, 1, 2, 3]
+    evolve(RunDir(part).config(), "part", part, resume=True)
+    assert history_without_timing(full) == history_without_timing(part)
+    assert sorted(recordings.recorded_generations(part)) == list(range(6))

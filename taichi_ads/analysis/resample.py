@@ -42,10 +42,14 @@ def bootstrap_band(runs: np.ndarray, *, level: float = LEVEL, n_boot: int = N_BO
         nan = np.full(m.shape[1], np.nan)
         return mean, nan, nan.copy()
     idx = _indices(m.shape[0], n_boot, seed)
-    with warnings.catch_warnings():  # an all-NaN resample gives NaN, which is right
-        warnings.simplefilter("ignore", RuntimeWarning)
-        means = np.nanmean(m[idx], axis=1)  # (n_boot, n_gen)
-        lo, hi = np.nanpercentile(means, [50 * (1 - level), 50 * (1 + level)], axis=0)
+    q = [50 * (1 - level), 50 * (1 + level)]
+    if not np.isnan(m).any():  # the same values as the NaN-aware path below, several times faster
+        lo, hi = np.percentile(m[idx].mean(axis=1), q, axis=0)
+    else:
+        with warnings.catch_warnings():  # an all-NaN resample gives NaN, which is right
+            warnings.simplefilter("ignore", RuntimeWarning)
+            means = np.nanmean(m[idx], axis=1)  # (n_boot, n_gen)
+            lo, hi = np.nanpercentile(means, q, axis=0)
     few = (~np.isnan(m)).sum(axis=0) < 2
     lo[few] = np.nan
     hi[few] = np.nan
