@@ -27,9 +27,10 @@ PHASES = {  # phase: (module path, owner, attribute)
                                     ("taichi_ads.ga.population", "PopulationFields", "diversities"),
                                     ("taichi_ads.ga.population", "PopulationFields", "genomes_numpy"),
                                     ("taichi_ads.evolve", None, "breed")],
-    "files (history, best, checkpoint)": [("taichi_ads.records", None, "write_atomic"),
-                                          ("taichi_ads.records", None, "save_best")],
-    "recording the best car": [("taichi_ads.reporters", "Recorder", "on_generation_end")],
+    "files (every record, written together)": [("taichi_ads.records", None, "write_atomic"),
+                                               ("taichi_ads.records", None, "save_best"),
+                                               ("taichi_ads.reporters", "Recorder", "flush")],
+    "recording the best car (poses read)": [("taichi_ads.reporters", "Recorder", "on_generation_end")],
 }
 
 
@@ -91,9 +92,9 @@ def measure(runs: int, generations: int, scenario: str, layers: int = 2, neurons
     named = 0.0
     for phase in PHASES:
         named += spent[phase]
-        print(f"  {phase:36s} {spent[phase] * per:8.2f} ms  {100 * spent[phase] / total:5.1f} %")
+        print(f"  {phase:40s} {spent[phase] * per:8.2f} ms  {100 * spent[phase] / total:5.1f} %")
     rest = total - named
-    print(f"  {'Python and the rest':36s} {rest * per:8.2f} ms  {100 * rest / total:5.1f} %")
+    print(f"  {'Python and the rest':40s} {rest * per:8.2f} ms  {100 * rest / total:5.1f} %")
 
 
 def _history(run_dir):

@@ -469,6 +469,22 @@ def test_duplicate_ways_are_dropped_with_a_warning_and_conflicts_named(tmp_path,
     assert_names_file(write(tmp_path, "clash.osm", clash), "way 1 appears twice with different nodes or tags")
 
 
+def test_copies_drawn_over_other_nodes_at_the_same_positions_are_dropped(tmp_path, capsys):
+    """A way copied 40 times with new way and node ids (an editor's paste): one road is left, so the
+    walls are built once and the crossing search does not meet 40 x 40 overlapping pairs."""
+    nodes = dict(grid_nodes())
+    tags = {"highway": "primary"}
+    ways = [(1, [1, 2, 3], tags), (2, [3, 4], tags)]
+    for k in range(40):
+        ids = [10_000 + 10 * k + j for j in range(3)]
+        nodes.update({new: nodes[old] for new, old in zip(ids, [1, 2, 3])})
+        ways.append((100 + k, ids, tags))
+    ways.append((999, [10_000, 10_001], {"highway": "secondary"}))  # the same place, other tags: a road of its own
+    got = read_osm(write(tmp_path, "pasted.osm", osm_xml(nodes, ways))).ways
+    assert sorted(w.id for w in got) == [1, 2, 999]
+    assert "40 duplicate way(s) left out (exact copies)" in capsys.readouterr().err
+
+
 def test_duplicate_nodes_are_dropped_with_a_warning_and_conflicts_named(tmp_path, capsys):
     nodes = grid_nodes()
     tags = {"highway": "primary"}

@@ -68,3 +68,40 @@ def test_sigterm_of_a_sweep_checkpoints_and_exits_130(tmp_path):
     assert gone_within(workers, 10)
     after = {p: p.stat().st_mtime for p in out.glob("runs/*/checkpoint.npz")}
     assert set(before) <= set(after)
+
+
+def busy_workers_of(pid, n, timeout=180):
+    """The sweep's n worker processes once each has used a second of CPU (Taichi started, evolving)."""
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        found = workers_of(pid)
+        if len(found) >= n and all(_cpu_s(p) > 1.0 for p in found):
+            return found
+        time.sleep(0.5)
+    raise AssertionError(f"the sweep never had {n} busy workers (found {workers_of(pid)})")
+
+
+def _cpu_s(pid):
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def test_kill_9_of_a_dask_sweep_ends_its_local_cluster(tmp_path):
+    """The dask executor's LocalCluster workers are the sweep's children too: they exit with it."""
+    import pytest
+    pytest.importorskip("dask.distributed")
+    path = tmp_path / "s.yaml"
+    path.write_text(SWEEP)
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(path), "--out", str(tmp_path / "out"),
+                             "--workers", "2", "--executor", "dask", "--batch", "off"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
+    try:
+        workers = busy_workers_of(proc.pid, 2)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    assert gone_within(workers, 10), [p for p in workers if alive(p)]

@@ -216,14 +216,15 @@ def _wanted(tags, classes: frozenset) -> bool:
 
 
 def _without_duplicate_ways(raw: list, path: Path) -> list:
-    """The ways once each: an exact copy (the same id twice, or another id with the same nodes and
-    tags) is dropped with a one-line warning, since overlapping copies would build walls twice and
-    slow the crossing search; one id with two different contents is an error naming it."""
+    """The ways once each: an exact copy (the same id twice, or another id with the same nodes, or
+    with nodes of other ids at the very same positions, and the same tags) is dropped with a
+    one-line warning, since overlapping copies would build walls twice and make the crossing search
+    quadratic in the copies; one id with two different contents is an error naming it."""
     by_id: dict[int, tuple] = {}
-    by_content: dict[tuple, int] = {}
+    seen: set = set()
     out, copies = [], 0
     for way in raw:
-        way_id, tags, refs = way[0], way[1], way[2]
+        way_id, tags, refs, lat, lon = way
         content = (tuple(refs.tolist()), tuple(sorted(tags.items())))
         if way_id in by_id:
             if by_id[way_id] != content:
@@ -232,10 +233,12 @@ def _without_duplicate_ways(raw: list, path: Path) -> list:
             copies += 1
             continue
         by_id[way_id] = content
-        if content in by_content:
+        drawn = (np.asarray(lat).tobytes(), np.asarray(lon).tobytes(), content[1])  # where it lies, not its nodes
+        if content in seen or (not np.isnan(lat).any() and drawn in seen):
             copies += 1
             continue
-        by_content[content] = way_id
+        seen.add(content)
+        seen.add(drawn)
         out.append(way)
     if copies:
         print(f"taichi-ads: warning: {path}: {copies} duplicate way(s) left out (exact copies)", file=sys.stderr)
