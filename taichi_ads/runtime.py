@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import io
+import os
 import platform
 
 import taichi as ti
@@ -12,6 +13,11 @@ import taichi as ti
 from .errors import ConfigError
 
 _started: dict | None = None
+# Taichi's offline cache of compiled kernels holds 100 MB by default, fewer kernels than the test
+# suite or a sweep over many network shapes and cities compiles; its LRU cleaning then throws away
+# kernels the next run compiles again (a 2-core CI run took 1,176 s of tests with it, 722 s with
+# every kernel cached). TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES still sets it.
+OFFLINE_CACHE_BYTES = 1 << 30
 
 ARCHES = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan"}
 
@@ -28,6 +34,8 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         raise ConfigError(f"unknown --arch {arch!r}; allowed: cpu, cuda, vulkan")
     kwargs = dict(arch=getattr(ti, ARCHES[arch]), default_fp=ti.f32, default_ip=ti.i32,
                   random_seed=0, debug=debug, log_level=ti.ERROR, offline_cache=True)
+    if not os.environ.get("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES"):
+        kwargs["offline_cache_max_size_of_files"] = OFFLINE_CACHE_BYTES
     if threads is not None:
         if threads < 1:
             raise ConfigError(f"--threads {threads}: must be at least 1")
