@@ -13,10 +13,11 @@ import taichi as ti
 from .errors import ConfigError
 
 _started: dict | None = None
-# Taichi's offline cache of compiled kernels holds 100 MB by default, fewer kernels than the test
-# suite or a sweep over many network shapes and cities compiles; its LRU cleaning then throws away
-# kernels the next run compiles again (a 2-core CI run took 1,176 s of tests with it, 722 s with
-# every kernel cached). TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES still sets it.
+# Taichi's offline cache of compiled kernels holds 100 MB by default. Over many runs (sweeps over
+# network shapes and cities, the test suite, new versions) it fills, and its LRU cleaning throws away
+# kernels that a later run compiles again: the development machine's cache sat at the cap. A cold
+# kernel costs seconds (the 2-core suite: 722 s of tests with every kernel cached, 1,088 s from an
+# empty cache). TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES still sets it.
 OFFLINE_CACHE_BYTES = 1 << 30
 
 ARCHES = {"cpu": "cpu", "cuda": "cuda", "vulkan": "vulkan"}
