@@ -199,10 +199,7 @@ class _Run:
         if self.job.resume:
             # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
             # checkpoint's own copy is the truth, written back before anything else
-            records.write_atomic(self.out_dir / "history.csv", self.log.csv())
-            if self.by_episode:
-                records.write_atomic(self.out_dir / "history_by_episode.csv",
-                                     records.episode_history_csv(self.state.episode_history))
+            self._write_histories()
         for r in self.reporters:
             r.on_run_start(self.cfg, self.out_dir, self.start_gen)
 
@@ -215,10 +212,7 @@ class _Run:
         if self.best_unsaved:
             records.save_best(self.out_dir, st.best_genome, st.best_fitness, st.best_generation, self.cfg.layer_sizes)
             self.best_unsaved = False
-        records.write_atomic(self.out_dir / "history.csv", self.log.csv())
-        if self.by_episode:
-            records.write_atomic(self.out_dir / "history_by_episode.csv",
-                                 records.episode_history_csv(st.episode_history))
+        self._write_histories()
         records.Checkpoint(generation=self.gen, genomes=genomes[self.rows], fitness=fitness[self.rows],
                            config_digest=self.cfg.digest(), history=st.history,
                            best_genome=st.best_genome if st.best_genome is not None
@@ -228,6 +222,13 @@ class _Run:
                            episode_history=st.episode_history if self.by_episode else None
                            ).save(self.out_dir, history_json=self.log.json())
         self.last_write = time.perf_counter()
+
+    def _write_histories(self) -> None:
+        """history.csv (and history_by_episode.csv) as the run holds them now."""
+        records.write_atomic(self.out_dir / "history.csv", self.log.csv())
+        if self.by_episode:
+            records.write_atomic(self.out_dir / "history_by_episode.csv",
+                                 records.episode_history_csv(self.state.episode_history))
 
     def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:
         """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
@@ -272,8 +273,8 @@ class _Run:
 def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     """The batched generation loop over `runs` (already started); fills outcomes[run.index]."""
     cfg = runs[0].cfg
-    scenarios = [(scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios]
     n_pop, n_weights = cfg.population, runs[0].n_weights
+    scenarios = [(scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios]
     recording = next((r.cfg for r in runs if r.cfg.records_poses), None)
     batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
     check_memory(batch_cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)

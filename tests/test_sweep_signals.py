@@ -7,6 +7,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from .conftest import REPO
 
 SWEEP = ("name: signals\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\n"
@@ -92,7 +94,6 @@ def _cpu_s(pid):
 
 def test_kill_9_of_a_dask_sweep_ends_its_local_cluster(tmp_path):
     """The dask executor's LocalCluster workers are the sweep's children too: they exit with it."""
-    import pytest
     pytest.importorskip("dask.distributed")
     path = tmp_path / "s.yaml"
     path.write_text(SWEEP)
