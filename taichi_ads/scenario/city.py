@@ -3,13 +3,14 @@
 Recipe: (1) each way's level is its `layer`; ways that cross in the plane without a shared node
 where one is a motorway, trunk or *_link are lifted apart (untagged grade separation); (2) each
 way gets a height profile along its arc length, ramping where it meets ways of another level at
-shared nodes; (3) per level, the buffered ways are unioned and cleaned into an area whose
-boundary becomes walls (z range about the local road height) and whose interior becomes surface
-triangles; (4) wall pieces of one level lying inside another level's area at about the same height
-(a ramp's foot on its street) are dropped so cars drive across the joint; (5) one-way ways become the
-way pieces of the one-way rule (`oneway`). Route and spawn come from `routing` and `explore`, keeping
-to one-way directions; a given spawn heading against one is an error. Imports numpy, shapely,
-`errors` and `scenario.{core, mesh, oneway, roads, routing, explore}`; no Taichi.
+shared nodes; (3) per level, the buffered ways are unioned and cleaned into an area (`level_area`,
+in tiles on a large map) whose boundary becomes walls (z range about the local road height) and
+whose interior becomes surface triangles; (4) wall pieces of one level lying inside another
+level's area at about the same height (a ramp's foot on its street) are dropped so cars drive
+across the joint; (5) one-way ways become the way pieces of the one-way rule (`oneway`). Route and
+spawn come from `routing` and `explore`, keeping to one-way directions; a given spawn heading
+against one is an error. Imports numpy, shapely, `errors` and `scenario.{core, mesh, level_area,
+oneway, roads, routing, explore}`; no Taichi.
 """
 
 from __future__ import annotations
@@ -20,13 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import MultiPolygon, Polygon
-from shapely.geometry.polygon import orient
 
 from ..errors import ScenarioError
 from .core import DEFAULT_CELL_M, Scenario
-from .mesh import (CLEAN_M, MIN_HOLE_M2, SIMPLIFY_M, WALL_ABOVE_M, WALL_BELOW_M, _polygons,
-                   triangulate_area)
+from .mesh import WALL_ABOVE_M, WALL_BELOW_M, _polygons, triangulate_area
+from .level_area import buffer_ways, clean_area
 from .roads import RoadMap
 from .explore import auto_spawn, explore_route
 from .oneway import piece_under, way_pieces, wrong_way
@@ -40,6 +39,7 @@ WALL_PIECE_M = 5.0  # longest wall segment, so each piece's z range follows the 
 JOINT_DZ_M = 1.5  # boundary pieces inside another level's area within this height are a joint [m]
 SURFACE_CELL_M = 5.0  # sloped levels are cut into cells this size before triangulation [m]
 CELL_MARGIN_M = 2.0  # a level's area reaches at most this far beyond its ways' half widths [m]
+SEARCH_CELL_M = 64.0  # cells of the coarse grid that tells which points may be near a sloped way [m]
 PROFILE_STEP_M = 5.0  # height profiles are sampled at least this often [m]
 MAX_LIFT_ROUNDS = 8
 
@@ -196,20 +196,44 @@ class LevelSurface:
         self.ways = np.asarray(ways, dtype=np.int64)
         self.lines = np.array([index.lines[w] for w in self.ways], dtype=object)
         self.half_m = np.array([0.5 * index.ways[w].width_m for w in self.ways])  # (n,) f64 [m]
+        self.reach_m = float(self.half_m.max()) + CELL_MARGIN_M  # the nearest way lies within this [m]
         self.tree = shapely.STRtree(self.lines)
         self.heights = heights
+        # a point farther than reach from every sloped way is nearest a flat one: the level's height
+        # without a search (most of a city's walls, 12 of a 3,000 km build's 15 s of heights)
+        flat = np.array([heights.is_flat(int(w)) for w in self.ways])
+        flat_z = {float(heights(int(w), [0.0])[0]) for w in self.ways[flat]}
+        if len(flat_z) > 1:
+            flat[:] = False
+        self.flat_z = flat_z.pop() if flat_z and flat.any() else None
+        self._sloped_cells = _cells_near(self.lines[~flat], self.reach_m)
 
     def z_at(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         if len(xy) == 0:
             return np.zeros(0)
-        xy, back = np.unique(xy, axis=0, return_inverse=True)  # wall pieces share their ends
+        # wall pieces share their ends: each distinct point once (as complex numbers, a third of the
+        # time of np.unique(axis=0))
+        xy = np.ascontiguousarray(xy)
+        distinct, back = np.unique(xy.view(np.complex128).ravel(), return_inverse=True)
+        xy = np.stack([distinct.real, distinct.imag], axis=1)
+        z = np.empty(len(xy))
+        search = np.isin(_cell_keys(xy), self._sloped_cells)
+        if self.flat_z is None:
+            search[:] = True
+        z[~search] = self.flat_z
+        z[search] = self._nearest_way_z(xy[search])
+        return z[back.ravel()]
+
+    def _nearest_way_z(self, xy: np.ndarray) -> np.ndarray:
+        if len(xy) == 0:
+            return np.zeros(0)
         pts = shapely.points(xy)
         # every point asked about lies on this level's road: the ways within reach, their distances in
         # one vectorised call and the nearest per point (ties: the lowest index) took a third of the
         # time of STRtree.query_nearest (1.9 s for 100,000 points on 1,000 km of road, shapely 2.2);
         # a point beyond reach (none seen) falls back to query_nearest
-        near = self.tree.query(pts, predicate="dwithin", distance=float(self.half_m.max()) + CELL_MARGIN_M)
+        near = self.tree.query(pts, predicate="dwithin", distance=self.reach_m)
         dist = shapely.distance(self.lines[near[1]], pts[near[0]])
         order = np.lexsort((near[1], dist, near[0]))
         found, first = np.unique(near[0][order], return_index=True)
@@ -227,7 +251,7 @@ class LevelSurface:
         for k, a, b in zip(ks.tolist(), first.tolist(), [*first[1:].tolist(), len(order)]):
             m = order[a:b]
             z[m] = self.heights(int(self.ways[k]), s[m])
-        return z[back.ravel()]
+        return z
 
     def cells(self, origin: tuple[float, float], cell_m: float, shape: tuple[int, int]) -> np.ndarray:
         """Sorted ids iy * nx + ix of the cells of a grid (lower-left corner origin, shape (ny, nx)) that
@@ -252,40 +276,6 @@ class LevelSurface:
         return np.unique(iy * nx + ix)
 
 
-def buffer_ways(index: WayIndex, ways) -> list:
-    """Each way buffered by half its width with flat caps, plus a disc at each end it shares with
-    another way, so ways meeting at an angle join round (mesh.buffer_road assumes one polyline
-    per road, so its flat caps would leave a notch at every OSM way joint)."""
-    ways = list(ways)
-    if not ways:
-        return []
-    node_count = Counter(int(n) for w in index.ways for n in np.unique(w.node_ids))
-    half = np.array([0.5 * index.ways[w].width_m for w in ways])
-    lines = np.array([index.lines[w] for w in ways], dtype=object)
-    polys = list(shapely.buffer(lines, half, cap_style="flat", join_style="round", quad_segs=8))
-    for w, r in zip(ways, half):
-        way = index.ways[w]
-        for k in (0, len(way.node_ids) - 1):
-            if node_count[int(way.node_ids[k])] > 1:
-                polys.append(shapely.buffer(shapely.points(way.xy[k]), r, quad_segs=8))
-    return polys
-
-
-def clean_union(polys, clean_m: float = CLEAN_M, simplify_m: float = SIMPLIFY_M,
-                min_hole_m2: float = MIN_HOLE_M2):
-    """mesh.drivable_area on ready-made footprints: union, close (seal notches) and open (trim
-    slivers) by clean_m, simplify, drop tiny holes, orient rings with the road on the left."""
-    union = shapely.union_all(polys)
-    g = union.buffer(clean_m, join_style="mitre").buffer(-clean_m, join_style="mitre")
-    g = g.buffer(-clean_m, join_style="mitre").buffer(clean_m, join_style="mitre")
-    g = g.simplify(simplify_m, preserve_topology=True)
-    parts = []
-    for poly in _polygons(g):
-        holes = [h for h in poly.interiors if Polygon(h).area >= min_hole_m2]
-        parts.append(orient(Polygon(poly.exterior, holes), sign=1.0))
-    return parts[0] if len(parts) == 1 else MultiPolygon(parts), union
-
-
 def _edges(lines) -> np.ndarray:
     """(n, 4) x0, y0, x1, y1 of every segment of a (multi)line geometry."""
     rows = [np.zeros((0, 4))]
@@ -297,13 +287,33 @@ def _edges(lines) -> np.ndarray:
     return seg[np.hypot(seg[:, 2] - seg[:, 0], seg[:, 3] - seg[:, 1]) > 1e-9]
 
 
+def _cell_keys(xy: np.ndarray) -> np.ndarray:
+    """One int64 key per point: its cell of the SEARCH_CELL_M grid anchored at the origin."""
+    c = np.floor(np.asarray(xy) / SEARCH_CELL_M).astype(np.int64)
+    return (c[:, 0] << 32) + c[:, 1]
+
+
+def _cells_near(lines: np.ndarray, reach_m: float) -> np.ndarray:
+    """Sorted keys of every SEARCH_CELL_M cell that a line's bounding box, grown by reach_m, meets."""
+    if len(lines) == 0:
+        return np.zeros(0, dtype=np.int64)
+    b = shapely.bounds(lines)
+    lo = np.floor((b[:, :2] - reach_m) / SEARCH_CELL_M).astype(np.int64)
+    span = np.floor((b[:, 2:] + reach_m) / SEARCH_CELL_M).astype(np.int64) - lo + 1
+    n = span[:, 0] * span[:, 1]
+    box = np.repeat(np.arange(len(n)), n)
+    k = np.arange(len(box)) - np.repeat(np.cumsum(n) - n, n)  # rank within a box's block of cells
+    cx, cy = lo[box, 0] + k % span[box, 0], lo[box, 1] + k // span[box, 0]
+    return np.unique((cx << 32) + cy)
+
+
 def level_walls(areas: dict, surfaces: dict) -> np.ndarray:
     """(n, 6) walls of every level: its area's boundary in pieces <= WALL_PIECE_M, z range about the
     local road height; pieces inside another level's area within JOINT_DZ_M of its height dropped."""
     out = [np.zeros((0, 6))]
     for lv, area in areas.items():
         others = [a for o, a in areas.items() if o != lv]
-        bnd = area.boundary  # rings oriented road-on-the-left by clean_union
+        bnd = area.boundary  # rings oriented road-on-the-left by clean_area
         if others:
             other = shapely.union_all(others)
             kept = _edges(shapely.segmentize(bnd.difference(other), WALL_PIECE_M))
@@ -322,7 +332,7 @@ def level_walls(areas: dict, surfaces: dict) -> np.ndarray:
             seg = np.vstack([kept, inner[~joint]])
         else:
             seg = _edges(shapely.segmentize(bnd, WALL_PIECE_M))
-        z0, z1 = surfaces[lv].z_at(seg[:, :2]), surfaces[lv].z_at(seg[:, 2:])
+        z0, z1 = surfaces[lv].z_at(np.vstack([seg[:, :2], seg[:, 2:]])).reshape(2, -1)  # ends shared: one ask
         z = np.stack([np.minimum(z0, z1) - WALL_BELOW_M, np.maximum(z0, z1) + WALL_ABOVE_M], 1)
         out.append(np.hstack([seg, z]))
     return np.vstack(out)
@@ -376,10 +386,10 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     levels = way_levels(index)
     heights = WayHeights(index, levels, layer_height_m, ramp_m)
 
-    areas, raw, surfaces, verts, faces, offset = {}, {}, {}, [], [], 0
+    areas, surfaces, verts, faces, offset = {}, {}, [], [], 0
     for lv in sorted(set(levels.level.tolist())):
         members = np.flatnonzero(levels.level == lv)
-        areas[lv], raw[lv] = clean_union(buffer_ways(index, members))
+        areas[lv] = clean_area(buffer_ways(index, members))
         surfaces[lv] = LevelSurface(index, heights, members)
         flat = all(heights.is_flat(w) for w in members)
         v, f = level_surface(areas[lv], surfaces[lv], lv * layer_height_m if flat else None)
@@ -437,11 +447,13 @@ def city_parts(roadmap: RoadMap, layer_height_m: float = LAYER_HEIGHT_M, ramp_m:
     index = WayIndex(roadmap)
     levels = way_levels(index)
     heights = WayHeights(index, levels, layer_height_m, ramp_m)
-    areas = {lv: clean_union(buffer_ways(index, np.flatnonzero(levels.level == lv)))
-             for lv in sorted(set(levels.level.tolist()))}
+    areas = {}
+    for lv in sorted(set(levels.level.tolist())):
+        polys = buffer_ways(index, np.flatnonzero(levels.level == lv))
+        areas[lv] = (clean_area(polys), shapely.union_all(polys))
     return index, levels, heights, areas
 
 
 __all__ = ["build_city", "city_parts", "way_levels", "crossings_without_node", "WayHeights",
-           "LevelSurface", "buffer_ways", "clean_union", "level_walls", "level_surface",
+           "LevelSurface", "buffer_ways", "clean_area", "level_walls", "level_surface",
            "motorway_rank", "Levels", "CREDITS"]
