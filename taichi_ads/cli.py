@@ -18,7 +18,7 @@ from pathlib import Path
 
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
-from . import config as config_mod  # noqa: E402
+from . import interrupts  # noqa: E402
 from .errors import UserError  # noqa: E402
 
 EXIT_OK, EXIT_UNEXPECTED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -165,6 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args) -> int:
+    from . import config as config_mod
     from .rundir import RunDir
     if args.resume and args.config:
         raise UserError("give either CONFIG or --resume DIR, not both")
@@ -232,6 +233,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_eval(args) -> int:
+    from . import config as config_mod
     from . import evaluate, records
     from .rundir import RunDir
     from .scenario.store import load_scenario
@@ -261,6 +263,7 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_keys(args) -> int:
+    from . import config as config_mod
     for key, doc, default in config_mod.describe():
         if args.grep in key:
             print(f"{key:40s} {doc} [{default}]")
@@ -395,6 +398,7 @@ def _cmd_fetch(args) -> int:
 
 
 def _cmd_bench(args) -> int:
+    from . import config as config_mod
     started = time.perf_counter()
     cfg = config_mod.resolve({"scenario": args.scenario or ["town"]}, args.set)
     from .evaluate import check_spawns
@@ -441,29 +445,16 @@ COMMANDS = {"run": _cmd_run, "eval": _cmd_eval, "sweep": _cmd_sweep, "analyze": 
             "scenario": _cmd_scenario, "bench": _cmd_bench}
 
 
-_SIGNALS_SEEN: list[int] = []  # Ctrl-C or SIGTERM since main() started, even if a library swallowed it
-
-
-def _on_interrupt(signum, frame):
-    _SIGNALS_SEEN.append(signum)
-    raise KeyboardInterrupt
-
-
 def _start_taichi(arch: str, threads: int | None) -> None:
     """Import and start Taichi; an interrupt during its ~1.5 s of imports is honoured afterwards even
     where an imported library's catch-all handler swallowed the KeyboardInterrupt."""
     from . import runtime
     runtime.init(arch, threads)
-    if _SIGNALS_SEEN:
-        raise KeyboardInterrupt
+    interrupts.check()
 
 
 def main(argv: list[str] | None = None) -> int:
-    import signal
-    import threading
-    if threading.current_thread() is threading.main_thread():  # before any heavy import
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, _on_interrupt)
+    interrupts.install()  # before any heavy import (this module imports only the standard library)
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
@@ -482,7 +473,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"taichi-ads: error: {exc.filename}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception:
-        if _SIGNALS_SEEN:  # the interrupt surfaced wrapped, e.g. in a RuntimeError from a class body mid-import
+        if interrupts.SEEN:  # the interrupt surfaced wrapped, e.g. in a RuntimeError from a class body mid-import
             print("taichi-ads: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         traceback.print_exc()  # a bug: keep the traceback for the report

@@ -29,7 +29,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import records, recordings
+from . import interrupts, records, recordings
 from .config import RunConfig, scenario_label
 from .errors import ConfigError
 from .ga import breed, seed_from_driver
@@ -84,10 +84,6 @@ def _interrupts_deferred():
             signal.signal(s, h)
         if pending:
             raise KeyboardInterrupt
-
-
-def _raise_on_term(signum, frame):
-    raise KeyboardInterrupt
 
 
 def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
@@ -283,7 +279,7 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     for run in runs:
         run.start(sim)
 
-    old_term = signal.signal(signal.SIGTERM, _raise_on_term) if _on_main_thread() else None
+    old_term = signal.signal(signal.SIGTERM, interrupts.on_signal) if _on_main_thread() else None
     def finish_those_done() -> None:  # a run resumed at its last generation is done before the loop
         for run in runs:
             if not run.active and outcomes[run.index] is None:
@@ -294,6 +290,7 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     try:
         finish_those_done()
         while any(run.active for run in runs):
+            interrupts.check()  # a signal that Taichi's compiler (first generation) swallowed
             _generation(pop, sim, runs)
             finish_those_done()
     except KeyboardInterrupt:

@@ -25,7 +25,7 @@ import uuid
 from pathlib import Path
 from typing import Iterator
 
-from . import records
+from . import interrupts, records
 from .errors import ConfigError, UserError
 from .rundir import RunDir, lock_directory, unlock_directory
 
@@ -163,6 +163,7 @@ def run_local(batches, workers: int, scheduler: str | None = None, arch: str = "
     if n == 1:
         from . import runtime
         runtime.init(arch, threads)  # keeps the threads of a runtime already started
+        interrupts.check()  # Ctrl-C while Taichi imported, which its catch-all handlers swallow
         for batch in batches:
             yield from zip(batch, execute(batch, share, arch))
         return

@@ -212,3 +212,45 @@ def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_
     evolve(RunDir(part).config(), "part", part, resume=True)
     assert history_without_timing(full) == history_without_timing(part)
     assert sorted(recordings.recorded_generations(part)) == list(range(6))
+
+
+def test_an_interrupt_a_library_swallowed_still_stops_the_run_at_the_next_generation(tmp_path, monkeypatch):
+    """Taichi's compiler catches every exception: a Ctrl-C landing there is remembered by the handler
+    and stops the run before the next generation, with its records written."""
+    from taichi_ads import evolve as evolve_mod
+    from taichi_ads import interrupts
+    from taichi_ads.reporters import Reporter
+    monkeypatch.setattr(interrupts, "SEEN", [])
+
+    class SwallowedCtrlC(Reporter):
+        def on_generation_end(self, gen):
+            if gen.index == 1:
+                try:
+                    interrupts.on_signal(signal.SIGINT, None)
+                except KeyboardInterrupt:
+                    pass  # what a catch-all handler does
+
+    cfg = config.resolve({}, ["population=12", "generations=50", "episode.max_s=4"])
+    out = tmp_path / "r"
+    RunDir.create(out, cfg, "r")
+    with pytest.raises(evolve_mod.Interrupted):
+        evolve(cfg, "r", out, reporters=[SwallowedCtrlC()])
+    assert RunDir(out).checkpoint().generation == len(RunDir(out).history()) == 2
+
+
+def test_a_one_worker_sweep_stops_on_a_ctrl_c_that_taichis_import_swallowed(monkeypatch):
+    """--workers 1 starts Taichi in the sweep's own process: an interrupt swallowed there stops the
+    sweep before its first batch (it ran on for ever in CI, 2026-12-21)."""
+    from taichi_ads import executors, interrupts, runtime
+    monkeypatch.setattr(interrupts, "SEEN", [])
+
+    def init_hit_by_ctrl_c(arch, threads=None):
+        try:
+            interrupts.on_signal(signal.SIGINT, None)
+        except KeyboardInterrupt:
+            pass
+
+    monkeypatch.setattr(runtime, "init", init_hit_by_ctrl_c)
+    monkeypatch.setattr(executors, "execute", lambda *a, **k: pytest.fail("a batch ran after Ctrl-C"))
+    with pytest.raises(KeyboardInterrupt):
+        list(executors.run_local([["a batch"]], workers=1))

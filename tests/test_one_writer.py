@@ -98,18 +98,18 @@ def test_a_file_is_not_a_run_directory(tmp_path):
 
 def test_an_interrupt_wrapped_by_python_mid_import_still_exits_130(monkeypatch, capsys):
     """A signal landing in a class body's __set_name__ surfaces as RuntimeError (the CI failure of stop 15)."""
-    from taichi_ads import cli
+    from taichi_ads import cli, interrupts
 
     def import_hit_by_sigterm(args):
         class Descriptor:
             def __set_name__(self, owner, name):
-                cli._on_interrupt(signal.SIGTERM, None)
+                interrupts.on_signal(signal.SIGTERM, None)
 
         class RunState:  # noqa: F841 - defining it is the point
             history = Descriptor()
 
     monkeypatch.setitem(cli.COMMANDS, "keys", import_hit_by_sigterm)
-    monkeypatch.setattr(cli, "_SIGNALS_SEEN", [])
+    monkeypatch.setattr(interrupts, "SEEN", [])
     assert cli.main(["keys"]) == 130
     assert "Traceback" not in capsys.readouterr().err
 

@@ -1,0 +1,37 @@
+"""Ctrl-C and SIGTERM as this process saw them, even where a library swallowed the KeyboardInterrupt.
+
+Taichi's import and kernel compilation, and some class bodies, catch every exception; a signal that
+lands there raises KeyboardInterrupt into a handler that drops it. The command line installs
+`on_signal` before any heavy import; long loops call `check()` at safe points (after Taichi starts,
+once a generation), so a swallowed interrupt still stops the work. Stdlib only.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+
+SEEN: list[int] = []  # signal numbers received since install()
+
+
+def on_signal(signum, frame):
+    SEEN.append(signum)
+    raise KeyboardInterrupt
+
+
+def install() -> None:
+    """Ctrl-C and SIGTERM raise KeyboardInterrupt and are remembered (only the main thread may
+    install handlers; elsewhere, as in a dask worker's task thread, nothing changes)."""
+    SEEN.clear()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, on_signal)
+
+
+def check() -> None:
+    """KeyboardInterrupt if a signal arrived since install(), whoever swallowed it."""
+    if SEEN:
+        raise KeyboardInterrupt
+
+
+__all__ = ["SEEN", "check", "install", "on_signal"]
