@@ -366,8 +366,6 @@ def test_a_sloped_levels_cells_follow_its_ways_not_its_bounding_box(tmp_path):
 def test_heights_skip_the_nearest_way_search_only_where_it_would_find_a_flat_way(built, name):
     """Points over each level's area, 2 m apart: z_at (the search only near sloped ways) equals
     the nearest-way search at every point; on the maps with ramps both paths are taken."""
-    from taichi_ads.scenario.city import _cell_keys
-
     _, (index, levels, heights, areas) = built[name]
     taken = set()
     for lv, (clean, _) in areas.items():
@@ -377,6 +375,6 @@ def test_heights_skip_the_nearest_way_search_only_where_it_would_find_a_flat_way
         pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
         pts = pts[shapely.contains_xy(clean, pts[:, 0], pts[:, 1])]
         assert np.array_equal(surface.z_at(pts), surface._nearest_way_z(pts))
-        searched = np.isin(_cell_keys(pts), surface._sloped_cells) | (surface.flat_z is None)
+        searched = surface._searched(pts)
         taken |= set(searched.tolist())
     assert taken == ({False} if name == "grid" else {True, False})

@@ -7,7 +7,6 @@ the tiled one cuts street grids at tile edges that run through blocks, streets a
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import shapely
 
 from taichi_ads.scenario.level_area import buffer_ways, clean_area

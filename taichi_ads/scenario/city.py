@@ -203,10 +203,8 @@ class LevelSurface:
         # without a search (most of a city's walls, 12 of a 3,000 km build's 15 s of heights)
         flat = np.array([heights.is_flat(int(w)) for w in self.ways])
         flat_z = {float(heights(int(w), [0.0])[0]) for w in self.ways[flat]}
-        if len(flat_z) > 1:
-            flat[:] = False
-        self.flat_z = flat_z.pop() if flat_z and flat.any() else None
-        self._sloped_cells = _cells_near(self.lines[~flat], self.reach_m)
+        self.flat_z = flat_z.pop() if len(flat_z) == 1 else None  # else every point searches
+        self._sloped_cells = _cells_near(self.lines[~flat], self.reach_m) if self.flat_z is not None else None
 
     def z_at(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -218,12 +216,16 @@ class LevelSurface:
         distinct, back = np.unique(xy.view(np.complex128).ravel(), return_inverse=True)
         xy = np.stack([distinct.real, distinct.imag], axis=1)
         z = np.empty(len(xy))
-        search = np.isin(_cell_keys(xy), self._sloped_cells)
-        if self.flat_z is None:
-            search[:] = True
+        search = self._searched(xy)
         z[~search] = self.flat_z
         z[search] = self._nearest_way_z(xy[search])
         return z[back.ravel()]
+
+    def _searched(self, xy: np.ndarray) -> np.ndarray:
+        """(n,) bool: the points that may lie within reach of a sloped way, so need the search."""
+        if self.flat_z is None:
+            return np.ones(len(xy), dtype=bool)
+        return np.isin(_cell_keys(xy), self._sloped_cells)
 
     def _nearest_way_z(self, xy: np.ndarray) -> np.ndarray:
         if len(xy) == 0:

@@ -17,10 +17,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import shapely
-from shapely.geometry import MultiPolygon, Polygon
-from shapely.geometry.polygon import orient
 
-from .mesh import CLEAN_M, MIN_HOLE_M2, SIMPLIFY_M, _polygons
+from .mesh import CLEAN_M, MIN_HOLE_M2, SIMPLIFY_M, oriented_without_small_holes
 from .routing import WayIndex
 
 AREA_TILE_M = 5000.0  # levels wider or taller than this are cleaned in square tiles this size [m]
@@ -88,11 +86,7 @@ def clean_area(polys, clean_m: float = CLEAN_M, simplify_m: float = SIMPLIFY_M,
         g = _cleaned_in_tiles(polys, clean_m, simplify_m, tile_m)
     else:
         g = _cleaned(polys, clean_m, simplify_m)
-    parts = []
-    for poly in _polygons(g):
-        holes = [h for h in poly.interiors if Polygon(h).area >= min_hole_m2]
-        parts.append(orient(Polygon(poly.exterior, holes), sign=1.0))
-    return parts[0] if len(parts) == 1 else MultiPolygon(parts)
+    return oriented_without_small_holes(g, min_hole_m2)
 
 
 __all__ = ["AREA_TILE_M", "buffer_ways", "clean_area"]

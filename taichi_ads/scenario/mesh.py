@@ -155,9 +155,14 @@ def drivable_area(roads, clean_m: float = CLEAN_M, simplify_m: float = SIMPLIFY_
     """
     union = unary_union([buffer_road(r) for r in roads])
     closed = union.buffer(clean_m, join_style="mitre").buffer(-clean_m, join_style="mitre")
-    closed = closed.simplify(simplify_m, preserve_topology=True)
+    return oriented_without_small_holes(closed.simplify(simplify_m, preserve_topology=True), min_hole_m2)
+
+
+def oriented_without_small_holes(geom, min_hole_m2: float = MIN_HOLE_M2):
+    """The polygons of geom without holes under min_hole_m2 (union artefacts, not blocks), rings
+    oriented so the road lies left of every exterior and hole edge; one Polygon or a MultiPolygon."""
     parts = []
-    for poly in _polygons(closed):
+    for poly in _polygons(geom):
         holes = [h for h in poly.interiors if Polygon(h).area >= min_hole_m2]
         parts.append(orient(Polygon(poly.exterior, holes), sign=1.0))
     return parts[0] if len(parts) == 1 else MultiPolygon(parts)
@@ -257,5 +262,5 @@ def build_scenario(name: str, roads, route_points, *, closed: bool, spacing_m: f
 
 
 __all__ = ["Road", "RoadGraph", "arc_points", "fillet_corner", "polyline_length", "resample_route",
-           "spawn_from_route", "buffer_road", "drivable_area", "walls_from_area", "triangulate_area",
+           "spawn_from_route", "buffer_road", "drivable_area", "oriented_without_small_holes", "walls_from_area", "triangulate_area",
            "road_graph", "build_scenario"]
