@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
 import signal
 import threading
 import time
@@ -316,12 +315,7 @@ FIELD_SETS_KEPT = 8  # distinct simulations a process keeps (each also holds its
 
 
 def _fields_for(cfg: RunConfig, scenarios, n_pop: int, n_weights: int, n_runs: int, record: bool):
-    maps = hashlib.sha256()
-    for _, sc in scenarios:
-        for part in (sc.walls, sc.vertices, sc.faces, sc.route, sc.spawns, sc.way_pieces):
-            maps.update(np.ascontiguousarray(part).tobytes())
-        maps.update(repr((sc.route_closed, sc.cell_m)).encode())
-    key = (cfg.batch_key(), maps.hexdigest(), n_pop, n_weights, n_runs, record)
+    key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_pop, n_weights, n_runs, record)
     if key not in _FIELDS:
         if len(_FIELDS) >= FIELD_SETS_KEPT:
             _FIELDS.pop(next(iter(_FIELDS)))

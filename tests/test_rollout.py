@@ -236,6 +236,26 @@ def test_two_runs_are_bit_identical(ring_run):
         assert np.array_equal(v, a_state[k]), k
 
 
+def test_rollouts_of_one_map_share_its_track_and_drive_as_on_their_own_copy(ring_run):
+    """A process uploads a map once (`shared_track`): a Rollout of another size or network on an equal
+    scenario (another object, the same arrays) reads the same fields, and drives exactly as one given a
+    fresh TrackFields of its own; another map gets its own."""
+    cfg, sc, ro, g = ring_run
+    again = Rollout(cfg, H.ring(), 5)
+    assert again.track is ro.track
+    assert Rollout(cfg, H.corridor(), 2).track is not ro.track
+    wide = dataclasses.replace(cfg, network=dataclasses.replace(cfg.network, neurons_per_layer=9))
+    for c in (cfg, wide):
+        genomes = to_field(np.random.default_rng(5).uniform(-1.0, 1.0, (5, genome_size(c.layer_sizes))))
+        shared, own = Rollout(c, H.ring(), 5), Rollout(c, H.ring(), 5, track=TrackFields(H.ring()))
+        assert shared.track is ro.track and own.track is not ro.track
+        shared.run(genomes)
+        own.run(genomes)
+        assert np.array_equal(shared.fitness(), own.fitness())
+        for k, v in shared.vehicles.state_dict().items():
+            assert np.array_equal(v, own.vehicles.state_dict()[k]), k
+
+
 def test_recording_logs_what_the_population_drove_and_changes_nothing(ring_run):
     """Each genome's first-spawn car logs its poses in the population's own launch: pose 0 is the
     spawn, the last logged pose is the car's final state, later rows repeat it; fitness is unchanged."""
@@ -305,16 +325,19 @@ def test_results_do_not_depend_on_the_thread_count():
 
 def test_a_rollout_and_its_run_take_one_snode_tree():
     """Taichi's LLVM backends hold at most 512 SNode trees per process and never free one; fields
-    allocated between uploads each start a new tree, so a Rollout allocates everything first."""
+    allocated between uploads each start a new tree, so a Rollout allocates everything first. A map's
+    track is one more tree, once per process (`shared_track`)."""
     from taichi._snode.fields_builder import FieldsBuilder
     cfg = H.cfg()
     pop = to_field(constant_genomes(cfg, 3, steer=0.0, accel=0.5))
+    fresh_map = H.corridor(123.0)  # no other test drives it, so its track is not uploaded yet
     before = len(FieldsBuilder._finalized_roots())
-    ro = Rollout(cfg, H.ring(), 3, spawns=route_spawns(H.ring(), 2))
-    ro = Rollout(cfg, H.ring(), 3, spawns=route_spawns(H.ring(), 2), record=True)
+    ro = Rollout(cfg, fresh_map, 3, spawns=route_spawns(fresh_map, 2))
+    assert len(FieldsBuilder._finalized_roots()) - before == 2
+    ro = Rollout(cfg, fresh_map, 3, spawns=route_spawns(fresh_map, 2), record=True)
     ro.run(pop, record=True)
     ro.recorded_poses([0, 2])
-    assert len(FieldsBuilder._finalized_roots()) - before == 2
+    assert len(FieldsBuilder._finalized_roots()) - before == 3
 
 
 def test_stall_measure_fitness_keeps_a_car_that_leaves_the_route_driving():

@@ -295,3 +295,16 @@ def test_run_on_a_route_shorter_than_the_car_exits_2_in_one_line(tmp_path, capsy
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and "shorter than the car" in lines[0] and "stub" in lines[0]
     assert not (tmp_path / "r").exists()
+
+
+def test_the_digest_names_what_the_simulator_reads(town):
+    """Equal arrays give one digest (a process shares their uploaded track); any array, the loop flag or
+    the cell size changed gives another; name and metadata are not simulated and do not count."""
+    import dataclasses
+    same = dataclasses.replace(town, name="other name", metadata={"note": 1})
+    assert same.digest == town.digest
+    walls = town.walls.copy()
+    walls[0, 0] += 0.001
+    changed = [dataclasses.replace(town, walls=walls), dataclasses.replace(town, route_closed=not town.route_closed),
+               dataclasses.replace(town, cell_m=town.cell_m * 2), dataclasses.replace(town, spawns=town.spawns[:, [1, 0, 2, 3]])]
+    assert len({town.digest, *(c.digest for c in changed)}) == 1 + len(changed)

@@ -168,3 +168,72 @@ def test_surface_height_and_gradient_on_a_tilted_plane():
     np.testing.assert_allclose(got[0], [0.5, 0.05, 0.0], atol=1e-5)
     np.testing.assert_allclose(got[1], [15.0, 0.05, 0.0], atol=1e-4)
     np.testing.assert_allclose(got[2], [7.0, 0.0, 0.0], atol=1e-6)  # off-surface: last z, flat
+
+
+def _surface_reference(tri: np.ndarray, x: float, y: float, z_last: float) -> tuple[float, float, float]:
+    """The height query read plainly: of the triangles holding (x, y), the one whose plane height is
+    nearest z_last gives (z, dz/dx, dz/dy); none: (z_last, 0, 0)."""
+    best, out = math.inf, (z_last, 0.0, 0.0)
+    for a, b, c in tri:
+        d = [(q[0] - p[0]) * (y - p[1]) - (q[1] - p[1]) * (x - p[0]) for p, q in ((a, b), (b, c), (c, a))]
+        if min(d) >= 0 or max(d) <= 0:
+            m = np.array([[b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]])
+            gx, gy = np.linalg.solve(m, [b[2] - a[2], c[2] - a[2]])
+            z = a[2] + gx * (x - a[0]) + gy * (y - a[1])
+            if abs(z - z_last) < best:
+                best, out = abs(z - z_last), (z, gx, gy)
+    return out
+
+
+def test_level_cells_skip_the_triangles_and_answer_as_the_full_search():
+    """A level square (z = 2), a ramp beside it and a level deck at z = 6 over part of the square: the
+    cells of the square alone are level (the deck's, the ramp's and those they share are not), and on
+    random points, on and off the road, at the level height and at others, the kernel answers as the
+    plain search over every triangle."""
+    from taichi_ads.sim.track import level_cell_z, _BIG
+    parts = [H.rect_faces(0.0, 0.0, 40.0, 40.0, z=lambda x, y: 2.0),
+             H.rect_faces(40.0, 0.0, 80.0, 40.0, z=lambda x, y: 2.0 + 0.1 * (x - 40.0), start=4),
+             H.rect_faces(10.0, 25.0, 30.0, 35.0, z=lambda x, y: 6.0, start=8)]
+    v = np.concatenate([p[0] for p in parts])
+    f = np.concatenate([p[1] for p in parts]).astype(np.int32)
+    route = np.array([[1.0, 5.0, 2.0], [70.0, 5.0, 5.0]])
+    sc = Scenario("level and ramp", np.zeros((0, 6)), v, f, route, False, np.array([[1.0, 5.0, 2.0, 0.0]]))
+    track = TrackFields(sc)
+    level = track.surf_level_z.to_numpy().reshape(track.ny, track.nx)
+    cx = (np.arange(track.nx) + 0.5) * track.cell_m + track.origin_x
+    cy = (np.arange(track.ny) + 0.5) * track.cell_m + track.origin_y
+    inside_square = (cx[None, :] > 10) & (cx[None, :] < 30) & (cy[:, None] > 5) & (cy[:, None] < 15)
+    assert np.all(level[inside_square] == 2.0)
+    assert np.all(level[(cx[None, :] > 50) & (cy[:, None] > 5) & (cy[:, None] < 35)] == np.float32(_BIG))  # ramp
+    assert np.all(level[(cx[None, :] > 15) & (cx[None, :] < 25) & (cy[:, None] > 27) & (cy[:, None] < 33)]
+                  == np.float32(_BIG))  # square and deck
+    plane = np.zeros((2, 5), np.float32)
+    plane[1, 3] = -0.0
+    one_cell = type("Grid", (), {"start": np.array([0, 2]), "items": np.array([0, 1])})
+    assert level_cell_z(one_cell, plane, np.array([True, True]))[0] == np.float32(_BIG)  # a -0 slope: not level
+
+    rng = np.random.default_rng(11)
+    n = 3000
+    pts = np.stack([rng.uniform(-5.0, 85.0, n), rng.uniform(-5.0, 45.0, n),
+                    np.where(rng.uniform(0, 1, n) < 0.6, 2.0, rng.uniform(0.0, 8.0, n))], 1).astype(np.float32)
+    pts_f = ti.Vector.field(3, ti.f32, shape=n)
+    pts_f.from_numpy(pts)
+    out = ti.Vector.field(3, ti.f32, shape=n)
+
+    @ti.kernel
+    def probe():
+        for r in range(n):
+            z, gx, gy = track.surface_height_and_grad(pts_f[r][0], pts_f[r][1], pts_f[r][2])
+            out[r] = ti.Vector([z, gx, gy])
+
+    probe()
+    got = out.to_numpy()
+    tri = v[f]
+    edges = [(a, b) for t in tri for a, b in ((t[0], t[1]), (t[1], t[2]), (t[2], t[0]))]
+    checked = 0
+    for (x, y, z_last), g in zip(pts.astype(np.float64), got):
+        if min(LineString([a[:2], b[:2]]).distance(Point(x, y)) for a, b in edges) < 0.01:
+            continue  # within 1 cm of an edge: f32 may round to either side
+        np.testing.assert_allclose(g, _surface_reference(tri, x, y, z_last), atol=2e-5)
+        checked += 1
+    assert checked > 0.95 * n

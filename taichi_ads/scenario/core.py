@@ -6,6 +6,7 @@ No Taichi here. Units are metres and radians in a local east-north frame; z is u
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 from dataclasses import dataclass, field
@@ -133,6 +134,18 @@ class Scenario:
         a = pts[: len(nxt)]
         vec = nxt - a
         return a, vec, np.linalg.norm(vec[:, :2], axis=1)
+
+    @cached_property
+    def digest(self) -> str:
+        """A hash of everything the simulator reads (arrays, loop flag, cell size): two scenarios with the
+        same digest drive identically, so a process can share their uploaded fields."""
+        h = hashlib.sha256()
+        for name in self._ARRAYS:
+            arr = np.ascontiguousarray(getattr(self, name))
+            h.update(f"{name}{arr.dtype}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        h.update(repr((self.route_closed, float(self.cell_m))).encode())
+        return h.hexdigest()
 
     @property
     def route_length_m(self) -> float:

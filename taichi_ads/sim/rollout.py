@@ -23,7 +23,7 @@ from .fitness import FitnessFields
 from .observe import Observer
 from .policy import PolicyFields
 from .sensors import SensorFields
-from .track import TrackFields
+from .track import shared_track
 from ..scenario.spawns import SpawnSet, route_spawns
 from .vehicles import DRIVING, IDLE, STILL_GOING, VehicleFields
 from .. import runtime
@@ -34,14 +34,14 @@ ROLLOUT_BLOCK_DIM = 128  # GPU threads per block of the fused loop, one car per 
 
 @ti.data_oriented
 class Rollout:
-    """Track, cars, sensors, policy and fitness for `n_cars` cars; all fields allocated here."""
+    """Cars, sensors, policy and fitness for `n_cars` cars, allocated here, on the process's shared track of
+    the scenario (`track.shared_track`) unless one is given."""
 
     def __init__(self, cfg: RunConfig, scenario: Scenario, n_genomes: int, track=None,
                  spawns: SpawnSet | None = None, record: bool = False):
         self.cfg = cfg
         self.scenario = scenario
-        own_track = track is None
-        self.track = TrackFields(scenario, upload=False) if own_track else track
+        self.track = shared_track(scenario) if track is None else track
         spawns = spawns if spawns is not None else route_spawns(scenario, 1)  # the scenario's own spawn
         self.spawn_set = spawns
         self.n_spawns = len(spawns.poses)
@@ -79,8 +79,6 @@ class Rollout:
         log_rows = self.n_genomes if record else 1
         self.pose_log = ti.field(ti.f32, shape=(log_rows, cfg.max_steps + 1, 5))  # (n_genomes, T+1, 5) x, y, z [m], heading [rad], vx [m/s]
         # data goes in only now that every field exists: one SNode tree per Rollout (see TrackFields)
-        if own_track:
-            self.track.upload()
         self.sensors.upload()
         self.spawn_pose.from_numpy(np.asarray(spawns.poses, np.float32))
         self.spawn_segment.from_numpy(np.asarray(spawns.segments, np.int32))

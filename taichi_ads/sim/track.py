@@ -33,6 +33,38 @@ def _route_arrays(sc: Scenario):
     return a, vec, length, turn / np.pi
 
 
+def _cell_of_entry(grid) -> np.ndarray:
+    """The cell of each entry of a CSR grid index."""
+    return np.repeat(np.arange(len(grid.start) - 1), np.diff(grid.start))
+
+
+def level_cell_z(grid, plane: np.ndarray, usable: np.ndarray) -> np.ndarray:
+    """(n_cells,) f32: the height of a cell whose triangles (those that can hold a point) all lie level at
+    one height with slopes of +0, as the kernel reads them; else _BIG, which is no car's height. There the
+    height query answers (that height, 0, 0) whether or not the point is on a triangle, once the car is at
+    that height, so the kernel skips the triangle loop: most of a city's cells, all of a flat one's."""
+    cell = _cell_of_entry(grid)
+    items = np.asarray(grid.items, np.int64)
+    keep = usable[items]
+    cell, items = cell[keep], items[keep]
+    n_cells = len(grid.start) - 1
+    gx, gy, z = plane[items, 3], plane[items, 4], plane[items, 2]
+    level = np.ones(n_cells, bool)
+    np.logical_and.at(level, cell, (gx == 0) & (gy == 0) & ~np.signbit(gx) & ~np.signbit(gy))
+    lo, hi = np.full(n_cells, np.inf, np.float32), np.full(n_cells, -np.inf, np.float32)
+    np.minimum.at(lo, cell, z)
+    np.maximum.at(hi, cell, z)
+    level &= (np.bincount(cell, minlength=n_cells) > 0) & (lo == hi)
+    return np.where(level, lo, np.float32(_BIG)).astype(np.float32)
+
+
+def oneway_cells(grid, oneway: np.ndarray) -> np.ndarray:
+    """(n_cells,) i32: 1 where a one-way piece is listed; elsewhere `wrong_way` is false and skips its loop."""
+    out = np.zeros(len(grid.start) - 1, bool)
+    np.logical_or.at(out, _cell_of_entry(grid), oneway[np.asarray(grid.items, np.int64)])
+    return out.astype(np.int32)
+
+
 @ti.func
 def _dda_axis(d, cell, p, t0, cm):
     """One axis of the grid walk: (cell step, ray t at the next cell boundary, t per cell)."""
@@ -47,12 +79,26 @@ def _dda_axis(d, cell, p, t0, cm):
     return step, t_max, t_delta
 
 
+_SHARED: dict[str, "TrackFields"] = {}  # Scenario.digest -> its uploaded fields, for this process
+
+
+def shared_track(scenario: Scenario) -> "TrackFields":
+    """The one `TrackFields` of this map in this process. Rollouts of every network shape, batch size and
+    evaluation on the same map read the same read-only fields, so its grids and planes are built and
+    uploaded once per process (about 1.6 s on a city) instead of once per Rollout. Taichi never frees a
+    field, so keeping them costs nothing that a fresh copy would not."""
+    key = scenario.digest
+    if key not in _SHARED:
+        _SHARED[key] = TrackFields(scenario)
+    return _SHARED[key]
+
+
 @ti.data_oriented
 class TrackFields:
     """Walls, surface and route of one scenario with their grid indexes (CSR)."""
 
     def __init__(self, scenario: Scenario, upload: bool = True):
-        """upload=False leaves the data to `upload()`, so a Rollout can allocate all its fields first:
+        """upload=False leaves the data to `upload()`, so an owner can allocate all its fields first:
         Taichi puts the fields allocated between two uploads or launches into one SNode tree, and its
         LLVM backends hold at most 512 trees per process (a 513th corrupts the runtime: Taichi 1.7)."""
         sc = scenario
@@ -90,10 +136,12 @@ class TrackFields:
         edges = np.full((nf, 9), 0.0)
         edges[:, 2::3] = _BIG  # padding face: never contains a point
         plane = np.zeros((nf, 5))
+        usable = np.zeros(nf, bool)  # a face that can contain a point (not degenerate, not padding)
         for f, (a, b, c) in enumerate(tri):
             area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
             if abs(area2) < 1e-12:
                 continue  # degenerate: keep the never-inside padding
+            usable[f] = True
             if area2 < 0:
                 b, c = c, b
                 area2 = -area2
@@ -104,9 +152,11 @@ class TrackFields:
             # plane z = az + gx (x - ax) + gy (y - ay)
             m = np.array([[b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]])
             gx, gy = np.linalg.solve(m, np.array([b[2] - a[2], c[2] - a[2]]))
-            plane[f] = (a[0], a[1], a[2], gx, gy)
+            plane[f] = (a[0], a[1], a[2], gx + 0.0, gy + 0.0)  # + 0.0: a level face's -0 slope is +0
         self._pending.append((self.tri_edges, edges.astype(np.float32)))
         self._pending.append((self.tri_plane, plane.astype(np.float32)))
+        self.surf_level_z = ti.field(ti.f32, shape=self.nx * self.ny)  # (n_cells,) a level cell's height [m], or _BIG
+        self._pending.append((self.surf_level_z, level_cell_z(sg, plane.astype(np.float32), usable)))
 
         # one-way rule: way pieces (scenario.oneway) indexed on the walls' grid by their bands
         pieces = np.asarray(sc.way_pieces, np.float64).reshape(-1, 8)
@@ -124,6 +174,8 @@ class TrackFields:
             info[:] = pieces[:, 4:8]
         self._pending.append((self.piece_seg, seg))
         self._pending.append((self.piece_info, info))
+        self.piece_oneway_cell = ti.field(ti.i32, shape=self.nx * self.ny)  # (n_cells,) 1: a one-way piece is listed here
+        self._pending.append((self.piece_oneway_cell, oneway_cells(pg, info[:, 3] > 0.5)))
 
         # route: waypoints, arc length, per-segment vectors and turn angles
         a, vec, length, turn = _route_arrays(sc)
@@ -183,18 +235,19 @@ class TrackFields:
         z, gx, gy = z_last, 0.0, 0.0
         best = ti.f32(_BIG)
         c = self._cell_y(y) * self.nx + self._cell_x(x)
-        for e in range(self.surf_start[c], self.surf_start[c + 1]):
-            f = self.surf_items[e]
-            ed = self.tri_edges[f]
-            d0 = ed[0] * x + ed[1] * y - ed[2]
-            d1 = ed[3] * x + ed[4] * y - ed[5]
-            d2 = ed[6] * x + ed[7] * y - ed[8]
-            if ti.min(d0, ti.min(d1, d2)) >= -_EDGE_TOL_M:
-                pl = self.tri_plane[f]
-                zf = pl[2] + pl[3] * (x - pl[0]) + pl[4] * (y - pl[1])
-                if ti.abs(zf - z_last) < best:
-                    best = ti.abs(zf - z_last)
-                    z, gx, gy = zf, pl[3], pl[4]
+        if z_last != self.surf_level_z[c]:  # else the answer is (z_last, 0, 0) on or off the triangles
+            for e in range(self.surf_start[c], self.surf_start[c + 1]):
+                f = self.surf_items[e]
+                ed = self.tri_edges[f]
+                d0 = ed[0] * x + ed[1] * y - ed[2]
+                d1 = ed[3] * x + ed[4] * y - ed[5]
+                d2 = ed[6] * x + ed[7] * y - ed[8]
+                if ti.min(d0, ti.min(d1, d2)) >= -_EDGE_TOL_M:
+                    pl = self.tri_plane[f]
+                    zf = pl[2] + pl[3] * (x - pl[0]) + pl[4] * (y - pl[1])
+                    if ti.abs(zf - z_last) < best:
+                        best = ti.abs(zf - z_last)
+                        z, gx, gy = zf, pl[3], pl[4]
         return z, gx, gy
 
     # ------------------------------------------------------------ one-way rule
@@ -208,22 +261,23 @@ class TrackFields:
         c = self._cell_y(y) * self.nx + self._cell_x(x)
         best, best_p = ti.f32(_BIG), -1
         dir_x, dir_y, one = 0.0, 0.0, 0.0
-        for e in range(self.piece_start[c], self.piece_start[c + 1]):
-            p = self.piece_items[e]
-            info = self.piece_info[p]
-            if info[0] <= z and z <= info[1]:
-                s = self.piece_seg[p]
-                dx, dy = s[2] - s[0], s[3] - s[1]
-                qx, qy = x - s[0], y - s[1]
-                l2 = dx * dx + dy * dy
-                t = 0.0
-                if l2 > 0.0:
-                    t = ti.min(ti.max((qx * dx + qy * dy) / l2, 0.0), 1.0)
-                ex, ey = qx - t * dx, qy - t * dy
-                d = ti.sqrt(ex * ex + ey * ey)
-                if d <= info[2] and (d < best or (d == best and p < best_p)):
-                    best, best_p = d, p
-                    dir_x, dir_y, one = dx, dy, info[3]
+        if self.piece_oneway_cell[c] != 0:  # else the nearest piece is two-way whichever it is
+            for e in range(self.piece_start[c], self.piece_start[c + 1]):
+                p = self.piece_items[e]
+                info = self.piece_info[p]
+                if info[0] <= z and z <= info[1]:
+                    s = self.piece_seg[p]
+                    dx, dy = s[2] - s[0], s[3] - s[1]
+                    qx, qy = x - s[0], y - s[1]
+                    l2 = dx * dx + dy * dy
+                    t = 0.0
+                    if l2 > 0.0:
+                        t = ti.min(ti.max((qx * dx + qy * dy) / l2, 0.0), 1.0)
+                    ex, ey = qx - t * dx, qy - t * dy
+                    d = ti.sqrt(ex * ex + ey * ey)
+                    if d <= info[2] and (d < best or (d == best and p < best_p)):
+                        best, best_p = d, p
+                        dir_x, dir_y, one = dx, dy, info[3]
         return one > 0.5 and ti.cos(heading) * dir_x + ti.sin(heading) * dir_y < 0.0
 
     # ------------------------------------------------------------ rays
