@@ -117,10 +117,19 @@ def recorded_generations(run_dir: Path) -> dict[int, Path]:
     return dict(sorted(found.items()))
 
 
-def load(path: Path) -> Recording:
-    """One recording; a damaged or foreign file is a ConfigError naming it."""
+_PATH_KEYS = ("rank", "fitness", "end", "steps", "start", "delta")  # where the cars went, how they ended
+
+
+def load(path: Path, paths_only: bool = False) -> Recording:
+    """One recording; a damaged or foreign file is a ConfigError naming it. paths_only: without the
+    genome rows, generation and time step (-1, -1, 0.0), for readers of many files that only ask
+    where the cars drove and how they ended (the analysis' stops: a third of the time)."""
     try:
-        z = records.read_npz(Path(path), _KEYS)
+        if paths_only:
+            z = records.read_npz(Path(path), _PATH_KEYS, only=_PATH_KEYS)
+            z.update(generation=-1, dt_s=0.0, genome=np.full(len(z["rank"]), -1, np.int32))
+        else:
+            z = records.read_npz(Path(path), _KEYS)
         rec = Recording.decode(z)
     except ConfigError:
         raise

@@ -161,11 +161,13 @@ def read_history(path: Path) -> list[dict]:
     return rows
 
 
-def read_npz(path: Path, required: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """Every array of an .npz, read now; ValueError saying what is wrong with a damaged file."""
+def read_npz(path: Path, required: tuple[str, ...], only: tuple[str, ...] | None = None) -> dict[str, np.ndarray]:
+    """Every array of an .npz (or those of `only` it holds), read now; ValueError saying what is wrong
+    with a damaged file. Each array read costs about 0.1 ms however small, so readers of many files
+    ask for what they use."""
     try:
         with np.load(path) as z:
-            arrays = {k: z[k] for k in z.files}
+            arrays = {k: z[k] for k in z.files if only is None or k in only}
     except (EOFError, ValueError, zipfile.BadZipFile, zlib.error) as exc:
         raise ValueError(f"not a complete .npz file (truncated or overwritten?): {type(exc).__name__}") from None
     missing = [k for k in required if k not in arrays]

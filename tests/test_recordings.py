@@ -38,6 +38,21 @@ def test_a_round_trip_is_exact_to_the_quanta(tmp_path):
     assert err[..., 4].max() <= 0.005 + 1e-4
 
 
+def test_reading_the_paths_only_gives_the_same_paths_and_ends(tmp_path):
+    """The analysis reads many recordings for where the cars went: that reading skips the genome rows,
+    generation and time step, and gives the very same poses, ranks, fitness, ends and steps."""
+    rec = recording(np.stack([circling(), circling(radius=55.0, speed=20.0)]), [400, 250])
+    path = rec.save(tmp_path)
+    full, light = recordings.load(path), recordings.load(path, paths_only=True)
+    for k in ("rank", "fitness", "end", "steps", "poses"):
+        np.testing.assert_array_equal(getattr(light, k), getattr(full, k))
+    assert light.best() == full.best() and light.end_name(1) == full.end_name(1)
+    assert light.generation == -1 and light.genome.tolist() == [-1, -1]
+    path.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(ConfigError, match="gen_000003"):
+        recordings.load(path, paths_only=True)
+
+
 def test_a_frozen_car_costs_almost_nothing_and_a_drive_about_two_bytes_a_step(tmp_path):
     p = circling(2000)
     moving = recording(p[None], [2000]).save(tmp_path / "a").stat().st_size

@@ -25,7 +25,7 @@ SHARED_MAX_TOL = 0.05  # best max fitness values this close are one plateau [fit
 SHARED_STOP_M = 5.0  # best cars stopping this close along the route stopped at the same place [m]
 START_TOL_M, START_TOL_RAD = 2.0, 0.2  # a recorded start this far from the scenario's spawn: another scenario
 OFF_ROUTE_M = 10.0  # a car ending farther than this from the route left it [m]
-STOP_SAMPLES = 60  # recorded generations read per run for the figure's grey dots (decoding one: ~3 ms)
+STOP_SAMPLES = 60  # recorded generations read per run for the figure's grey dots (reading one: ~0.6 ms)
 
 
 @dataclass
@@ -124,7 +124,7 @@ def run_stops(run: Run, scenario_cache: dict) -> tuple[RunStops | None, str]:
     stops = []
     for g in gens:
         try:
-            rec = recordings.load(files[g])
+            rec = recordings.load(files[g], paths_only=True)
         except ConfigError:
             continue  # a damaged recording: the others still say where the run went
         if not _start_matches(rec, sc):
