@@ -13,6 +13,7 @@
 | `figures` | every PNG: one run's (`taichi-ads plot`, `replay`, `eval --plot`) and a sweep's |
 | `generalisation` | the train x test matrix of a sweep with an `eval` block |
 | `report` | `analyze`: the files and report.md |
+| `forked` | a part of `analyze` drawn in a forked child on a second core meanwhile |
 
 Names are imported on first use, so `taichi_ads.analysis.figures` (the replay command's) does not load
 SciPy. Nothing here imports Taichi.
@@ -35,7 +36,7 @@ _WHERE = {
 __all__ = sorted(_WHERE)
 
 
-_MODULES = ("effects", "figures", "generalisation", "hypotheses", "load", "places", "plateaus", "reference",
+_MODULES = ("effects", "figures", "forked", "generalisation", "hypotheses", "load", "places", "plateaus", "reference",
             "report", "resample", "stats", "tables")
 
 

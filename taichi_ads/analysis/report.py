@@ -16,6 +16,7 @@ from .. import records
 from ..errors import ConfigError
 from . import effects as fx
 from . import figures, generalisation, hypotheses, plateaus, reference, tables
+from .forked import Forked
 from .load import Sweep, load_sweeps
 from .resample import BOOT_SEED, N_BOOT, bootstrap_ci
 from .stats import EXACT_LIMIT, METHOD_WORDS, MIN_ASYMPTOTIC, f3, fmt_p, p4, r_squared
@@ -37,29 +38,34 @@ def analyze(sweep_dirs, out: Path | None = None, reference_file: Path | None = N
     for stale in [*out.glob("*.png"), *out.glob("correlation_*.csv")]:  # figures that may not apply any more
         stale.unlink()
 
-    stops, places, stop_note = plateaus.sweep_stops(sweep)
-    flat = plateaus.find_plateaus(sweep, stops, places)
-    rows = tables.run_rows(sweep, {k: v.best.s for k, v in stops.items()})
-    records.write_atomic(out / "runs.csv", tables.to_csv(rows))
     data = [{**r.params, "scenario": r.scenario, **r.metrics()} for r in sweep.runs]
-
-    ref = _reference(sweep, reference_file)
-    table = tables.config_table(sweep, ref)
-    records.write_atomic(out / "table.csv", tables.to_csv(table))
-    on_plateau = _seeds_on_plateau(sweep, flat)
-    table_md = tables.table_md(table, on_plateau)
-    records.write_atomic(out / "table.md", table_md)
-
     kinds = sweep.fitness_kinds()
-    factors = [k for k in sweep.varying]
-    effects = fx.factor_tests(data, factors)
-    sections = [_intro(sweep, kinds), _results(sweep, table_md, out, kinds),
-                _plateau_section(sweep, flat, stops, places, stop_note, kinds, out),
-                _effects_section(effects, data, factors, flat, kinds, out)]
-    if ref is not None:
-        sections.append(_thesis_section(reference.compare(sweep.configs(), ref)))
-    sections.append(_hypotheses_section(sweep, data, kinds, out))
-    sections.append(_generalisation(sweep, out))
+    # the fitness curves, hypotheses and generalisation need no stops: a second core draws them meanwhile
+    later = Forked(lambda: (figures.fig_fitness_curves(sweep.configs(), kinds, out),
+                            _hypotheses_section(sweep, data, kinds, out) + _generalisation(sweep, out)))
+    try:
+        stops, places, stop_note = plateaus.sweep_stops(sweep)
+        flat = plateaus.find_plateaus(sweep, stops, places)
+        rows = tables.run_rows(sweep, {k: v.best.s for k, v in stops.items()})
+        records.write_atomic(out / "runs.csv", tables.to_csv(rows))
+
+        ref = _reference(sweep, reference_file)
+        table = tables.config_table(sweep, ref)
+        records.write_atomic(out / "table.csv", tables.to_csv(table))
+        on_plateau = _seeds_on_plateau(sweep, flat)
+        table_md = tables.table_md(table, on_plateau)
+        records.write_atomic(out / "table.md", table_md)
+
+        factors = [k for k in sweep.varying]
+        effects = fx.factor_tests(data, factors)
+        sections = [_plateau_section(sweep, flat, stops, places, stop_note, kinds, out),
+                    _effects_section(effects, data, factors, flat, kinds, out)]
+        if ref is not None:
+            sections.append(_thesis_section(reference.compare(sweep.configs(), ref)))
+        curves, tail = later.result()
+    finally:
+        later.close()
+    sections = [_intro(sweep, kinds), _results(table_md, curves), *sections, tail]
     text = "\n".join(line for part in sections for line in part)
     records.write_atomic(out / "report.md", text.rstrip() + "\n")
     return out
@@ -119,9 +125,9 @@ def _intro(sweep: Sweep, kinds) -> list[str]:
     return lines + [""]
 
 
-def _results(sweep: Sweep, table_md: str, out: Path, kinds) -> list[str]:
+def _results(table_md: str, curves: list[Path]) -> list[str]:
     lines = ["## Results by configuration", "", table_md, "Per-run values: `runs.csv`.", ""]
-    for p in figures.fig_fitness_curves(sweep.configs(), kinds, out):
+    for p in curves:
         lines += _fig("Fitness curves", p)
     return lines
 

@@ -174,7 +174,8 @@ class TrackFields:
             info[:] = pieces[:, 4:8]
         self._pending.append((self.piece_seg, seg))
         self._pending.append((self.piece_info, info))
-        self.piece_oneway_cell = ti.field(ti.i32, shape=self.nx * self.ny)  # (n_cells,) 1: a one-way piece is listed here
+        # (n_cells,) 1: a one-way piece is listed in the cell
+        self.piece_oneway_cell = ti.field(ti.i32, shape=self.nx * self.ny)
         self._pending.append((self.piece_oneway_cell, oneway_cells(pg, info[:, 3] > 0.5)))
 
         # route: waypoints, arc length, per-segment vectors and turn angles
