@@ -359,20 +359,29 @@ def parse_batch(text: str) -> int | None:
 
 def make_batches(tasks: list[Task], per_batch: int | None, workers: int, cars_per_run: dict[str, int]) -> list[list[Task]]:
     """Runs that can share a simulation (same batch_key), in batches of `per_batch` runs; auto (None):
-    as few batches as keep every worker busy, each at most BATCH_CARS_MAX cars. Sweep order is kept
-    within a batch, and batches go out in the order of their first run."""
+    as few batches as keep every worker busy, each at most BATCH_CARS_MAX cars, and when the batches
+    queue (more than workers) the last one is spread over the workers: it starts last, so otherwise
+    the other workers wait idle while it runs alone (a thesis suite's last shape: 20-45 s). Sweep order
+    is kept within a batch, and batches go out in the order of their first run."""
     groups: dict[str, list[Task]] = {}
     for task in tasks:
         groups.setdefault(task.batch_key, []).append(task)
-    if per_batch is None:
+    auto = per_batch is None
+    if auto:
         per_batch = max(1, -(-len(tasks) // max(1, workers)))
     out = []
     for key, group in groups.items():
         size = max(1, min(per_batch, BATCH_CARS_MAX // max(1, cars_per_run.get(key, 1))))
-        n_batches = -(-len(group) // size)
-        size = -(-len(group) // n_batches)  # even batches: 12 runs at most 5 each go 4 + 4 + 4
-        out += [group[i:i + size] for i in range(0, len(group), size)]
+        out += _even_batches(group, -(-len(group) // size))
+    if auto and len(out) > workers > 1:
+        out += _even_batches(out.pop(), workers)
     return out
+
+
+def _even_batches(group: list[Task], n: int) -> list[list[Task]]:
+    """`group` in at most n batches of sizes differing by at most one (12 runs in 3: 4 + 4 + 4)."""
+    size = -(-len(group) // max(1, min(n, len(group))))
+    return [group[i:i + size] for i in range(0, len(group), size)]
 
 
 def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:

@@ -274,6 +274,13 @@ def test_batch_sizes_follow_the_option_and_keep_unlike_runs_apart():
     auto = make_batches(tasks, parse_batch("auto"), 2, {})
     assert [len(b) for b in auto] == [5, 5] and all(len({t.batch_key for t in b}) == 1 for b in auto)
     assert [len(b) for b in make_batches(tasks, None, 2, {"A": 30_000, "B": 30_000})] == [2, 2, 1, 2, 2, 1]
+    shapes = [Task(f"r{k}", "x", k, {}, f"d{k}", False, batch_key="ABCD"[k // 5]) for k in range(20)]
+    for workers, sizes in ((2, [5, 5, 5, 3, 2]), (3, [5, 5, 5, 2, 2, 1]), (4, [5, 5, 5, 5]), (1, [5, 5, 5, 5])):
+        auto = make_batches(shapes, None, workers, {})  # the last batch spread over the workers when they queue
+        assert [len(b) for b in auto] == sizes, workers
+        assert [t.name for b in auto for t in b] == [t.name for t in shapes]
+        assert all(len({t.batch_key for t in b}) == 1 for b in auto)
+    assert [len(b) for b in make_batches(shapes, parse_batch("5"), 2, {})] == [5, 5, 5, 5]  # N: as asked
     for bad in ("0", "-2", "many"):
         with pytest.raises(ConfigError, match="--batch"):
             parse_batch(bad)
