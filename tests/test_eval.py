@@ -185,6 +185,25 @@ def test_eval_reproduces_the_best_fitness_bit_for_bit(saved_run, tmp_path, capsy
     assert "town" in text and "mean m" in text
 
 
+def test_repeated_evaluations_reuse_their_fields_and_give_what_fresh_ones_give(saved_run):
+    """A process keeps an evaluation's fields (a sweep's eval block drives every run's best on the same
+    test scenarios): other drivers, then the first again, give exactly the rows of fresh fields."""
+    from taichi_ads import evaluate
+    run = RunDir(saved_run)
+    cfg = run.config()
+    first = evaluate.saved_drivers(run, "top:3")
+    other = np.random.default_rng(4).uniform(-1.0, 1.0, first.shape).astype(np.float32)
+    fresh = {}
+    for name, genomes in (("first", first), ("other", other)):
+        evaluate._EVAL_FIELDS.clear()
+        fresh[name] = evaluate.evaluate(cfg, genomes, ["town"], 2)
+    evaluate._EVAL_FIELDS.clear()
+    kept = [evaluate.evaluate(cfg, g, ["town"], 2) for g in (first, other, first)]
+    assert len(evaluate._EVAL_FIELDS) == 1  # one set of fields served all three
+    assert kept == [fresh["first"], fresh["other"], fresh["first"]]
+    assert fresh["first"] != fresh["other"]
+
+
 def test_eval_rows_come_in_driver_scenario_spawn_order(saved_run, tmp_path, capsys):
     out, png = tmp_path / "e.csv", tmp_path / "e.png"
     town2 = tmp_path / "town2.yaml"
