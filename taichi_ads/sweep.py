@@ -379,7 +379,8 @@ def make_batches(tasks: list[Task], per_batch: int | None, workers: int, cars_pe
 
 
 def _even_batches(group: list[Task], n: int) -> list[list[Task]]:
-    """`group` in at most n batches of sizes differing by at most one (12 runs in 3: 4 + 4 + 4)."""
+    """`group` in at most n batches of ceil(len / n) runs, the last the rest (12 runs in 3: 4 + 4 + 4;
+    5 in 2: 3 + 2)."""
     size = -(-len(group) // max(1, min(n, len(group))))
     return [group[i:i + size] for i in range(0, len(group), size)]
 
