@@ -34,6 +34,24 @@ def test_a_failing_child_leaves_the_work_to_this_process(monkeypatch):
         forked.Forked(lambda: (_ for _ in ()).throw(ValueError("raised here"))).result()
 
 
+def test_a_child_that_hangs_is_ended_and_its_part_done_here(monkeypatch):
+    monkeypatch.setattr(forked, "can_fork", lambda: True)
+    monkeypatch.setattr(forked, "CHILD_TIMEOUT_S", 1.0)
+    import time
+    here = os.getpid()
+
+    def hangs_in_the_child():
+        while os.getpid() != here:
+            time.sleep(1)
+        return "done here"
+
+    part = forked.Forked(hangs_in_the_child)
+    pid = part.pid
+    assert part.result() == "done here"
+    with pytest.raises(ChildProcessError):
+        os.waitpid(pid, 0)  # ended and reaped
+
+
 def test_without_fork_the_part_runs_here(monkeypatch):
     monkeypatch.setattr(forked, "can_fork", lambda: False)
     assert forked.Forked(os.getpid).result() == os.getpid()

@@ -4,7 +4,7 @@ does the rest.
 A sweep's analysis is mostly single-threaded matplotlib drawing and rank statistics over independent
 sections; two cores halve what a thesis suite waits for after its runs. Only an optimisation: where
 `fork` is missing, another thread runs in this process (a Dask client's, whose locks a child could
-inherit held), a single core, or the child fails in any way, the part runs here, so the files and the
+inherit held), a single core, or the child fails or hangs, the part runs here, so the files and the
 report are the same either way (each section seeds its own resampling).
 """
 
@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import os
 import pickle
+import select
 import signal
 import threading
+import time
 from typing import Any, Callable
+
+CHILD_TIMEOUT_S = 900.0  # a child not done by then is ended and its part done here (a lock it inherited held)
 
 
 def can_fork() -> bool:
@@ -48,8 +52,18 @@ class Forked:
     def result(self) -> Any:
         if self.pid is None:
             return self.fn()
-        with os.fdopen(self.read, "rb") as pipe:
-            data = pipe.read()
+        chunks, deadline = [], time.monotonic() + CHILD_TIMEOUT_S
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self.read], [], [], left)[0]:
+                self.close()
+                return self.fn()
+            chunk = os.read(self.read, 1 << 20)
+            if not chunk:
+                break
+            chunks.append(chunk)
+        data = b"".join(chunks)
+        os.close(self.read)
         _, status = os.waitpid(self.pid, 0)
         self.pid = None
         if os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0:
