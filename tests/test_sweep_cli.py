@@ -56,7 +56,8 @@ def test_two_configurations_times_two_seeds_end_to_end(tmp_path):
 
 
 def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
-    sweep = write(tmp_path, {"base": {**BASE, "generations": 6},
+    # 30 generations: the second batch must still run when the interrupt lands (6 took about 0.3 s)
+    sweep = write(tmp_path, {"base": {**BASE, "generations": 30},
                              "grid": {"selection": ["elitist", "roulette", "tournament", "tournament_random"]}})
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(sweep), "--out", str(out),
@@ -68,7 +69,7 @@ def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=120)
     finished = {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/summary.json")
-                if yaml.safe_load(p.read_text())["generations_done"] == 6}
+                if yaml.safe_load(p.read_text())["generations_done"] == 30}
     assert 1 <= len(finished) < 4
     again = cli("sweep", str(sweep), "--out", str(out), "--workers", "1")
     assert again.returncode == 0, again.stderr
