@@ -71,9 +71,9 @@ def check_spawns(k: int) -> int:
 
 # ---------------------------------------------------------------- driving them
 
-# A process keeps the fields (and so the compiled kernels) of the evaluations it made, as `evolve` keeps a
-# batch's: a sweep's eval block drives every run's best driver on the same test scenarios, and each fresh
-# EpisodeSet compiled its kernels again (2-5 s). Every run resets all they hold.
+# A process keeps the fields (and so the compiled kernels) of the evaluations it made (`runtime.kept`), as
+# `evolve` keeps a batch's: a sweep's eval block drives every run's best driver on the same test scenarios.
+# Every run resets all they hold.
 _EVAL_FIELDS: dict[tuple, tuple] = {}
 EVAL_SETS_KEPT = 8  # distinct evaluations a process keeps (each also holds its memory)
 
@@ -81,15 +81,13 @@ EVAL_SETS_KEPT = 8  # distinct evaluations a process keeps (each also holds its 
 def _eval_fields(cfg: RunConfig, scenarios, n_drivers: int, n_weights: int, spawns: int):
     import taichi as ti
 
+    from . import runtime
     from .sim.episodes import EpisodeSet
 
     key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_drivers, n_weights, spawns)
-    if key not in _EVAL_FIELDS:
-        if len(_EVAL_FIELDS) >= EVAL_SETS_KEPT:
-            _EVAL_FIELDS.pop(next(iter(_EVAL_FIELDS)))
-        field = ti.field(ti.f32, shape=(n_drivers, n_weights))  # (D, n_weights) f32 the drivers' weights
-        _EVAL_FIELDS[key] = (EpisodeSet(cfg, scenarios, n_drivers, spawns), field)
-    return _EVAL_FIELDS[key]
+    return runtime.kept(_EVAL_FIELDS, key, lambda: (
+        EpisodeSet(cfg, scenarios, n_drivers, spawns),
+        ti.field(ti.f32, shape=(n_drivers, n_weights))), EVAL_SETS_KEPT)  # (D, n_weights) f32 the drivers' weights
 
 
 def evaluate(cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spawns: int) -> list[dict]:

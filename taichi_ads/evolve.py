@@ -28,7 +28,7 @@ from typing import Sequence
 
 import numpy as np
 
-from . import interrupts, records, recordings
+from . import interrupts, records, recordings, runtime
 from .config import RunConfig, scenario_label
 from .errors import ConfigError
 from .ga import breed, seed_from_driver
@@ -307,21 +307,17 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
             signal.signal(signal.SIGTERM, old_term)
 
 
-# A process keeps the fields (and so the compiled kernels) of the batches it made: Taichi never frees
-# a field and compiles every kernel afresh for new fields, about 2 s warm and 6 s with a cold cache.
-# A later batch of the same simulation, size and recording reuses them; every run resets all they hold.
+# A process keeps the fields (and so the compiled kernels) of the batches it made (`runtime.kept`): a later
+# batch of the same simulation, size and recording reuses them; every run resets all they hold.
 _FIELDS: dict[tuple, tuple[PopulationFields, EpisodeSet]] = {}
 FIELD_SETS_KEPT = 8  # distinct simulations a process keeps (each also holds its memory)
 
 
 def _fields_for(cfg: RunConfig, scenarios, n_pop: int, n_weights: int, n_runs: int, record: bool):
     key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_pop, n_weights, n_runs, record)
-    if key not in _FIELDS:
-        if len(_FIELDS) >= FIELD_SETS_KEPT:
-            _FIELDS.pop(next(iter(_FIELDS)))
-        _FIELDS[key] = (PopulationFields(n_pop, n_weights, n_runs=n_runs),
-                        EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record))
-    return _FIELDS[key]
+    return runtime.kept(_FIELDS, key, lambda: (
+        PopulationFields(n_pop, n_weights, n_runs=n_runs),
+        EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record)), FIELD_SETS_KEPT)
 
 
 def _load_generation(pop: PopulationFields, runs: list[_Run]) -> None:

@@ -50,6 +50,17 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     return _started
 
 
+def kept(store: dict, key, make, limit: int):
+    """store[key], made by make() on first use; once `limit` are held the oldest leaves. For the fields a
+    process keeps: Taichi never frees a field and compiles every kernel afresh for new fields (about 2 s
+    warm, 6 s with a cold cache), so a later batch or evaluation of the same simulation reuses them."""
+    if key not in store:
+        if len(store) >= limit:
+            store.pop(next(iter(store)))
+        store[key] = make()
+    return store[key]
+
+
 def on_cpu() -> bool:
     """True when Taichi runs on the CPU: CPU-only tuning (the rollout's car spacing) keys on this."""
     return ti.lang.impl.current_cfg().arch == ti.cpu

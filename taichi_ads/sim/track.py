@@ -97,10 +97,10 @@ def shared_track(scenario: Scenario) -> "TrackFields":
 class TrackFields:
     """Walls, surface and route of one scenario with their grid indexes (CSR)."""
 
-    def __init__(self, scenario: Scenario, upload: bool = True):
-        """upload=False leaves the data to `upload()`, so an owner can allocate all its fields first:
-        Taichi puts the fields allocated between two uploads or launches into one SNode tree, and its
-        LLVM backends hold at most 512 trees per process (a 513th corrupts the runtime: Taichi 1.7)."""
+    def __init__(self, scenario: Scenario):
+        """Every field is allocated before any data goes in (`_pending`, then `_upload`): Taichi puts the
+        fields allocated between two uploads or launches into one SNode tree, and its LLVM backends hold
+        at most 512 trees per process (a 513th corrupts the runtime: Taichi 1.7)."""
         sc = scenario
         self.scenario = sc
         self._pending: list = []  # (field, array) uploads
@@ -154,9 +154,10 @@ class TrackFields:
             gx, gy = np.linalg.solve(m, np.array([b[2] - a[2], c[2] - a[2]]))
             plane[f] = (a[0], a[1], a[2], gx + 0.0, gy + 0.0)  # + 0.0: a level face's -0 slope is +0
         self._pending.append((self.tri_edges, edges.astype(np.float32)))
-        self._pending.append((self.tri_plane, plane.astype(np.float32)))
+        plane32 = plane.astype(np.float32)  # as the kernel reads them
+        self._pending.append((self.tri_plane, plane32))
         self.surf_level_z = ti.field(ti.f32, shape=self.nx * self.ny)  # (n_cells,) a level cell's height [m], or _BIG
-        self._pending.append((self.surf_level_z, level_cell_z(sg, plane.astype(np.float32), usable)))
+        self._pending.append((self.surf_level_z, level_cell_z(sg, plane32, usable)))
 
         # one-way rule: way pieces (scenario.oneway) indexed on the walls' grid by their bands
         pieces = np.asarray(sc.way_pieces, np.float64).reshape(-1, 8)
@@ -198,8 +199,7 @@ class TrackFields:
         # spawn pose (spawns[0]) and where it projects on the route
         self.spawn = tuple(float(v) for v in sc.spawns[0])  # x, y, z [m], heading [rad]
         self.spawn_segment, self.spawn_s = project_on_route(sc, self.spawn[0], self.spawn[1])
-        if upload:
-            self.upload()
+        self._upload()
 
     def _grid_fields(self, grid):
         """A grid index (walls, faces or one-way pieces on the shared cells) as two fields, queued
@@ -211,8 +211,8 @@ class TrackFields:
         self._pending.append((items, np.resize(grid.items.astype(np.int32), n)))
         return start, items
 
-    def upload(self) -> None:
-        """Copy the scenario's arrays into the fields (once)."""
+    def _upload(self) -> None:
+        """Copy the scenario's arrays into the fields (once, after all are allocated)."""
         for f, arr in self._pending:
             f.from_numpy(arr)
         self._pending = []
