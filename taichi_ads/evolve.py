@@ -315,9 +315,14 @@ FIELD_SETS_KEPT = 8  # distinct simulations a process keeps (each also holds its
 
 def _fields_for(cfg: RunConfig, scenarios, n_pop: int, n_weights: int, n_runs: int, record: bool):
     key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_pop, n_weights, n_runs, record)
-    return runtime.kept(_FIELDS, key, lambda: (
-        PopulationFields(n_pop, n_weights, n_runs=n_runs),
-        EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record)), FIELD_SETS_KEPT)
+
+    def make():
+        # the episodes first: a map's shared track, made by the first of them, then gets an SNode tree of
+        # its own, whose upload kernels Taichi's offline cache finds again whatever the batch size and
+        # shape; allocated after the population, the track shared the population's tree and its key
+        sim = EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record)
+        return PopulationFields(n_pop, n_weights, n_runs=n_runs), sim
+    return runtime.kept(_FIELDS, key, make, FIELD_SETS_KEPT)
 
 
 def _load_generation(pop: PopulationFields, runs: list[_Run]) -> None:

@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+import taichi as ti
 from hypothesis import given, settings, strategies as st
 
 from taichi_ads import config, rng
@@ -395,3 +396,18 @@ def _batch(runs, n, w) -> PopulationFields:
     if (runs, n, w) not in _batches:
         _batches[(runs, n, w)] = PopulationFields(n, w, n_runs=runs)
     return _batches[(runs, n, w)]
+
+
+def test_set_runs_uploads_every_member_of_every_run():
+    """The one settings kernel writes each run's own value of each member (distinct values, so a
+    swapped member or run shows)."""
+    from taichi_ads.ga.population import RunSettings
+    pop = PopulationFields(4, 3, n_runs=3)
+    members = list(RunSettings.members)
+    settings = [{k: (100 * r + m + 0.5 if RunSettings.members[k] == ti.f32 else 100 * r + m)
+                 for m, k in enumerate(members)} for r in range(3)]
+    pop.set_runs(settings, [7, 8, 9])
+    got = pop.runs.to_numpy()
+    for k in members:
+        assert got[k].tolist() == [st[k] for st in settings], k
+    assert pop.run_gen.to_numpy().tolist() == [7, 8, 9]

@@ -90,6 +90,22 @@ RunSettings = ti.types.struct(
     n_reset=ti.i32, mutation=ti.i32, quirks=ti.i32, chance=ti.f32, rate=ti.f32, init_range=ti.f32)
 
 
+_INT_MEMBERS = tuple(k for k, kind in RunSettings.members.items() if kind != ti.f32)
+_FLOAT_MEMBERS = tuple(k for k, kind in RunSettings.members.items() if kind == ti.f32)
+
+
+@ti.kernel
+def _write_settings(runs: ti.template(), ints: ti.types.ndarray(dtype=ti.i32, ndim=2),
+                    floats: ti.types.ndarray(dtype=ti.f32, ndim=2)):
+    """runs[r]'s members from row r of ints (the i32 members in order) and floats (the f32 ones): one
+    kernel for the whole struct, where its from_numpy compiles one per member (11, about 0.6 s cold)."""
+    for r in range(runs.shape[0]):
+        for k in ti.static(range(len(_INT_MEMBERS))):
+            ti.static(getattr(runs, _INT_MEMBERS[k]))[r] = ints[r, k]
+        for k in ti.static(range(len(_FLOAT_MEMBERS))):
+            ti.static(getattr(runs, _FLOAT_MEMBERS[k]))[r] = floats[r, k]
+
+
 @ti.data_oriented
 class PopulationFields:
     """Genomes, fitness and selection state of `n_runs` runs of `n_pop` cars of `n_weights` weights.
@@ -144,9 +160,8 @@ class PopulationFields:
         if len(settings) != self.n_runs or len(gens) != self.n_runs:
             raise ValueError(f"need settings and generations for {self.n_runs} runs, got {len(settings)}, {len(gens)}")
         if settings != self._uploaded:
-            self.runs.from_numpy({k: np.array([st[k] for st in settings],
-                                              dtype=np.float32 if kind == ti.f32 else np.int32)
-                                  for k, kind in RunSettings.members.items()})
+            _write_settings(self.runs, np.array([[st[k] for k in _INT_MEMBERS] for st in settings], np.int32),
+                            np.array([[st[k] for k in _FLOAT_MEMBERS] for st in settings], np.float32))
             self._uploaded = [dict(st) for st in settings]
         self.run_gen.from_numpy(np.asarray(gens, np.int32))
 
