@@ -84,6 +84,22 @@ def test_reaching_an_open_routes_end_freezes_with_route_end():
     assert ep["distance_m"] == pytest.approx(ro.vehicles.x.to_numpy().reshape(2, 1), abs=1e-3)
 
 
+def test_episodes_reads_exactly_what_the_fields_hold(ring_run):
+    """The one-kernel bulk read equals each field's own to_numpy, bit for bit, on a run whose cars
+    end in several ways (collided, stalled, timed out) and drive different distances."""
+    cfg, sc, ro, g = ring_run
+    ro.run(to_field(g))
+    ep = ro.episodes()
+    shape = (ro.n_genomes, ro.n_spawns)
+    fields = {"fitness": ro.fitness_fields.fitness, "progress_m": ro.fitness_fields.progress,
+              "distance_m": ro.vehicles.odometer, "steps": ro.vehicles.steps, "end": ro.vehicles.frozen,
+              "collisions": ro.contacts.collisions}
+    for key, field in fields.items():
+        want = field.to_numpy().reshape(shape)
+        assert ep[key].dtype == want.dtype and np.array_equal(ep[key], want), key
+    assert len(np.unique(ep["end"])) >= 2 and len(np.unique(ep["distance_m"])) >= 4
+
+
 @ti.data_oriented
 class RectProbe:
     def __init__(self, track, n):

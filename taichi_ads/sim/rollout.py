@@ -238,14 +238,28 @@ class Rollout:
         """(n_cars,) i32 frozen reason, a `vehicles.END_NAMES` code."""
         return self.vehicles.frozen.to_numpy()
 
+    @ti.kernel
+    def _read_episodes(self, reals: ti.types.ndarray(), counts: ti.types.ndarray()):
+        """reals[:, i] = fitness, progress, odometer and counts[:, i] = steps, frozen, collisions of car i."""
+        for i in range(self.n_cars):
+            reals[0, i] = self.fitness_fields.fitness[i]
+            reals[1, i] = self.fitness_fields.progress[i]
+            reals[2, i] = self.vehicles.odometer[i]
+            counts[0, i] = self.vehicles.steps[i]
+            counts[1, i] = self.vehicles.frozen[i]
+            counts[2, i] = self.contacts.collisions[i]
+
     def episodes(self) -> dict[str, np.ndarray]:
         """Per car of the last run, each (n_genomes, n_spawns): fitness, progress_m, distance_m,
-        steps, end (END_NAMES code) and collisions: the bulk reads `eval` and per-episode records use."""
+        steps, end (END_NAMES code) and collisions: the bulk reads `eval` and per-episode records use,
+        in one kernel (six to_numpy calls compiled six)."""
+        reals = np.empty((3, self.n_cars), np.float32)
+        counts = np.empty((3, self.n_cars), np.int32)
+        self._read_episodes(reals, counts)
         shape = (self.n_genomes, self.n_spawns)
-        return {"fitness": self.fitness().reshape(shape), "progress_m": self.progress().reshape(shape),
-                "distance_m": self.vehicles.odometer.to_numpy().reshape(shape),
-                "steps": self.vehicles.steps.to_numpy().reshape(shape),
-                "end": self.frozen().reshape(shape), "collisions": self.contacts.collisions.to_numpy().reshape(shape)}
+        return {"fitness": reals[0].reshape(shape), "progress_m": reals[1].reshape(shape),
+                "distance_m": reals[2].reshape(shape), "steps": counts[0].reshape(shape),
+                "end": counts[1].reshape(shape), "collisions": counts[2].reshape(shape)}
 
     def poses_now(self) -> dict[str, np.ndarray]:
         """Every car now, for a live view between launches: poses (n_cars, 5) x, y, z, heading,
