@@ -70,3 +70,26 @@ def test_analysis_and_plots_import_no_taichi_and_replay_figures_no_scipy():
             "assert not [m for m in sys.modules if m == 'taichi' or m.startswith('taichi.')], 'taichi'")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_stop_figure_labels_stay_whole_and_distinct():
+    """Configuration names that differ only at the end (a 30-character cut made two rows read the
+    same) wrap after underscores into lines that put the whole name back together."""
+    names = ["selection-elitist_mutation_chance-30", "selection-elitist_mutation_chance-70", "TSim1",
+             "wide_hidden_layers-2_selection-tournament_random", "no_underscore_" + "x" * 40]
+    wrapped = [figures.wrap_label(n) for n in names]
+    assert [w.replace("\n", "") for w in wrapped] == names
+    assert len(set(wrapped)) == len(names)
+    for w in wrapped:
+        lines = w.split("\n")
+        assert all(lines) and all(len(ln) <= 26 or "_" not in ln.rstrip("_") for ln in lines)  # only an unbreakable piece is longer
+
+
+def test_plateau_labels_too_close_go_on_separate_levels():
+    levels = figures.label_levels([265.0, 280.0, 500.0, 270.0, 600.0], gap=45.0)
+    assert levels == [0, 1, 0, 2, 0]
+    xs = [265.0, 280.0, 500.0, 270.0, 600.0]
+    for a in range(len(xs)):
+        for b in range(a):
+            if levels[a] == levels[b]:
+                assert abs(xs[a] - xs[b]) >= 45.0

@@ -11,6 +11,7 @@ command loads this module).
 from __future__ import annotations
 
 import io
+import re
 from pathlib import Path
 
 import matplotlib
@@ -395,6 +396,31 @@ def _abbreviate(name: str) -> str:
     return " ".join(ABBREVIATIONS.get(w, w) for w in name.split(" "))
 
 
+def wrap_label(name: str, width: int = 26) -> str:
+    """A configuration name in lines of at most `width` characters, broken after its underscores:
+    a tick label that stays whole, so configurations differing only at the end stay apart."""
+    lines, line = [], ""
+    for piece in re.findall(r"[^_]+_?|_", name):
+        if line and len(line) + len(piece) > width:
+            lines.append(line)
+            line = ""
+        line += piece
+    return "\n".join(lines + [line])
+
+
+def label_levels(xs, gap: float) -> list[int]:
+    """Each label's level (0 the lowest) so that labels on one level lie at least `gap` apart in x."""
+    placed: list[list[float]] = []
+    out = []
+    for x in xs:
+        level = next((k for k, row in enumerate(placed) if all(abs(x - v) >= gap for v in row)), len(placed))
+        if level == len(placed):
+            placed.append([])
+        placed[level].append(x)
+        out.append(level)
+    return out
+
+
 def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs: dict[str, list],
               stops: dict, junctions: list[tuple[float, str]], shaded: list[tuple[float, float, str]],
               out: Path, off_route_m: float = 10.0) -> Path:
@@ -423,9 +449,12 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
             b = st.best.s % route_length_m if closed else st.best.s
             marker = "^" if st.best.off_route_m > off_route_m else "o" if st.best_is_exact else "s"
             ax.scatter([b], [y], s=60, color=color, edgecolor="black", lw=0.6, zorder=4, marker=marker)
-    for lo, hi, text in shaded:
+    # plateau counts above the rows, stacked where two would print over each other
+    levels = label_levels([(lo + hi) / 2 for lo, hi, _ in shaded], gap=0.045 * route_length_m)
+    for (lo, hi, text), level in zip(shaded, levels):
         ax.axvspan(lo - 2, hi + 2, color="tab:red", alpha=0.15, lw=0, zorder=1)
-        ax.text((lo + hi) / 2, len(names) - 0.45, text, color="tab:red", fontsize=7, ha="center", va="bottom")
+        ax.text((lo + hi) / 2, len(names) - 0.45 + 0.3 * level, text, color="tab:red", fontsize=7, ha="center",
+                va="bottom")
     shown = [(s, n) for s, n in junctions if "unnamed" not in n]
     ticks, labels = [], []
     for s, n in shown:
@@ -436,8 +465,8 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
         labels.append(_abbreviate(n))
     top = ax.secondary_xaxis("top")
     top.set_xticks(ticks, labels, rotation=90, fontsize=6)
-    ax.set_yticks(range(len(names)), [n[:30] for n in names], fontsize=8)
-    ax.set_ylim(-0.6, len(names) - 0.2)
+    ax.set_yticks(range(len(names)), [wrap_label(n) for n in names], fontsize=8)
+    ax.set_ylim(-0.6, len(names) - 0.2 + 0.35 * max(levels, default=0))
     ax.set_xlim(0, route_length_m)
     ax.set_xlabel("position along the route where the best car stopped [m]" + (" (within the lap)" if closed else ""))
     ax.grid(alpha=0.25, axis="x")
@@ -453,4 +482,8 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
                matplotlib.patches.Patch(color="tab:red", alpha=0.15, label="plateau")]
     fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.02 / height), ncol=3, fontsize=7,
                frameon=False)
+    # the left margin from the widest configuration label as drawn, so none is cut at the edge
+    fig.canvas.draw()
+    label_px = max((t.get_window_extent().width for t in ax.get_yticklabels()), default=0.0)
+    fig.subplots_adjust(left=min(0.5, max(0.06, (label_px + 14) / fig.bbox.width)))
     return save(fig, out / f"route_stops_{scenario_label}.png", tight=False)
