@@ -227,7 +227,7 @@ class _Run:
 
     def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:
         """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
-        cfg, st, gen, episodes = self.cfg, self.state, self.gen, report.episodes
+        st, gen, episodes = self.state, self.gen, report.episodes
         fitness, route_progress = report.fitness, aggregate(episodes["progress_m"], "mean")
         stats = run_stats(episodes)
         self.evaluated = evaluated[self.rows]
