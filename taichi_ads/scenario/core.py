@@ -42,23 +42,20 @@ class GridIndex:
         return self.items[self.start[c]:self.start[c + 1]]
 
 
-def _segment_hits_box(x0, y0, x1, y1, bx0, by0, bx1, by1) -> bool:
-    """Liang-Barsky: does the segment meet the closed box?"""
-    t0, t1 = 0.0, 1.0
+def _segments_hit_boxes(seg: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """Liang-Barsky, row by row: does segment i (x0, y0, x1, y1) meet the closed box i (x0, y0, x1, y1)?
+    Clips t in [0, 1] by each side in turn; a segment parallel to a side and outside it misses."""
+    x0, y0, x1, y1 = seg.T
     dx, dy = x1 - x0, y1 - y0
-    for p, q in ((-dx, x0 - bx0), (dx, bx1 - x0), (-dy, y0 - by0), (dy, by1 - y0)):
-        if p == 0.0:
-            if q < 0.0:
-                return False
-        else:
-            r = q / p
-            if p < 0.0:
-                t0 = max(t0, r)
-            else:
-                t1 = min(t1, r)
-            if t0 > t1:
-                return False
-    return True
+    t0, t1 = np.zeros(len(seg)), np.ones(len(seg))
+    ok = np.ones(len(seg), dtype=bool)
+    for p, q in ((-dx, x0 - box[:, 0]), (dx, box[:, 2] - x0), (-dy, y0 - box[:, 1]), (dy, box[:, 3] - y0)):
+        flat = p == 0.0
+        ok &= ~(flat & (q < 0.0))
+        r = q / np.where(flat, 1.0, p)
+        t0 = np.where(p < 0.0, np.maximum(t0, r), t0)
+        t1 = np.where(p > 0.0, np.minimum(t1, r), t1)
+    return ok & (t0 <= t1)
 
 
 def build_grid(bounds: tuple[float, float, float, float], cell_m: float,
@@ -67,29 +64,39 @@ def build_grid(bounds: tuple[float, float, float, float], cell_m: float,
 
     bounds: (xmin, ymin, xmax, ymax) of the area to cover [m]; item_boxes: (n, 4) per item bbox.
     segments: optional (n, 4) x0, y0, x1, y1; when given, only cells the segment really crosses.
+    Each cell lists its items in item order. In NumPy: a Python loop over the items took about 1 s
+    per city in every process that drives it.
     """
     pad = cell_m * 0.5
     ox, oy = bounds[0] - pad, bounds[1] - pad
     nx = max(1, int(np.ceil((bounds[2] + pad - ox) / cell_m)))
     ny = max(1, int(np.ceil((bounds[3] + pad - oy) / cell_m)))
-    cells: list[list[int]] = [[] for _ in range(nx * ny)]
-    for n, (bx0, by0, bx1, by1) in enumerate(np.asarray(item_boxes, dtype=np.float64)):
-        ix0 = min(max(int(np.floor((bx0 - ox) / cell_m)), 0), nx - 1)
-        ix1 = min(max(int(np.floor((bx1 - ox) / cell_m)), 0), nx - 1)
-        iy0 = min(max(int(np.floor((by0 - oy) / cell_m)), 0), ny - 1)
-        iy1 = min(max(int(np.floor((by1 - oy) / cell_m)), 0), ny - 1)
-        for iy in range(iy0, iy1 + 1):
-            for ix in range(ix0, ix1 + 1):
-                if segments is not None and (ix1 > ix0 or iy1 > iy0):
-                    cx0, cy0 = ox + ix * cell_m, oy + iy * cell_m
-                    if not _segment_hits_box(*segments[n], cx0, cy0, cx0 + cell_m, cy0 + cell_m):
-                        continue
-                cells[iy * nx + ix].append(n)
-    counts = np.array([len(c) for c in cells], dtype=np.int64)
+    boxes = np.asarray(item_boxes, dtype=np.float64).reshape(-1, 4)
+
+    def cell_range(lo, hi, origin, n):
+        return (np.clip(np.floor((lo - origin) / cell_m), 0, n - 1).astype(np.int64),
+                np.clip(np.floor((hi - origin) / cell_m), 0, n - 1).astype(np.int64))
+    ix0, ix1 = cell_range(boxes[:, 0], boxes[:, 2], ox, nx)
+    iy0, iy1 = cell_range(boxes[:, 1], boxes[:, 3], oy, ny)
+    # every (item, cell) pair of each item's cell rectangle, item by item, row by row
+    width = ix1 - ix0 + 1
+    per_item = width * (iy1 - iy0 + 1)
+    item = np.repeat(np.arange(len(boxes)), per_item)
+    k = np.arange(len(item)) - np.repeat(np.cumsum(per_item) - per_item, per_item)
+    ix = ix0[item] + k % width[item]
+    iy = iy0[item] + k // width[item]
+    if segments is not None and len(item):
+        multi = per_item[item] > 1  # a segment in one cell crosses it
+        cx0, cy0 = ox + ix[multi] * cell_m, oy + iy[multi] * cell_m
+        keep = np.ones(len(item), dtype=bool)
+        keep[multi] = _segments_hit_boxes(np.asarray(segments, dtype=np.float64)[item[multi]],
+                                          np.stack([cx0, cy0, cx0 + cell_m, cy0 + cell_m], axis=1))
+        item, ix, iy = item[keep], ix[keep], iy[keep]
+    cell = iy * nx + ix
+    order = np.argsort(cell, kind="stable")  # within a cell, item order
     start = np.zeros(nx * ny + 1, dtype=np.int32)
-    start[1:] = np.cumsum(counts)
-    items = np.array([i for c in cells for i in c], dtype=np.int32)
-    return GridIndex((float(ox), float(oy)), float(cell_m), nx, ny, start, items)
+    start[1:] = np.cumsum(np.bincount(cell, minlength=nx * ny))
+    return GridIndex((float(ox), float(oy)), float(cell_m), nx, ny, start, item[order].astype(np.int32))
 
 
 @dataclass(frozen=True)
