@@ -430,8 +430,13 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
     from matplotlib.lines import Line2D
 
     names = [n for n, rs in configs.items() if any(r.label in stops for r in rs)]
-    # a fixed layout: tight_layout squeezes a few rows to nothing under the junction labels [inches]
-    h_axes, h_top, h_bottom = max(1.6, 0.45 * len(names)), 2.0, 1.05
+    # plateau counts above the rows, stacked in 9 pt steps where two would print over each other
+    levels = label_levels([(lo + hi) / 2 for lo, hi, _ in shaded], gap=0.045 * route_length_m)
+    stack = max(levels, default=0)
+    # a fixed layout: tight_layout squeezes a few rows to nothing under the junction labels [inches];
+    # each stacked level adds 0.13 in (9 pt) to the axes, and as much room above the rows
+    h_rows, h_top, h_bottom = max(1.6, 0.45 * len(names)), 2.0, 1.05
+    h_axes = h_rows + 0.13 * stack
     height = h_axes + h_top + h_bottom
     fig, ax = plt.subplots(figsize=(12, height), dpi=100)
     fig.subplots_adjust(left=0.15, right=0.98, bottom=h_bottom / height, top=1 - h_top / height)
@@ -449,12 +454,10 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
             b = st.best.s % route_length_m if closed else st.best.s
             marker = "^" if st.best.off_route_m > off_route_m else "o" if st.best_is_exact else "s"
             ax.scatter([b], [y], s=60, color=color, edgecolor="black", lw=0.6, zorder=4, marker=marker)
-    # plateau counts above the rows, stacked where two would print over each other
-    levels = label_levels([(lo + hi) / 2 for lo, hi, _ in shaded], gap=0.045 * route_length_m)
     for (lo, hi, text), level in zip(shaded, levels):
         ax.axvspan(lo - 2, hi + 2, color="tab:red", alpha=0.15, lw=0, zorder=1)
-        ax.text((lo + hi) / 2, len(names) - 0.45 + 0.3 * level, text, color="tab:red", fontsize=7, ha="center",
-                va="bottom")
+        ax.annotate(text, ((lo + hi) / 2, len(names) - 0.45), xytext=(0, 9 * level), textcoords="offset points",
+                    color="tab:red", fontsize=7, ha="center", va="bottom")
     shown = [(s, n) for s, n in junctions if "unnamed" not in n]
     ticks, labels = [], []
     for s, n in shown:
@@ -466,7 +469,7 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
     top = ax.secondary_xaxis("top")
     top.set_xticks(ticks, labels, rotation=90, fontsize=6)
     ax.set_yticks(range(len(names)), [wrap_label(n) for n in names], fontsize=8)
-    ax.set_ylim(-0.6, len(names) - 0.2 + 0.35 * max(levels, default=0))
+    ax.set_ylim(-0.6, len(names) - 0.2 + (len(names) + 0.4) * 0.13 * stack / h_rows)  # rows keep their scale
     ax.set_xlim(0, route_length_m)
     ax.set_xlabel("position along the route where the best car stopped [m]" + (" (within the lap)" if closed else ""))
     ax.grid(alpha=0.25, axis="x")
