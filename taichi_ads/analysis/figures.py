@@ -485,8 +485,9 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
                matplotlib.patches.Patch(color="tab:red", alpha=0.15, label="plateau")]
     fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.02 / height), ncol=3, fontsize=7,
                frameon=False)
-    # the left margin from the widest configuration label as drawn, so none is cut at the edge
-    fig.canvas.draw()
-    label_px = max((t.get_window_extent().width for t in ax.get_yticklabels()), default=0.0)
+    # the left margin from the widest configuration label as it will be drawn, so none is cut at the edge
+    # (measured with the canvas's renderer: drawing the whole figure for it would draw it twice)
+    renderer = fig.canvas.get_renderer()
+    label_px = max((t.get_window_extent(renderer).width for t in ax.get_yticklabels()), default=0.0)
     fig.subplots_adjust(left=min(0.5, max(0.06, (label_px + 14) / fig.bbox.width)))
     return save(fig, out / f"route_stops_{scenario_label}.png", tight=False)
