@@ -78,7 +78,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("run_dir", type=Path)
     ev.add_argument("--scenario", action="append", default=[], metavar="S",
                     help="a scenario name, file or OSM path; repeatable (default: the run's own)")
-    ev.add_argument("--drivers", default="best", help="best (best.npz), all or top:K (the checkpoint's population)")
+    ev.add_argument("--drivers", default="best", help="best (best.npz), all or top:K (the checkpoint's population), or follower "
+                    "(the reference driver, sim/follower.py)")
     ev.add_argument("--spawns", type=int, default=1, help="start poses spread along each route (1-64)")
     ev.add_argument("--out", type=Path, help="CSV path (default RUN_DIR/eval.csv)")
     ev.add_argument("--plot", type=Path, metavar="FILE.png", help="draw route progress per driver and scenario")
@@ -144,6 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", type=Path, required=True)
     build = ssub.add_parser("build", help="compile a scenario (and cache it); print its size")
     build.add_argument("name")
+    check = ssub.add_parser("check", help="is every route drivable? the route checks and the reference "
+                                          "driver's drive; exit 0 all drivable, 1 any route not, 2 bad input")
+    check.add_argument("name")
+    check.add_argument("--out", type=Path, metavar="FILE.png", help="draw the failures on the map")
+    check.add_argument("--config", type=Path, default=None,
+                       help="run config whose car the follower drives (default: the default run's)")
+    check.add_argument("--threads", type=_positive_int, default=None, help="cap Taichi's CPU threads")
 
     bench = sub.add_parser("bench", help="simulator speed in car-steps per second (no GA), and where the "
                                          "command's wall time goes")
@@ -241,6 +249,8 @@ def _cmd_eval(args) -> int:
     cfg = run.config()
     evaluate.check_spawns(args.spawns)
     genomes = evaluate.saved_drivers(run, args.drivers)
+    if args.drivers == "follower":
+        cfg = evaluate.follower_config(cfg)
     refs = args.scenario or list(cfg.scenarios)
     twice = config_mod.shared_label(refs)
     if twice:
@@ -341,6 +351,8 @@ def _cmd_scenario(args) -> int:
         out, what = export_scenario(args.name, args.out)
         print(f"wrote {out}: {what}")
         return EXIT_OK
+    if args.action == "check":
+        return _cmd_scenario_check(args)
     t0 = time.perf_counter()
     scenario = store.load_scenario(args.name)
     took = time.perf_counter() - t0
@@ -361,6 +373,28 @@ def _cmd_scenario(args) -> int:
         if scenario.metadata.get("route_note"):
             print(f"route: {scenario.metadata['route_note']}")
     return EXIT_OK
+
+
+def _cmd_scenario_check(args) -> int:
+    from . import config as config_mod
+    from . import scenario_check
+    from .scenario import store
+    if args.out is not None and args.out.suffix.lower() != ".png":
+        raise UserError(f"--out {args.out}: expected a .png file", key="--out")
+    cfg, _ = config_mod.load(args.config, [])
+    scenario = store.load_scenario(args.name)
+    _start_taichi("cpu", args.threads)
+    name = config_mod.scenario_label(args.name)
+    verdicts = scenario_check.check_scenario(cfg, name, scenario)
+    for line in scenario_check.report_lines(name, verdicts):
+        print(line)
+    if args.out is not None:
+        from .scenario.draw import draw_scenario
+        bad = sum(not v.drivable for v in verdicts)
+        draw_scenario(scenario, args.out, marks=scenario_check.failure_marks(verdicts),
+                      title=f"{name}: route check, {len(verdicts) - bad} of {len(verdicts)} routes drivable")
+        print(f"wrote {args.out}")
+    return EXIT_OK if all(v.drivable for v in verdicts) else EXIT_UNEXPECTED
 
 
 def _cmd_fetch(args) -> int:

@@ -209,6 +209,9 @@ class RunConfig:
     mutation_chance: float = option(50.0, "chance in percent that each weight mutates (0-100)", lo=0.0, hi=100.0)
     mutation_rate: float = option(3.0, "mutation size r in percent (0-1000)", lo=0.0, hi=1000.0)
     network: NetworkConfig = section(NetworkConfig)
+    policy: str = option(
+        "network", "who drives: network (each genome's MLP), or follower (the pure-pursuit reference driver of "
+        "sim/follower.py on the same car, sensors and route; it ignores the genome)", choices=("network", "follower"))
     sensors: SensorConfig = section(SensorConfig)
     normalize_inputs: bool = option(True, "inputs scaled: distances / ray length, speed / 30 m/s (true|false)")
     navigator: NavigatorConfig = section(NavigatorConfig)
@@ -305,7 +308,7 @@ GA_ONLY_KEYS = ("seed", "generations", "selection", "tournament_size", "elitist_
 # Keys added after runs were first recorded, with their defaults: left out of the digest at the default.
 LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
                   "init_from.genomes_sha256": None, "episode.stall_measure": "progress",
-                  "rules.oneway": "ignore", "thesis_quirks": False}
+                  "rules.oneway": "ignore", "thesis_quirks": False, "policy": "network"}
 MAX_SCENARIOS = 16
 NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
 MAX_LOOKAHEADS = 8

@@ -27,8 +27,8 @@ END_ORDER = ("route_end", "timed_out", "stalled", "collided", "wrong_way")
 # ---------------------------------------------------------------- choosing drivers
 
 def parse_drivers(text: str) -> tuple[str, int | None]:
-    """'best' | 'all' | 'top:K' -> (kind, K); bad text is a one-line error."""
-    if text in ("best", "all"):
+    """'best' | 'all' | 'top:K' | 'follower' -> (kind, K); bad text is a one-line error."""
+    if text in ("best", "all", "follower"):
         return text, None
     if text.startswith("top:"):
         try:
@@ -38,7 +38,7 @@ def parse_drivers(text: str) -> tuple[str, int | None]:
         if k >= 1:
             return "top", k
         raise UserError(f"--drivers {text}: K must be a whole number of at least 1", key="--drivers")
-    raise UserError(f"--drivers {text!r}: allowed: best, all, top:K", key="--drivers")
+    raise UserError(f"--drivers {text!r}: allowed: best, all, top:K, follower", key="--drivers")
 
 
 def saved_drivers(run: RunDir, which: str) -> np.ndarray:
@@ -46,6 +46,9 @@ def saved_drivers(run: RunDir, which: str) -> np.ndarray:
     population ranked by its fitness (ties to the lower slot)."""
     kind, k = parse_drivers(which)
     cfg = run.config()
+    if kind == "follower":  # the reference driver ignores the genome it is given
+        from .sim.policy import genome_size
+        return np.zeros((1, genome_size(cfg.layer_sizes)), np.float32)
     if kind == "best":
         best = run.best()
         if tuple(best.layer_sizes) != tuple(cfg.layer_sizes):
@@ -90,24 +93,35 @@ def _eval_fields(cfg: RunConfig, scenarios, n_drivers: int, n_weights: int, spaw
         ti.field(ti.f32, shape=(n_drivers, n_weights))), EVAL_SETS_KEPT)  # (D, n_weights) f32 the drivers' weights
 
 
+def follower_config(cfg: RunConfig) -> RunConfig:
+    """The run's setup driven by the reference driver (`policy: follower`)."""
+    return dataclasses.replace(cfg, policy="follower")
+
+
 def evaluate(cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spawns: int) -> list[dict]:
-    """One row per (driver, scenario, spawn), in that order; needs Taichi initialised."""
+    """One row per (driver, scenario, route, spawn), in that order; needs Taichi initialised. Under
+    `policy: follower` the rows' driver is "follower"."""
     from .config import scenario_label
     from .scenario.store import load_scenario
 
+    return evaluate_loaded(cfg, genomes, [(scenario_label(ref), load_scenario(ref)) for ref in scenario_refs],
+                           spawns)
+
+
+def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns: int) -> list[dict]:
+    """`evaluate` on scenarios already loaded: [(name, Scenario)]."""
     from .sim.vehicles import END_NAMES
 
     genomes = np.asarray(genomes, np.float32)
     n = len(genomes)
-    scenarios = [(scenario_label(ref), load_scenario(ref)) for ref in scenario_refs]
     sim, field = _eval_fields(cfg, scenarios, n, genomes.shape[1], spawns)
     field.from_numpy(genomes)
     sim.run(field)
     res = sim.results()
     rows = []
     for d in range(n):
-        for e, (name, k) in enumerate(sim.labels):
-            rows.append({"driver": d, "scenario": name, "spawn": k, "fitness": float(res["fitness"][d, e]),
+        for e, (name, r, k) in enumerate(sim.labels):
+            rows.append({"driver": records.FOLLOWER_DRIVER if cfg.policy == "follower" else d, "scenario": name, "route": r, "spawn": k, "fitness": float(res["fitness"][d, e]),
                          "progress_m": float(res["progress_m"][d, e]),
                          "distance_m": float(res["distance_m"][d, e]),
                          "time_s": float(res["steps"][d, e] * cfg.episode.dt_s),

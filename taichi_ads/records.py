@@ -258,36 +258,48 @@ def write_summary(run_dir: Path, summary: dict) -> None:
     write_atomic(Path(run_dir) / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
-EPISODE_COLUMNS = ("generation", "scenario", "spawn", "max_fitness", "mean_fitness", "max_progress_m",
+EPISODE_COLUMNS = ("generation", "scenario", "route", "spawn", "max_fitness", "mean_fitness", "max_progress_m",
                    "mean_progress_m")
 
 
-def episode_rows(generation: int, labels: list[tuple[str, int]], fitness: np.ndarray,
+def episode_rows(generation: int, labels: list[tuple], fitness: np.ndarray,
                  progress: np.ndarray) -> list[dict]:
-    """history_by_episode.csv rows of one generation: per (scenario, spawn), from (n, E) arrays."""
+    """history_by_episode.csv rows of one generation: per (scenario, route, spawn), from (n, E) arrays."""
     f = np.asarray(fitness, dtype=np.float64)
     p = np.asarray(progress, dtype=np.float64)
-    return [{"generation": int(generation), "scenario": name, "spawn": int(k),
+    return [{"generation": int(generation), "scenario": name, "route": int(r), "spawn": int(k),
              "max_fitness": float(f[:, e].max()), "mean_fitness": float(f[:, e].mean()),
              "max_progress_m": float(p[:, e].max()), "mean_progress_m": float(p[:, e].mean())}
-            for e, (name, k) in enumerate(labels)]
+            for e, (name, r, k) in enumerate(labels)]
 
 
 def episode_history_csv(rows: list[dict]) -> str:
-    return rows_csv(rows, EPISODE_COLUMNS)
+    """history_by_episode.csv; rows a checkpoint kept from before routes were counted are route 0."""
+    return rows_csv([r if "route" in r else {**r, "route": 0} for r in rows], EPISODE_COLUMNS)
 
 
-EVAL_COLUMNS = ("driver", "scenario", "spawn", "fitness", "progress_m", "distance_m", "time_s", "end", "collisions")
+EVAL_COLUMNS = ("driver", "scenario", "route", "spawn", "fitness", "progress_m", "distance_m", "time_s", "end",
+                "collisions")
+EVAL_COLUMNS_BEFORE_ROUTES = tuple(c for c in EVAL_COLUMNS if c != "route")  # eval.csv files written before
+FOLLOWER_DRIVER = "follower"  # eval.csv's `driver` of the reference driver's rows (others: the rank, 0 = best)
 
 
 def read_eval(path: Path) -> list[dict]:
-    """eval.csv rows with numbers as numbers; ValueError saying what is wrong with a damaged one."""
-    ints, floats = ("driver", "spawn", "collisions"), ("fitness", "progress_m", "distance_m", "time_s")
+    """eval.csv rows with numbers as numbers (an older file's rows are route 0; the reference driver's
+    `driver` stays "follower"); ValueError saying what is wrong with a damaged one."""
+    ints, floats = ("route", "spawn", "collisions"), ("fitness", "progress_m", "distance_m", "time_s")
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
-        if tuple(reader.fieldnames or ()) != EVAL_COLUMNS:
+        columns = tuple(reader.fieldnames or ())
+        if columns not in (EVAL_COLUMNS, EVAL_COLUMNS_BEFORE_ROUTES):
             raise ValueError(f"expected the columns {','.join(EVAL_COLUMNS)}")
         try:
-            return [{**r, **{k: int(r[k]) for k in ints}, **{k: float(r[k]) for k in floats}} for r in reader]
+            rows = []
+            for r in reader:
+                r.setdefault("route", "0")
+                driver = r["driver"] if r["driver"] == FOLLOWER_DRIVER else int(r["driver"])
+                rows.append({**r, "driver": driver, **{k: int(r[k]) for k in ints},
+                             **{k: float(r[k]) for k in floats}})
+            return rows
         except (TypeError, ValueError) as exc:
             raise ValueError(f"line {reader.line_num}: {exc}") from None

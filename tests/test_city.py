@@ -306,8 +306,10 @@ def test_explore_on_a_grid_returns_a_loop():
 
 
 def test_explore_without_loops_returns_the_longest_path():
+    from taichi_ads.scenario.routing import DEAD_END_TRIM_M
     rt = explore_route(overpass_map())
-    assert not rt.closed and rt.length_m == pytest.approx(500.0)
+    # 500 m between two dead ends, each end stopping short of the road's end cap
+    assert not rt.closed and rt.length_m == pytest.approx(500.0 - 2 * DEAD_END_TRIM_M)
 
 
 def test_auto_spawn_sits_on_the_widest_road_heading_along_it():

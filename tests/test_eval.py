@@ -20,7 +20,7 @@ from . import ga_reference as ref
 from .conftest import REPO
 from . import sim_helpers as H
 
-EVAL_HEADER = "driver,scenario,spawn,fitness,progress_m,distance_m,time_s,end,collisions"
+EVAL_HEADER = "driver,scenario,route,spawn,fitness,progress_m,distance_m,time_s,end,collisions"
 SMALL = ["population=12", "generations=3", "episode.max_s=12"]
 
 
@@ -102,7 +102,7 @@ def test_aggregate_fitness_is_the_mean_or_min_of_the_separate_episodes():
     both = EpisodeSet(cfg, scenarios, 5, 2)
     both.run(to_field(g))
     per = both.results()["fitness"]
-    assert per.shape == (5, 4) and both.labels == [("ring", 0), ("ring", 1), ("corridor", 0), ("corridor", 1)]
+    assert per.shape == (5, 4) and both.labels == [("ring", 0, 0), ("ring", 0, 1), ("corridor", 0, 0), ("corridor", 0, 1)]
     separate = []
     for name, sc in scenarios:
         for k in range(2):

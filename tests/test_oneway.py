@@ -292,11 +292,12 @@ def test_via_route_against_a_one_way_side_keeps_to_it_and_says_so(tmp_path):
     sc = build(tmp_path, ways, via, closed=True)
     assert route_is_right_way(sc)[0] == 0 and "route_note" not in sc.metadata
     assert sc.route_length_m == pytest.approx(1000.0, rel=0.02)
-    against = build(tmp_path, ways, via[::-1], closed=True)  # clockwise: eastward on North Street
-    bad, on = route_is_right_way(against)
-    assert bad == 0 and on > 10
-    note = against.metadata.get("route_note", "")
-    assert "'North Street'" in note and "against" in note and against.route_length_m > 1000.0
+    # clockwise: eastward on North Street. Keeping to one-way directions, the only way round turns
+    # back at the end of a spur (a U-turn on the spot), which the route check refuses, saying where
+    with pytest.raises(ScenarioError) as e:
+        build(tmp_path, ways, via[::-1], closed=True)
+    assert "turn: " in e.value.message and "'spur 250 0'" in e.value.message and e.value.key == "route"
+    assert "m along the route" in e.value.message
 
 
 def test_via_route_that_cannot_keep_to_one_way_names_the_way(tmp_path):

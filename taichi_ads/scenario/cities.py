@@ -20,7 +20,8 @@ from .paths import cache_dir
 OSM_SUFFIXES = (".osm", ".osm.gz", ".osm.bz2", ".osm.xz", ".osm.pbf", ".pbf", ".json")
 SPEC_KEYS = ("name", "kind", "source", "bbox", "spawn", "route", "waypoint_spacing_m", "credits",
              "description", "layer_height_m", "highway_classes")
-ROUTE_KEYS = ("via", "length_m")  # keys of a `route:` mapping
+ROUTE_KEYS = ("via", "length_m", "random")  # keys of a `route:` mapping
+RANDOM_KEYS = ("count", "length_m", "seed")  # keys of `route.random`
 CREDITS = "© OpenStreetMap contributors"
 
 
@@ -110,6 +111,8 @@ def route_option(route, spec_file: Path, to_xy) -> tuple:
             if key not in ROUTE_KEYS:
                 raise ScenarioError(f"unknown key (allowed: {', '.join(ROUTE_KEYS)})", file=str(spec_file),
                                     key=f"route.{key}")
+        if "random" in route:
+            return random_option(route, spec_file)
         if "length_m" in route:
             lo, hi = EXPLORE_LENGTH_RANGE_M
             value = route["length_m"]
@@ -124,8 +127,35 @@ def route_option(route, spec_file: Path, to_xy) -> tuple:
         if isinstance(route.get("via"), list) and len(route["via"]) >= 2:
             pts = [_latlon(v, spec_file, f"route.via[{n}]") for n, v in enumerate(route["via"])]
             return ("via", [to_xy(p) for p in pts])
-    raise ScenarioError("expected explore, {length_m: M} (an explored loop of about M metres) or "
-                        "{via: [[lat, lon], ...]} with at least 2 points", file=str(spec_file), key="route")
+    raise ScenarioError("expected explore, {length_m: M} (an explored loop of about M metres), "
+                        "{via: [[lat, lon], ...]} with at least 2 points or {random: {count: N, length_m: L, seed: S}}",
+                        file=str(spec_file), key="route")
+
+
+def random_option(route: dict, spec_file) -> tuple:
+    """`route: {random: {count: N, length_m: L, seed: S}}` as build_city's ("random", N, L, S)."""
+    from .random_routes import RANDOM_COUNT_RANGE, RANDOM_LENGTH_RANGE_M
+
+    if len(route) > 1:
+        raise ScenarioError("random routes take no other route keys", file=str(spec_file), key="route")
+    r = route["random"]
+    if not isinstance(r, dict):
+        raise ScenarioError("expected {count: N, length_m: L, seed: S}", file=str(spec_file), key="route.random")
+    for key in r:
+        if key not in RANDOM_KEYS:
+            raise ScenarioError(f"unknown key (allowed: {', '.join(RANDOM_KEYS)})", file=str(spec_file),
+                                key=f"route.random.{key}")
+
+    def number(key, default, lo, hi, whole):
+        v = r.get(key, default)
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and lo <= v <= hi
+        if not ok or (whole and v != int(v)):
+            kind = "a whole number" if whole else "a number"
+            raise ScenarioError(f"expected {kind} from {lo:g} to {hi:g}, got {v!r}", file=str(spec_file),
+                                key=f"route.random.{key}")
+        return int(v) if whole else float(v)
+    return ("random", number("count", 10, *RANDOM_COUNT_RANGE, True),
+            number("length_m", 500.0, *RANDOM_LENGTH_RANGE_M, False), number("seed", 0, 0, 2**31 - 1, True))
 
 
 def build_osm_scenario(spec: dict, spec_file) -> Scenario:

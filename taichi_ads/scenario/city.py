@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import shapely
@@ -29,6 +29,8 @@ from .level_area import buffer_ways, clean_area
 from .roads import RoadMap
 from .explore import auto_spawn, explore_route
 from .oneway import piece_under, way_pieces, wrong_way
+from .route_check import RouteCheck, check_route
+from .random_routes import random_routes, route_spawn
 from .routing import WayIndex, road_graph, route_via, snap_spawn
 
 CREDITS = "© OpenStreetMap contributors"
@@ -402,16 +404,36 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     pieces, piece_way = way_pieces(index, levels.level, levels.crossings, heights)
 
     graph = road_graph(index)
+    checker = RouteChecker(walls, np.vstack(verts), np.vstack(faces).astype(np.int32), index, cell_m)
     kind = route[0] if route else None
     if kind == "via":
         rt = route_via(roadmap, route[1], spacing_m, z_of=heights, index=index, graph=graph)
+        failures = checker(rt).failures
+        if failures:
+            more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
+            raise ScenarioError(f"the route is not drivable: {failures[0].describe()}{more}",
+                                file=roadmap.source, key="route")
+    elif kind == "random":
+        count, length_m, seed = route[1], route[2], route[3]
+        routes = random_routes(roadmap, count, length_m, seed, spacing_m, z_of=heights, index=index, graph=graph,
+                               accept=lambda r: checker(r).ok)
+        rt = routes[0]
     elif kind == "explore":
         rt = explore_route(roadmap, spacing_m, z_of=heights, index=index, graph=graph,
+                           accept=lambda r: checker(r).ok,
                            **({"length_m": float(route[1])} if len(route) > 1 else {}))
     else:
-        raise ScenarioError(f"route must be ('via', points) or ('explore',), not {route!r}",
-                            file=roadmap.source, key="route")
-    if spawn and spawn[0] == "auto":
+        raise ScenarioError(f"route must be ('via', points), ('explore',) or ('random', count, length_m, seed), "
+                            f"not {route!r}", file=roadmap.source, key="route")
+    if kind != "random":
+        routes = [rt]
+    check = checker(rt)
+    if not check.ok:  # explore found no candidate that passes: say so, `scenario check` exits 1
+        rt = replace(rt, note=(rt.note + "; " if rt.note else "") + "fails the route check: "
+                     + "; ".join(f.describe() for f in check.failures[:3]))
+    if kind == "random":  # each route starts at its own start
+        spawns = route_spawn(rt)[None, :]
+    elif spawn and spawn[0] == "auto":
         spawns = auto_spawn(roadmap, route=rt, z_of=heights, index=index)
     elif spawn and len(spawn) == 3:
         spawns = snap_spawn(roadmap, float(spawn[0]), float(spawn[1]), float(spawn[2]), z_of=heights,
@@ -437,10 +459,39 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
                 layer_height_m=layer_height_m, build_s=round(time.perf_counter() - t0, 3))
     if rt.note:
         meta["route_note"] = rt.note
+    meta["route_check"] = check_summary(check)
+    if kind == "random":
+        meta["routes"] = {"count": len(routes), "length_m": [round(r.length_m, 1) for r in routes],
+                          "seed": int(route[3])}
     return Scenario(name=name, walls=walls, vertices=np.vstack(verts),
                     faces=np.vstack(faces).astype(np.int32),
                     route=rt.waypoints, route_closed=rt.closed, spawns=spawns, metadata=meta, cell_m=cell_m,
-                    way_pieces=pieces)
+                    way_pieces=pieces, more_routes=tuple((r.waypoints, r.closed, route_spawn(r)) for r in routes[1:]))
+
+
+class RouteChecker:
+    """`route_check.check_route` of candidate routes over one map's walls and surface, naming the street
+    of each failure: explore skips the candidates it fails, a via route that fails is an error."""
+
+    def __init__(self, walls, vertices, faces, index: WayIndex, cell_m: float):
+        # the route is a placeholder: the checks read the map and the candidate route only
+        self.map = Scenario(name="check", walls=walls, vertices=vertices, faces=faces,
+                            route=vertices[:2].copy(), route_closed=False, spawns=np.zeros((1, 4)), cell_m=cell_m)
+        self.index = index
+
+    def street_of(self, xy) -> str:
+        return self.index.name(self.index.nearest(xy)[0])
+
+    def __call__(self, rt) -> RouteCheck:
+        return check_route(self.map, rt.waypoints, rt.closed, street_of=self.street_of)
+
+
+def check_summary(check: RouteCheck) -> dict:
+    """The route check as scenario metadata: each check's worst value and the failures, described."""
+    return {"ok": check.ok, "min_clearance_m": round(check.min_clearance_m, 3) if np.isfinite(check.min_clearance_m)
+            else None, "max_grade_pct": round(100 * check.max_grade, 2),
+            "max_level_gap_m": round(check.max_level_gap_m, 3) if np.isfinite(check.max_level_gap_m) else None,
+            "max_turn_deg": round(check.max_turn_deg, 1), "failures": [f.describe() for f in check.failures]}
 
 
 def city_parts(roadmap: RoadMap, layer_height_m: float = LAYER_HEIGHT_M, ramp_m: float = RAMP_M):

@@ -9,7 +9,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -115,12 +115,30 @@ class Scenario:
     # (n_pieces, 8) f64 the one-way rule's way pieces: x0, y0, x1, y1 [m] (the allowed direction),
     # z_min, z_max [m], half width [m], oneway (1, or 0: two-way or a junction area); see scenario.oneway
     way_pieces: np.ndarray = field(default_factory=lambda: np.zeros((0, 8)))
+    # routes 1, 2, ... of a scenario with several (`route: {random: ...}`), each (waypoints (n, 3) f64
+    # [m], closed, spawn (4,) f64 x, y, z [m], heading [rad]); route 0 is `route`, `route_closed`, spawns[0]
+    more_routes: tuple = ()
 
     def __post_init__(self):
         if len(self.route) < 2:
             raise ValueError("a route needs at least 2 waypoints")
         if len(self.spawns) < 1:
             raise ValueError("a scenario needs at least one spawn pose")
+        if any(len(wp) < 2 for wp, _, _ in self.more_routes):
+            raise ValueError("a route needs at least 2 waypoints")
+
+    @property
+    def n_routes(self) -> int:
+        return 1 + len(self.more_routes)
+
+    def with_route(self, r: int) -> "Scenario":
+        """This map with route r as its only route (route 0: this scenario unchanged). The arrays are
+        shared, not copied."""
+        if r == 0:
+            return self if not self.more_routes else replace(self, more_routes=())
+        wp, closed, spawn = self.more_routes[r - 1]
+        return replace(self, route=wp, route_closed=bool(closed), spawns=np.asarray(spawn, np.float64).reshape(1, 4),
+                       more_routes=())
 
     # ------------------------------------------------------------ derived, cached
 
@@ -152,6 +170,9 @@ class Scenario:
             h.update(f"{name}{arr.dtype}{arr.shape}".encode())
             h.update(arr.tobytes())
         h.update(repr((self.route_closed, float(self.cell_m))).encode())
+        for wp, closed, spawn in self.more_routes:  # absent on a one-route map: its digest is unchanged
+            h.update(np.ascontiguousarray(wp, np.float64).tobytes() + repr(bool(closed)).encode()
+                     + np.ascontiguousarray(spawn, np.float64).tobytes())
         return h.hexdigest()
 
     @property
@@ -210,8 +231,14 @@ class Scenario:
         buf = io.BytesIO()
         meta = {"name": self.name, "route_closed": self.route_closed, "cell_m": self.cell_m,
                 "metadata": self.metadata}
+        more = {}
+        if self.more_routes:
+            more = {"more_routes_xyz": np.vstack([wp for wp, _, _ in self.more_routes]),
+                    "more_routes_n": np.array([len(wp) for wp, _, _ in self.more_routes], np.int64),
+                    "more_routes_closed": np.array([bool(c) for _, c, _ in self.more_routes]),
+                    "more_routes_spawn": np.array([np.asarray(s, np.float64).reshape(4) for _, _, s in self.more_routes])}
         np.savez_compressed(buf, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
-                            **{k: getattr(self, k) for k in self._ARRAYS})
+                            **{k: getattr(self, k) for k in self._ARRAYS}, **more)
         return buf.getvalue()
 
     @classmethod
@@ -219,5 +246,9 @@ class Scenario:
         with np.load(io.BytesIO(data)) as z:
             meta = json.loads(z["meta"].tobytes().decode())
             arrays = {k: z[k] for k in cls._ARRAYS if k in z}  # way_pieces came later
+            more = ()
+            if "more_routes_n" in z:
+                parts = np.split(z["more_routes_xyz"], np.cumsum(z["more_routes_n"])[:-1])
+                more = tuple((wp, bool(c), s) for wp, c, s in zip(parts, z["more_routes_closed"], z["more_routes_spawn"]))
         return cls(name=meta["name"], route_closed=meta["route_closed"], cell_m=meta["cell_m"],
-                   metadata=meta["metadata"], **arrays)
+                   metadata=meta["metadata"], more_routes=more, **arrays)

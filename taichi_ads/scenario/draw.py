@@ -50,11 +50,12 @@ def _draw_ways(ax, ways) -> list:
 
 
 def draw_scenario(scenario: Scenario, out_png, label_every: int = 10, ways=None,
-                  level_height_m: float = 6.0) -> Path:
+                  level_height_m: float = 6.0, marks=(), title: str | None = None) -> Path:
     """Write a PNG of the scenario; every `label_every`-th waypoint carries its index.
 
     ways: optional [(xy (n, 2), width_m, highway class, level)] to colour roads by class; walls
-    and roads of higher levels (bridges) are drawn above what they cross.
+    and roads of higher levels (bridges) are drawn above what they cross. marks: [(x, y, label)]
+    drawn as red crosses (the route check's failures).
     """
     xmin, ymin, xmax, ymax = scenario.bounds
     span = max(xmax - xmin, ymax - ymin, 1.0)
@@ -92,6 +93,12 @@ def draw_scenario(scenario: Scenario, out_png, label_every: int = 10, ways=None,
     ax.plot(scenario.spawns[:, 0], scenario.spawns[:, 1], "o", color="tab:red", ms=5, zorder=top + 2,
             label="spawn")
 
+    for n, (x, y, label) in enumerate(marks):
+        ax.plot([x], [y], "x", color="red", ms=11, mew=2.5, zorder=top + 3,
+                label="route check fails" if n == 0 else None)
+        ax.annotate(label, (x, y), xytext=(6, -10), textcoords="offset points", fontsize=7, color="red",
+                    zorder=top + 3)
+
     pad = 0.05 * span
     ax.set_xlim(xmin - pad, xmax + pad)
     ax.set_ylim(ymin - pad, ymax + pad)
@@ -99,7 +106,7 @@ def draw_scenario(scenario: Scenario, out_png, label_every: int = 10, ways=None,
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     loop = "loop" if scenario.route_closed else "open"
-    ax.set_title(f"{scenario.name}: route {scenario.route_length_m:.0f} m ({loop}, "
+    ax.set_title(title or f"{scenario.name}: route {scenario.route_length_m:.0f} m ({loop}, "
                  f"{len(route)} waypoints), {len(scenario.walls)} walls")
     handles, _ = ax.get_legend_handles_labels()
     ax.legend(handles=handles + class_handles, loc="upper right", fontsize=7)

@@ -21,7 +21,7 @@ from shapely.geometry import Point
 
 from ..errors import ScenarioError
 from .roads import RoadMap
-from .routing import Route, WayIndex, _finish, _flat, _path_points, directed, drivable, road_graph
+from .routing import Route, WayIndex, _finish, _flat, _path_points, directed, drivable, road_graph, trim_dead_ends
 
 # ---------------------------------------------------------------- explored routes
 
@@ -406,23 +406,27 @@ def _find_loops(arcs: _Arcs, seeds, target: float, steps: int, deadline: float, 
 
 
 def _route_of(index, g, arcs: _Arcs, walk, closed: bool, spacing_m: float, z_of) -> Route:
-    points = _path_points(index, g, arcs.nodes(walk), z_of)
-    return _finish(points[:-1] if closed else points, spacing_m, closed)
+    nodes = arcs.nodes(walk)
+    points = _path_points(index, g, nodes, z_of)
+    return _finish(points[:-1] if closed else trim_dead_ends(points, g, nodes), spacing_m, closed)
 
 
-def _first_drivable(index, g, arcs, found: dict, closed: bool, spacing_m, z_of) -> Route | None:
-    """The best-scoring candidate whose resampled route has no turn above MAX_TURN_DEG."""
+def _first_drivable(index, g, arcs, found: dict, closed: bool, spacing_m, z_of, accept=None) -> Route | None:
+    """The best-scoring candidate whose resampled route has no turn above MAX_TURN_DEG and that
+    `accept` (the builder's route check, when given) passes."""
     for _, walk in sorted(found.values())[:EXPLORE_CHECKS]:
         rt = _route_of(index, g, arcs, walk, closed, spacing_m, z_of)
-        if max_turn_deg(rt.waypoints, closed) <= MAX_TURN_DEG:
+        if max_turn_deg(rt.waypoints, closed) <= MAX_TURN_DEG and (accept is None or accept(rt)):
             return rt
     return None
 
 
 def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float = EXPLORE_LENGTH_M,
-                  centre=None, z_of=_flat, index: WayIndex | None = None, graph: nx.Graph | None = None) -> Route:
+                  centre=None, z_of=_flat, index: WayIndex | None = None, graph: nx.Graph | None = None,
+                  accept=None) -> Route:
     """A route a car can drive near the centre: the best loop of about length_m with no turn above
     MAX_TURN_DEG, on wide roads with few junction turns; else the best open path, saying so in `note`.
+    accept: Route -> bool, the builder's route check (`route_check`); a candidate it fails is skipped.
 
     Loops are met in the middle from the widest chains nearest the centre, open paths walked
     depth-first from them, all within EXPLORE_RADIUS_M (or 0.6 x length_m) of the centre;
@@ -462,7 +466,7 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
             loops[frozenset([c])] = (_score(arcs.len[i], arcs.wl[i], arcs.minor[i], 0, length_m)
                                      + THIN_COST * thin, (i,))
     _find_loops(arcs, seeds, length_m, EXPLORE_BUDGET, t0 + EXPLORE_LOOP_SHARE * EXPLORE_BUDGET_S, loops)
-    loop = _first_drivable(index, g, arcs, loops, True, spacing_m, z_of)
+    loop = _first_drivable(index, g, arcs, loops, True, spacing_m, z_of, accept)
     if loop is not None and abs(loop.length_m / length_m - 1.0) <= EXPLORE_TOLERANCE:
         return loop
     off_target = loop and replace(loop, note=f"no drivable loop of about {length_m:.0f} m near the centre; "
@@ -486,7 +490,7 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
         ext = min(back_paths.values(), default=(0.0, (start,)))[1]
         longer = tuple(i ^ 1 for i in reversed(ext[1:])) + tuple(walk)
         paths[frozenset(i >> 1 for i in longer)] = (best[0] - 1.0, longer)  # checked first
-    path = _first_drivable(index, g, arcs, paths, False, spacing_m, z_of)
+    path = _first_drivable(index, g, arcs, paths, False, spacing_m, z_of, accept)
     if path is not None and (loop is None or path.length_m > loop.length_m):
         why = "found" if loop is None else f"longer than {loop.length_m:.0f} m"
         return replace(path, note=f"no drivable loop {why} near the centre; using an open path of "
@@ -503,7 +507,7 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
     if a == b:
         raise ScenarioError("the road network near the centre has no path to drive", file=roadmap.source,
                             key="route")
-    rt = _finish(_path_points(index, g, sweep[b], z_of), spacing_m, False)
+    rt = _finish(trim_dead_ends(_path_points(index, g, sweep[b], z_of), g, sweep[b]), spacing_m, False)
     return replace(rt, note=f"no loop or path without sharp turns near the centre; using an open path of "
                             f"{rt.length_m:.0f} m that turns by up to {max_turn_deg(rt.waypoints, False):.0f} degrees")
 

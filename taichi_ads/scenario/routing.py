@@ -143,6 +143,23 @@ def _path_points(index: WayIndex, g: nx.Graph, path, z_of) -> np.ndarray:
     return np.vstack(out)
 
 
+DEAD_END_TRIM_M = 8.0  # an open route stops this short of a dead end's cap: half a car, 1 m and a margin [m]
+
+
+def trim_dead_ends(points: np.ndarray, g: nx.Graph, path: list, trim_m: float = DEAD_END_TRIM_M) -> np.ndarray:
+    """An open route's points without the last trim_m before each end that is a dead end (a node of
+    one edge): the road ends in a wall there, which a car started or stopped on the end would touch."""
+    pts = np.asarray(points, dtype=np.float64)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts[:, :2], axis=0), axis=1))])
+    lo = trim_m if g.has_node(path[0]) and g.degree(path[0]) == 1 else 0.0
+    hi = s[-1] - (trim_m if g.has_node(path[-1]) and g.degree(path[-1]) == 1 else 0.0)
+    if hi - lo < 2.0 * trim_m:
+        return pts
+    inner = pts[(s > lo) & (s < hi)]
+    ends = [np.array([np.interp(q, s, pts[:, c]) for c in range(3)]) for q in (lo, hi)]
+    return np.vstack([ends[0], inner, ends[1]])
+
+
 def _finish(points: np.ndarray, spacing_m: float, closed: bool) -> Route:
     keep = np.concatenate([[True], np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1) > 1e-9])
     wp = resample_route(points[keep], spacing_m, closed)

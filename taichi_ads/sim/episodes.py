@@ -43,7 +43,7 @@ class EpisodeSet:
         # recordings and the live view show the first scenario from its first spawn
         self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0)
                          for n, ((_, sc), sp) in enumerate(zip(scenarios, self.spawn_sets))]
-        self.labels = [(name, k) for name in self.names for k in range(self.n_spawns)]  # (scenario, spawn)
+        self.labels = [(name, 0, k) for name in self.names for k in range(self.n_spawns)]  # (scenario, route, spawn)
         self._idle: np.ndarray | None = None  # what set_idle last uploaded (the fields start all 0)
 
     @property

@@ -20,6 +20,7 @@ from ..config import RunConfig
 from ..scenario.core import Scenario
 from .contact import ContactFields
 from .fitness import FitnessFields
+from .follower import Follower
 from .observe import Observer
 from .policy import PolicyFields
 from .sensors import SensorFields
@@ -56,6 +57,8 @@ class Rollout:
         # constants baked into the kernels
         self.dt = float(cfg.episode.dt_s)
         self.observer = Observer(cfg)
+        self.uses_follower = cfg.policy == "follower"  # policy: follower ignores the genome
+        self.follower = Follower(cfg) if self.uses_follower else None
         # rules.oneway: freeze: heading against a one-way piece freezes (a map without one has no pieces)
         self.oneway_freeze = cfg.rules.oneway == "freeze" and self.track.n_pieces > 0
 
@@ -114,7 +117,11 @@ class Rollout:
         """One physics step of car i, stage by stage."""
         v, tr = self.vehicles, self.track
         self.observer.observe(i, tr, v, self.sensors, self.fitness_fields, self.policy)  # observe
-        steer, accel = self.policy.forward(self.genomes, i)  # act
+        steer, accel = 0.0, 0.0  # act
+        if ti.static(self.uses_follower):
+            steer, accel = self.follower.act(i, tr, v, self.fitness_fields, self.observer)
+        else:
+            steer, accel = self.policy.forward(self.genomes, i)
         px, py, ph = v.x[i], v.y[i], v.heading[i]
         v.drive_on(i, tr, steer, accel, self.dt)  # integrate
         hit = self.contacts.collide(i, tr, v, px, py, ph, keep_driving)  # collide (bench: the wall stops it)

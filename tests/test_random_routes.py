@@ -1,0 +1,95 @@
+"""Random routes (`route: {random: {count, length_m, seed}}`): drawn from the seed alone, each one
+checked, keeping one-way directions, kept with the scenario."""
+
+import numpy as np
+import pytest
+
+from taichi_ads.errors import ScenarioError
+from taichi_ads.scenario import cities
+from taichi_ads.scenario.city import build_city
+from taichi_ads.scenario.core import Scenario
+from taichi_ads.scenario.oneway import wrong_way
+from taichi_ads.scenario.routing import DEAD_END_TRIM_M
+from taichi_ads.scenario.route_check import check_route
+from taichi_ads.scenario.store import load_scenario
+
+from .test_route_check import _grid_map
+
+
+def _one_way_grid():
+    """The 4 x 4 grid with row 2 one-way eastbound."""
+    rm = _grid_map()
+    ways = [w if w.name != "Row 2" else type(w)(**{**w.__dict__, "oneway": True}) for w in rm.ways]
+    return type(rm)(rm.source, 0.0, 0.0, ways)
+
+
+def test_random_routes_repeat_from_the_seed_and_each_passes_the_check():
+    rm = _one_way_grid()
+    a = build_city(rm, name="g", route=("random", 6, 600.0, 3))
+    b = build_city(rm, name="g", route=("random", 6, 600.0, 3))
+    c = build_city(rm, name="g", route=("random", 6, 600.0, 4))
+    assert a.n_routes == 6 and a.digest == b.digest and a.digest != c.digest
+    lengths = []
+    for r in range(a.n_routes):
+        one = a.with_route(r)
+        assert one.n_routes == 1 and not one.route_closed
+        assert check_route(one).ok
+        lengths.append(one.route_length_m)
+        # starts on its first waypoint heading along the route
+        x, y, z, h = one.spawns[0]
+        d = one.route[1, :2] - one.route[0, :2]
+        assert (x, y) == tuple(one.route[0, :2]) and abs(np.arctan2(d[1], d[0]) - h) < 0.2
+        # never against the one-way row
+        mid = 0.5 * (one.route[1:] + one.route[:-1])
+        heading = np.arctan2(*(one.route[1:, 1::-1] - one.route[:-1, 1::-1]).T)
+        assert not any(wrong_way(a.way_pieces, p[0], p[1], p[2], hh) for p, hh in zip(mid, heading))
+    # 600 m each, less the trim where one starts at a dead end (the resampled line cuts no corner here)
+    assert all(600.0 - DEAD_END_TRIM_M - 1e-6 <= x <= 600.0 + 1e-6 for x in lengths), lengths
+
+
+def test_routes_survive_the_cache_file():
+    sc = build_city(_grid_map(), name="g", route=("random", 3, 500.0, 1))
+    back = Scenario.from_npz_bytes(sc.to_npz_bytes())
+    assert back.n_routes == 3 and back.digest == sc.digest
+    for r in range(3):
+        assert np.array_equal(back.with_route(r).route, sc.with_route(r).route)
+        assert np.array_equal(back.with_route(r).spawns, sc.with_route(r).spawns)
+    one = build_city(_grid_map(), name="g", route=("explore", 1000.0))
+    assert Scenario.from_npz_bytes(one.to_npz_bytes()).n_routes == 1
+
+
+def test_asking_for_more_than_the_map_holds_says_how_many_were_found():
+    with pytest.raises(ScenarioError) as e:
+        build_city(_grid_map(n=2, block=120.0), name="g", route=("random", 3, 5000.0, 1))
+    assert "found only 0 of 3" in e.value.line() and e.value.key == "route.random"
+
+
+@pytest.mark.parametrize("route, key", [
+    ({"random": {"count": 0}}, "route.random.count"),
+    ({"random": {"count": 2.5}}, "route.random.count"),
+    ({"random": {"length_m": 10}}, "route.random.length_m"),
+    ({"random": {"seed": -1}}, "route.random.seed"),
+    ({"random": {"lenght_m": 500}}, "route.random.lenght_m"),
+    ({"random": 5}, "route.random"),
+    ({"random": {}, "via": [[0, 0], [1, 1]]}, "route"),
+])
+def test_bad_random_blocks_name_the_key(route, key, tmp_path):
+    with pytest.raises(ScenarioError) as e:
+        cities.route_option(route, tmp_path / "x.yaml", lambda p: p)
+    assert e.value.key == key
+
+
+def test_defaults_of_the_random_block():
+    assert cities.route_option({"random": {}}, "x.yaml", None) == ("random", 10, 500.0, 0)
+
+
+@pytest.mark.shared
+def test_twenty_routes_of_500_m_on_an_unseen_city(shared_osm_dir, tmp_path):
+    spec = tmp_path / "austin_routes.yaml"
+    spec.write_text(f"name: austin_routes\nkind: osm\nsource: {shared_osm_dir / 'austin_downtown.osm'}\n"
+                    "route: {random: {count: 20, length_m: 500, seed: 1}}\n")
+    sc = load_scenario(spec, use_cache=False)
+    assert sc.n_routes == 20 and len(sc.metadata["routes"]["length_m"]) == 20
+    starts = {tuple(np.round(sc.with_route(r).route[0, :2])) for r in range(20)}
+    assert len(starts) >= 15  # drawn all over the map, not one route twenty times
+    assert all(check_route(sc.with_route(r)).ok for r in range(20))
