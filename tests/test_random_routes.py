@@ -93,3 +93,39 @@ def test_twenty_routes_of_500_m_on_an_unseen_city(shared_osm_dir, tmp_path):
     starts = {tuple(np.round(sc.with_route(r).route[0, :2])) for r in range(20)}
     assert len(starts) >= 15  # drawn all over the map, not one route twenty times
     assert all(check_route(sc.with_route(r)).ok for r in range(20))
+
+
+def _drive(cfg, sc, routes, spawns, genomes):
+    import taichi as ti
+
+    from taichi_ads.scenario.spawns import episode_starts
+    from taichi_ads.sim.rollout import Rollout
+    ro = Rollout(cfg, sc, len(genomes), spawns=episode_starts(sc, routes, spawns))
+    g = ti.field(ti.f32, shape=genomes.shape)
+    g.from_numpy(genomes)
+    ro.run(g)
+    return ro.episodes()
+
+
+def test_every_route_of_a_map_drives_in_one_rollout_as_it_does_alone():
+    from taichi_ads.sim.policy import genome_size
+
+    from . import sim_helpers as H
+    sc = build_city(_grid_map(), name="g", route=("random", 4, 400.0, 2))
+    cfg = H.cfg(navigator={"kind": "route"}, episode={"max_s": 30.0})
+    genomes = np.random.default_rng(5).uniform(-1, 1, (6, genome_size(cfg.layer_sizes))).astype(np.float32)
+    together = _drive(cfg, sc, [0, 1, 2, 3], 2, genomes)  # (genomes, 4 routes x 2 spawns)
+    for r in range(4):
+        alone = _drive(cfg, sc, [r], 2, genomes)
+        for key in ("fitness", "progress_m", "steps", "end"):
+            assert np.array_equal(together[key][:, 2 * r:2 * r + 2], alone[key]), (r, key)
+    # route r of the map is the map with route r as its only one, to float rounding (the one-route
+    # map's kernels bake its sizes in as constants)
+    fcfg = H.cfg(policy="follower", episode={"max_s": 30.0})
+    zero = np.zeros((1, genome_size(fcfg.layer_sizes)), np.float32)
+    many = _drive(fcfg, sc, [0, 1, 2, 3], 1, zero)
+    for r in range(4):
+        one = _drive(fcfg, sc.with_route(r), [0], 1, zero)
+        assert many["end"][0, r] == one["end"][0, 0]
+        assert many["progress_m"][0, r] == pytest.approx(one["progress_m"][0, 0], abs=0.05)
+        assert many["progress_m"][0, r] > 100.0  # the follower drives each route

@@ -20,11 +20,15 @@ HEADING_SPAN_M = 5.0  # the heading is the route's direction over +-5 m around t
 
 @dataclass(frozen=True)
 class SpawnSet:
-    """K start poses and the route segment each projects onto (the progress origin)."""
+    """K start poses, the route each follows and the segment of it each projects onto (the progress origin)."""
 
     poses: np.ndarray  # (K, 4) f64 x, y, z [m], heading [rad, 0 = east, ccw]
-    segments: np.ndarray  # (K,) i32 route segment under each pose
-    route_s: np.ndarray  # (K,) f64 arc length of each pose along the route [m]
+    segments: np.ndarray  # (K,) i32 segment of its route under each pose
+    route_s: np.ndarray  # (K,) f64 arc length of each pose along its route [m]
+    routes: np.ndarray | None = None  # (K,) i32 the scenario's route each pose follows (None: route 0)
+
+    def route_of(self) -> np.ndarray:
+        return np.zeros(len(self.poses), np.int32) if self.routes is None else np.asarray(self.routes, np.int32)
 
 
 def project_on_route(sc: Scenario, x: float, y: float) -> tuple[int, float]:
@@ -55,6 +59,14 @@ def heading_at(sc: Scenario, s: float) -> float:
     return float(np.arctan2(p1[1] - p0[1], p1[0] - p0[0]))
 
 
+def episode_starts(sc: Scenario, routes, k: int) -> SpawnSet:
+    """K poses along each of the given routes of the scenario (`route_spawns` of each), route-major:
+    start r_index * K + spawn."""
+    sets = [route_spawns(sc.with_route(int(r)), k) for r in routes]
+    return SpawnSet(np.vstack([s.poses for s in sets]), np.concatenate([s.segments for s in sets]).astype(np.int32),
+                    np.concatenate([s.route_s for s in sets]), np.repeat(np.asarray(routes, np.int32), k))
+
+
 def route_spawns(sc: Scenario, k: int) -> SpawnSet:
     """K poses spread evenly along the route; pose 0 is the scenario's own spawn, unchanged.
 
@@ -63,6 +75,8 @@ def route_spawns(sc: Scenario, k: int) -> SpawnSet:
     """
     if not 1 <= k <= MAX_SPAWNS:
         raise ValueError(f"spawns must be 1 to {MAX_SPAWNS}, got {k}")
+    if sc.more_routes:
+        sc = sc.with_route(0)
     spawn = np.asarray(sc.spawns[0], dtype=np.float64)
     seg0, s0 = project_on_route(sc, spawn[0], spawn[1])
     poses, segments, arc = [spawn], [seg0], [s0]

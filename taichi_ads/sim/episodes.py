@@ -1,8 +1,9 @@
-"""`EpisodeSet`: every genome on every (scenario, spawn) episode of a generation or an evaluation.
+"""`EpisodeSet`: every genome on every (scenario, route, spawn) episode of a generation or an evaluation.
 
-One `Rollout` per scenario holds n_genomes x K cars (slot = genome x K + spawn), so all spawns of a
-scenario drive in the same fused launches. Per-episode results come back as (n_genomes, E) arrays,
-episodes ordered scenario-major then spawn; a genome's fitness is their mean or min. A car's
+One `Rollout` per scenario holds n_genomes x R x K cars for its R routes and K spawns (slot = genome
+x R K + route index x K + spawn), so all routes and spawns of a map drive in the same fused launches
+on one uploaded track. Per-episode results come back as (n_genomes, E) arrays, episodes ordered
+scenario-major, then route, then spawn; a genome's fitness is their mean or min. A car's
 computation reads only its own state, so each episode's result equals that episode driven alone.
 Composes `sim.rollout`; never imports `ga/`.
 """
@@ -13,7 +14,7 @@ import numpy as np
 
 from ..config import RunConfig
 from ..scenario.core import Scenario
-from ..scenario.spawns import route_spawns
+from ..scenario.spawns import episode_starts
 from .rollout import Rollout
 from .vehicles import STILL_GOING
 
@@ -34,16 +35,19 @@ class EpisodeSet:
     """The scenarios and spawns one population drives, one Rollout per scenario."""
 
     def __init__(self, cfg: RunConfig, scenarios: list[tuple[str, Scenario]], n_genomes: int, n_spawns: int,
-                 record: bool = False):
+                 record: bool = False, max_routes: int | None = None):
+        """max_routes: drive at most the first this many routes of each scenario (default: all)."""
         self.cfg = cfg
         self.n_genomes = int(n_genomes)
         self.n_spawns = int(n_spawns)
         self.names = [name for name, _ in scenarios]
-        self.spawn_sets = [route_spawns(sc, self.n_spawns) for _, sc in scenarios]
-        # recordings and the live view show the first scenario from its first spawn
+        self.routes = [list(range(min(sc.n_routes, max_routes or sc.n_routes))) for _, sc in scenarios]
+        self.spawn_sets = [episode_starts(sc, routes, self.n_spawns) for (_, sc), routes in zip(scenarios, self.routes)]
+        # recordings and the live view show the first scenario from its first route and spawn
         self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0)
                          for n, ((_, sc), sp) in enumerate(zip(scenarios, self.spawn_sets))]
-        self.labels = [(name, 0, k) for name in self.names for k in range(self.n_spawns)]  # (scenario, route, spawn)
+        self.labels = [(name, r, k) for name, routes in zip(self.names, self.routes)
+                       for r in routes for k in range(self.n_spawns)]  # (scenario, route, spawn)
         self._idle: np.ndarray | None = None  # what set_idle last uploaded (the fields start all 0)
 
     @property

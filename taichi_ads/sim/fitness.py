@@ -21,7 +21,7 @@ class FitnessFields:
     """Route position, progress, stall window and fitness per car."""
 
     STATE = ("segment", "laps", "s_now", "progress", "window_progress", "window_steps", "fitness",
-             "offset")
+             "offset", "route")
 
     def __init__(self, cfg: RunConfig, n_cars: int):
         self.n_cars = n_cars
@@ -29,7 +29,8 @@ class FitnessFields:
         self.stall_steps = max(1, int(round(cfg.episode.stall_s / cfg.episode.dt_s)))
         self.stall_progress_m = float(cfg.episode.stall_progress_m)
         self.stall_on_fitness = cfg.episode.stall_measure == "fitness"  # the thesis's tool: fitness gained
-        self.segment = ti.field(ti.i32, shape=n_cars)  # (n_cars,) current route segment [-]
+        self.route = ti.field(ti.i32, shape=n_cars)  # (n_cars,) the track route the car follows [-]
+        self.segment = ti.field(ti.i32, shape=n_cars)  # (n_cars,) current segment of its route [-]
         self.laps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) seam crossings, forward positive [-]
         self.s_now = ti.field(ti.f32, shape=n_cars)  # (n_cars,) arc length of the projection [m]
         self.s_start = ti.field(ti.f32, shape=n_cars)  # (n_cars,) arc length at reset [m]
@@ -50,19 +51,21 @@ class FitnessFields:
     # ------------------------------------------------------------ route geometry
 
     @ti.func
-    def _nearest_in_window(self, track: ti.template(), k0, x, y):
-        """(segment, arc length) of the nearest point over segments k0 - WINDOW .. k0 + WINDOW."""
+    def _nearest_in_window(self, track: ti.template(), r, k0, x, y):
+        """(segment, arc length) of the nearest point of route r over its segments k0 - WINDOW .. k0 + WINDOW."""
         best_d2 = ti.f32(1e30)
         best_k, best_s = k0, 0.0
+        n_seg, closed = track.n_seg_of(r), track.closed_of(r)
+        wp0, s0, seg0 = track.wp0_of(r), track.s0_of(r), track.seg0_of(r)
         for dk in ti.static(range(-WINDOW, WINDOW + 1)):
             k = k0 + dk
-            if ti.static(track.route_closed):
-                k = (k + track.n_segments) % track.n_segments
+            if closed:
+                k = (k + n_seg) % n_seg
             else:
-                k = ti.min(ti.max(k, 0), track.n_segments - 1)
-            a = track.route[k]
-            e = track.seg_vec[k]
-            ln = track.seg_len[k]
+                k = ti.min(ti.max(k, 0), n_seg - 1)
+            a = track.route[wp0 + k]
+            e = track.seg_vec[seg0 + k]
+            ln = track.seg_len[seg0 + k]
             px, py = x - a[0], y - a[1]
             t = 0.0
             if ln > 0.0:
@@ -70,40 +73,41 @@ class FitnessFields:
             qx, qy = px - t * e[0], py - t * e[1]
             d2 = qx * qx + qy * qy
             if d2 < best_d2:
-                best_d2, best_k, best_s = d2, k, track.route_s[k] + t * ln
+                best_d2, best_k, best_s = d2, k, track.route_s[s0 + k] + t * ln
         return best_k, best_s
 
     @ti.func
     def _seed_value(self, track: ti.template(), i, x, y):
         """Thesis formula: passed segment lengths + distance from the last passed waypoint,
         negative when the car is nearer the waypoint behind than the one ahead."""
-        k = self.segment[i]
-        nw = track.n_waypoints
-        wp = track.route[k]
+        r, k = self.route[i], self.segment[i]
+        nw, wp0 = track.n_wp_of(r), track.wp0_of(r)
+        wp = track.route[wp0 + k]
         d = ti.sqrt((x - wp[0]) ** 2 + (y - wp[1]) ** 2)
-        ahead = track.route[(k + 1) % nw]
+        ahead = track.route[wp0 + (k + 1) % nw]
         has_behind = True
         kb = k - 1
-        if ti.static(track.route_closed):
+        if track.closed_of(r):
             kb = (k - 1 + nw) % nw
         elif k == 0:
             has_behind = False
             kb = 0
-        behind = track.route[kb]
+        behind = track.route[wp0 + kb]
         if has_behind:
             db = (x - behind[0]) ** 2 + (y - behind[1]) ** 2
             da = (x - ahead[0]) ** 2 + (y - ahead[1]) ** 2
             if db < da:
                 d = -d
-        return self.laps[i] * track.route_length_m + track.route_s[k] + d
+        return self.laps[i] * track.lap_of(r) + track.route_s[track.s0_of(r) + k] + d
 
     # ------------------------------------------------------------ per car
 
     @ti.func
     def reset_car(self, track: ti.template(), i, x, y, spawn_segment):
-        """Car i starting at (x, y) near route segment `spawn_segment`: progress 0 from there."""
+        """Car i starting at (x, y) near segment `spawn_segment` of its route (`route[i]`, set before):
+        progress 0 from there."""
         self.segment[i] = spawn_segment
-        _, s = self._nearest_in_window(track, spawn_segment, x, y)
+        _, s = self._nearest_in_window(track, self.route[i], spawn_segment, x, y)
         self.laps[i] = 0
         self.s_now[i], self.s_start[i] = s, s
         self.progress[i], self.window_progress[i], self.window_steps[i] = 0.0, 0.0, 0
@@ -114,16 +118,18 @@ class FitnessFields:
 
     @ti.func
     def update(self, track: ti.template(), i, x, y):
-        """Project car i at (x, y) onto the route; update progress and fitness."""
-        k, s = self._nearest_in_window(track, self.segment[i], x, y)
-        if ti.static(track.route_closed):
+        """Project car i at (x, y) onto its route; update progress and fitness."""
+        r = self.route[i]
+        k, s = self._nearest_in_window(track, r, self.segment[i], x, y)
+        lap = track.lap_of(r)
+        if track.closed_of(r):
             ds = s - self.s_now[i]
-            if ds < -0.5 * track.route_length_m:
+            if ds < -0.5 * lap:
                 self.laps[i] += 1
-            elif ds > 0.5 * track.route_length_m:
+            elif ds > 0.5 * lap:
                 self.laps[i] -= 1
         self.segment[i], self.s_now[i] = k, s
-        p = self.laps[i] * track.route_length_m + (s - self.s_start[i])
+        p = self.laps[i] * lap + (s - self.s_start[i])
         self.progress[i] = p
         if ti.static(self.seed_formula):
             self.fitness[i] = self._seed_value(track, i, x, y) - self.offset[i]
@@ -134,8 +140,9 @@ class FitnessFields:
     def at_route_end(self, track: ti.template(), i):
         """True once car i is within ROUTE_END_M of an open route's last waypoint (never on a loop)."""
         out = False
-        if ti.static(not track.route_closed):
-            out = self.s_now[i] >= track.route_length_m - ROUTE_END_M
+        r = self.route[i]
+        if not track.closed_of(r):
+            out = self.s_now[i] >= track.lap_of(r) - ROUTE_END_M
         return out
 
     @ti.func

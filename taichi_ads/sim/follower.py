@@ -62,9 +62,9 @@ class Follower:
     def act(self, i, tr: ti.template(), v: ti.template(), fit: ti.template(), observer: ti.template()):
         """(steer, accelerate) of car i in [-1, 1], from its pose and its projection on the route."""
         x, y, h, vx = v.x[i], v.y[i], v.heading[i], v.vx[i]
-        seg, s = fit.segment[i], fit.s_now[i]
-        ax, ay = observer._route_point(tr, seg, s + self.front_m - TANGENT_SPAN_M)
-        bx, by = observer._route_point(tr, seg, s + self.front_m + TANGENT_SPAN_M)
+        seg, s, r = fit.segment[i], fit.s_now[i], fit.route[i]
+        ax, ay = observer._route_point(tr, r, seg, s + self.front_m - TANGENT_SPAN_M)
+        bx, by = observer._route_point(tr, r, seg, s + self.front_m + TANGENT_SPAN_M)
         tx, ty = bx - ax, by - ay
         tn = ti.max(ti.sqrt(tx * tx + ty * ty), _TINY)
         tx, ty = tx / tn, ty / tn
@@ -74,7 +74,7 @@ class Follower:
         steer = ti.min(ti.max(delta / self.max_steer, -1.0), 1.0)
         radius = ti.f32(1e30)
         for n in ti.static(range(len(SPEED_LOOKAHEAD_M))):
-            px, py = observer._route_point(tr, seg, s + SPEED_LOOKAHEAD_M[n])
+            px, py = observer._route_point(tr, r, seg, s + SPEED_LOOKAHEAD_M[n])
             chord = ti.sqrt((px - x) ** 2 + (py - y) ** 2)
             b = self._wrap(ti.atan2(py - y, px - x) - h)
             radius = ti.min(radius, chord / (2.0 * ti.abs(ti.sin(b)) + _TINY))

@@ -61,30 +61,32 @@ class Observer:
         self.n_lookahead = len(self.lookahead)
 
     @ti.func
-    def _route_point(self, tr: ti.template(), k, s_target):
-        """(x, y) on the route at arc length s_target, walking forward from segment k (k's start
+    def _route_point(self, tr: ti.template(), r, k, s_target):
+        """(x, y) on route r at arc length s_target, walking forward from its segment k (k's start
         at or before s_target); a loop wraps, an open route stops at its end."""
+        n_seg, closed, lap = tr.n_seg_of(r), tr.closed_of(r), tr.lap_of(r)
+        wp0, s0, seg0 = tr.wp0_of(r), tr.s0_of(r), tr.seg0_of(r)
         kk, base, t = k, 0.0, s_target
-        if ti.static(not tr.route_closed):
-            t = ti.min(t, tr.route_length_m)
+        if not closed:
+            t = ti.min(t, lap)
         for _ in range(MAX_WALK):
-            if t <= base + tr.route_s[kk + 1]:
+            if t <= base + tr.route_s[s0 + kk + 1]:
                 break
-            if ti.static(tr.route_closed):
+            if closed:
                 kk += 1
-                if kk >= tr.n_segments:
+                if kk >= n_seg:
                     kk = 0
-                    base += tr.route_length_m
+                    base += lap
             else:
-                if kk >= tr.n_segments - 1:
+                if kk >= n_seg - 1:
                     break
                 kk += 1
         u = 0.0
-        ln = tr.seg_len[kk]
+        ln = tr.seg_len[seg0 + kk]
         if ln > 0.0:
-            u = ti.min(ti.max((t - base - tr.route_s[kk]) / ln, 0.0), 1.0)
-        a = tr.route[kk]
-        e = tr.seg_vec[kk]
+            u = ti.min(ti.max((t - base - tr.route_s[s0 + kk]) / ln, 0.0), 1.0)
+        a = tr.route[wp0 + kk]
+        e = tr.seg_vec[seg0 + kk]
         return a[0] + u * e[0], a[1] + u * e[1]
 
     @ti.func
@@ -96,28 +98,29 @@ class Observer:
             policy.set_input(i, k, sensors.distances[i, k] * self.inv_ray)
         n0 = sensors.n_rays + 1
         policy.set_input(i, sensors.n_rays, v.vx[i] * self.inv_speed)
-        seg = fit.segment[i]
+        seg, r = fit.segment[i], fit.route[i]
         if ti.static(self.kind == "turns"):
+            n_seg, seg0 = tr.n_seg_of(r), tr.seg0_of(r)
             for n in ti.static(range(self.n_turns)):
                 turn = 0.0
                 kk = seg + n
-                if ti.static(tr.route_closed):
-                    turn = tr.seg_turn[kk % tr.n_segments]
-                elif kk < tr.n_segments:
-                    turn = tr.seg_turn[kk]
+                if tr.closed_of(r):
+                    turn = tr.seg_turn[seg0 + kk % n_seg]
+                elif kk < n_seg:
+                    turn = tr.seg_turn[seg0 + kk]
                 policy.set_input(i, n0 + n, turn)
         if ti.static(self.kind == "route"):
             x, y, h = v.x[i], v.y[i], v.heading[i]
             s = fit.s_now[i]
             for n in ti.static(range(self.n_lookahead)):
-                px, py = self._route_point(tr, seg, s + self.lookahead[n])
+                px, py = self._route_point(tr, r, seg, s + self.lookahead[n])
                 b = ti.atan2(py - y, px - x) - h
                 b = b - 2.0 * math.pi * ti.floor((b + math.pi) / (2.0 * math.pi))
                 policy.set_input(i, n0 + n, b / math.pi)
             if ti.static(self.offset_scale > 0.0):
-                a = tr.route[seg]
-                e = tr.seg_vec[seg]
-                ln = ti.max(tr.seg_len[seg], 1e-6)
+                a = tr.route[tr.wp0_of(r) + seg]
+                e = tr.seg_vec[tr.seg0_of(r) + seg]
+                ln = ti.max(tr.seg_len[tr.seg0_of(r) + seg], 1e-6)
                 off = (e[0] * (y - a[1]) - e[1] * (x - a[0])) / ln
                 policy.set_input(i, n0 + self.n_lookahead,
                                  ti.min(ti.max(off / self.offset_scale, -1.0), 1.0))

@@ -64,7 +64,8 @@ class Rollout:
 
         self.alive = ti.field(ti.i32, shape=())  # 0-D cars still driving after the last launch
         self.spawn_pose = ti.Vector.field(4, ti.f32, shape=self.n_spawns)  # (K,) x, y, z [m], heading [rad]
-        self.spawn_segment = ti.field(ti.i32, shape=self.n_spawns)  # (K,) route segment of each pose
+        self.spawn_segment = ti.field(ti.i32, shape=self.n_spawns)  # (K,) segment of its route under each pose
+        self.spawn_route = ti.field(ti.i32, shape=self.n_spawns)  # (K,) the track route each pose follows
         self.summary = ti.field(ti.i64, shape=4)  # (4,) longest car steps, car-steps, alive, collisions
         # Taichi 1.7's CPU range-for hands out blocks of >= 512 iterations whatever loop_config says,
         # so 20 cars would run on one thread. Spacing cars CAR_STRIDE iterations apart puts each in
@@ -85,6 +86,7 @@ class Rollout:
         self.sensors.upload()
         self.spawn_pose.from_numpy(np.asarray(spawns.poses, np.float32))
         self.spawn_segment.from_numpy(np.asarray(spawns.segments, np.int32))
+        self.spawn_route.from_numpy(spawns.route_of())
 
     # ------------------------------------------------------------ kernels
 
@@ -98,6 +100,7 @@ class Rollout:
             z, gx, gy = self.track.surface_height_and_grad(x0, y0, z0)
             self.vehicles.z[i] = z
             self.vehicles.slope_x[i], self.vehicles.slope_y[i] = gx, gy
+            self.fitness_fields.route[i] = self.spawn_route[k]
             self.fitness_fields.reset_car(self.track, i, x0, y0, self.spawn_segment[k])
             self.contacts.reset_car(i)
             if self.idle[i // self.n_spawns] != 0:

@@ -179,27 +179,112 @@ class TrackFields:
         self.piece_oneway_cell = ti.field(ti.i32, shape=self.nx * self.ny)
         self._pending.append((self.piece_oneway_cell, oneway_cells(pg, info[:, 3] > 0.5)))
 
-        # route: waypoints, arc length, per-segment vectors and turn angles
-        a, vec, length, turn = _route_arrays(sc)
-        self.route_closed = bool(sc.route_closed)
-        self.n_waypoints = len(sc.route)
-        self.n_segments = len(a)
-        self.route_length_m = float(sc.route_s[-1])
-        self.route = ti.Vector.field(3, ti.f32, shape=self.n_waypoints)  # (n_waypoints,) x, y, z [m]
-        self.route_s = ti.field(ti.f32, shape=len(sc.route_s))  # (n_waypoints + closed,) arc length [m]
+        # routes (a scenario may hold several), concatenated: route r's waypoints start at route_wp0[r],
+        # its arc lengths at route_s0[r] and its segments at route_seg0[r]; kernels index them
+        # locally (segment k of route r is seg_*[route_seg0[r] + k]), so one route reads as before
+        parts = [_route_arrays(sc.with_route(r)) + (sc.with_route(r),) for r in range(sc.n_routes)]
+        self.n_routes = sc.n_routes
+        n_wp = [len(rs.route) for *_, rs in parts]
+        n_s = [len(rs.route_s) for *_, rs in parts]
+        n_seg = [len(a) for a, *_ in parts]
+        self.n_waypoints, self.n_segments = sum(n_wp), sum(n_seg)  # over all routes
+        self.route = ti.Vector.field(3, ti.f32, shape=self.n_waypoints)  # (n_waypoints,) x, y, z [m], all routes
+        self.route_s = ti.field(ti.f32, shape=sum(n_s))  # (sum of n_waypoints + closed,) arc length [m]
         self.seg_vec = ti.Vector.field(2, ti.f32, shape=self.n_segments)  # (n_segments,) end - start [m]
         self.seg_len = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) length [m]
         self.seg_turn = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) turn at its end [rad / pi]
-        self._pending.append((self.route, np.asarray(sc.route, np.float32)))
-        self._pending.append((self.route_s, np.asarray(sc.route_s, np.float32)))
-        self._pending.append((self.seg_vec, vec.astype(np.float32)))
-        self._pending.append((self.seg_len, length.astype(np.float32)))
-        self._pending.append((self.seg_turn, turn.astype(np.float32)))
+        self.route_wp0 = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) first waypoint of route r
+        self.route_nwp = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) waypoints of route r
+        self.route_s0 = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) first arc length of route r
+        self.route_seg0 = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) first segment of route r
+        self.route_nseg = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) segments of route r
+        self.route_closed = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) 1: route r is a loop
+        self.route_len = ti.field(ti.f32, shape=self.n_routes)  # (n_routes,) length (a loop: the lap) [m]
+        # one route: its sizes baked into kernels as constants (the `*_of` funcs), so a one-route map
+        # compiles to the code it did before maps held several, and gives the same bits
+        self.one_route = self.n_routes == 1
+        self.lap_m, self.closed0 = float(sc.route_s[-1]), bool(sc.route_closed)
+        self.n_wp0, self.n_seg0 = n_wp[0], n_seg[0]
+        self._pending.append((self.route, np.vstack([np.asarray(rs.route, np.float32) for *_, rs in parts])))
+        self._pending.append((self.route_s, np.concatenate([np.asarray(rs.route_s, np.float32) for *_, rs in parts])))
+        self._pending.append((self.seg_vec, np.vstack([vec.astype(np.float32) for _, vec, *_ in parts])))
+        self._pending.append((self.seg_len, np.concatenate([ln.astype(np.float32) for _, _, ln, *_ in parts])))
+        self._pending.append((self.seg_turn, np.concatenate([tn.astype(np.float32) for _, _, _, tn, _ in parts])))
+        starts = lambda n: np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int32)  # noqa: E731
+        self._pending.append((self.route_wp0, starts(n_wp)))
+        self._pending.append((self.route_nwp, np.asarray(n_wp, np.int32)))
+        self._pending.append((self.route_s0, starts(n_s)))
+        self._pending.append((self.route_seg0, starts(n_seg)))
+        self._pending.append((self.route_nseg, np.asarray(n_seg, np.int32)))
+        self._pending.append((self.route_closed, np.array([rs.route_closed for *_, rs in parts], np.int32)))
+        self._pending.append((self.route_len, np.array([rs.route_s[-1] for *_, rs in parts], np.float32)))
 
         # spawn pose (spawns[0]) and where it projects on the route
         self.spawn = tuple(float(v) for v in sc.spawns[0])  # x, y, z [m], heading [rad]
         self.spawn_segment, self.spawn_s = project_on_route(sc, self.spawn[0], self.spawn[1])
         self._upload()
+
+    # ------------------------------------------------------------ routes
+
+    @ti.func
+    def closed_of(self, r):
+        """Is route r a loop?"""
+        out = False
+        if ti.static(self.one_route):
+            out = self.closed0
+        else:
+            out = self.route_closed[r] != 0
+        return out
+
+    @ti.func
+    def lap_of(self, r):
+        """Route r's length (a loop's lap) [m]."""
+        out = 0.0
+        if ti.static(self.one_route):
+            out = self.lap_m
+        else:
+            out = self.route_len[r]
+        return out
+
+    @ti.func
+    def n_seg_of(self, r):
+        out = 0
+        if ti.static(self.one_route):
+            out = self.n_seg0
+        else:
+            out = self.route_nseg[r]
+        return out
+
+    @ti.func
+    def n_wp_of(self, r):
+        out = 0
+        if ti.static(self.one_route):
+            out = self.n_wp0
+        else:
+            out = self.route_nwp[r]
+        return out
+
+    @ti.func
+    def wp0_of(self, r):
+        """Route r's first waypoint among all routes' (0 on a one-route map)."""
+        out = 0
+        if ti.static(not self.one_route):
+            out = self.route_wp0[r]
+        return out
+
+    @ti.func
+    def s0_of(self, r):
+        out = 0
+        if ti.static(not self.one_route):
+            out = self.route_s0[r]
+        return out
+
+    @ti.func
+    def seg0_of(self, r):
+        out = 0
+        if ti.static(not self.one_route):
+            out = self.route_seg0[r]
+        return out
 
     def _grid_fields(self, grid):
         """A grid index (walls, faces or one-way pieces on the shared cells) as two fields, queued
