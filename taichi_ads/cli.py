@@ -83,6 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--spawns", type=int, default=1, help="start poses spread along each route (1-64)")
     ev.add_argument("--out", type=Path, help="CSV path (default RUN_DIR/eval.csv)")
     ev.add_argument("--plot", type=Path, metavar="FILE.png", help="draw route progress per driver and scenario")
+    ev.add_argument("--routes", type=_positive_int, default=None, metavar="K",
+                    help="drive the first K routes of each scenario (default: all it has)")
+    ev.add_argument("--no-follower", dest="follower", action="store_false",
+                    help="leave out the reference driver's rows (driver=follower), on by default")
     _add_backend(ev)
 
     sweep = sub.add_parser("sweep", help="run many configurations and seeds, locally or on a Dask cluster")
@@ -261,10 +265,15 @@ def _cmd_eval(args) -> int:
     out = args.out or run.file("eval.csv")
     _start_taichi(args.arch, args.threads)
     t0 = time.perf_counter()
-    rows = evaluate.evaluate(cfg, genomes, refs, args.spawns)
+    rows = evaluate.evaluate(cfg, genomes, refs, args.spawns, args.routes)
+    if args.follower and args.drivers != "follower":  # the reference driver's rows: what the maps allow
+        rows += evaluate.evaluate(evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), refs,
+                                  args.spawns, args.routes)
     records.write_atomic(out, evaluate.eval_csv(rows))
     print(evaluate.summary_table(rows), end="")
-    print(f"wrote {out} ({len(genomes)} drivers x {len(refs)} scenarios x {args.spawns} spawns in "
+    print(f"wrote {out} ({len(genomes)} drivers x {len(refs)} scenarios x {args.spawns} spawns"
+          f"{'' if args.routes is None else f' x up to {args.routes} routes'}"
+          f"{' and the follower' if args.follower and args.drivers != 'follower' else ''} in "
           f"{time.perf_counter() - t0:.1f} s)")
     if args.plot:
         from .plots import plot_eval
@@ -359,9 +368,11 @@ def _cmd_scenario(args) -> int:
     if args.action == "show":
         from .scenario import cities
         from .scenario.draw import draw_scenario
-        path = store.resolve_scenario_path(args.name)
-        spec = {} if cities.is_osm_path(path) else store.read_spec(path)
-        ways = cities.drawing_ways(spec, path) if cities.is_osm_path(path) or spec.get("kind") == "osm" else None
+        ways = None
+        if not store.is_generated(args.name):
+            path = store.resolve_scenario_path(args.name)
+            spec = {} if cities.is_osm_path(path) else store.read_spec(path)
+            ways = cities.drawing_ways(spec, path) if cities.is_osm_path(path) or spec.get("kind") == "osm" else None
         draw_scenario(scenario, args.out, ways=ways)
         print(f"wrote {args.out}")
     else:

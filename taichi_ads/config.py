@@ -27,8 +27,36 @@ CONFIG_DIR = PACKAGE_ROOT / "configs"
 DEFAULT_CONFIG = CONFIG_DIR / "default.yaml"
 
 
+GENERATED_PREFIX = "procedural:"  # a generated map's reference (scenario.generated)
+
+
+def generated_ref(block: dict) -> str:
+    """An inline `scenario: {kind: procedural, ...}` block as the reference the records keep:
+    procedural:SEED for a bare seed, else procedural:{compact JSON, sorted keys}."""
+    spec = {k: v for k, v in block.items() if k != "kind"}
+    if set(spec) == {"seed"} and isinstance(spec["seed"], int) and not isinstance(spec["seed"], bool) \
+            and spec["seed"] >= 0:
+        return f"{GENERATED_PREFIX}{spec['seed']}"
+    return GENERATED_PREFIX + json.dumps(spec, sort_keys=True, separators=(",", ":"))
+
+
 def scenario_label(ref: str) -> str:
-    """A scenario's name in records: a shipped or fetched name as given, a path's file stem."""
+    """A scenario's name in records: a shipped or fetched name as given, a path's file stem, a generated
+    map's `name` or procedural-SEED (a pool: procedural-SEED-poolM)."""
+    if str(ref).startswith(GENERATED_PREFIX):
+        body = str(ref)[len(GENERATED_PREFIX):]
+        if body.isdigit():
+            return f"procedural-{body}"
+        try:
+            spec = json.loads(body)
+        except ValueError:
+            return str(ref)
+        if not isinstance(spec, dict):
+            return str(ref)
+        if spec.get("name"):
+            return str(spec["name"])
+        pool = spec.get("pool", 1)
+        return f"procedural-{spec.get('seed')}" + (f"-pool{pool}" if pool != 1 else "")
     name = Path(str(ref)).name
     return name.split(".")[0] if ("/" in str(ref) or "." in name) else str(ref)
 
@@ -146,6 +174,10 @@ class EpisodeConfig:
     spawns: int = option(
         1, "start poses per scenario spread evenly along its route; every genome drives each (1-64)",
         lo=1, hi=64)
+    route_sample: int = option(
+        0, "0: every route of each scenario every generation; K: each generation drives K of each scenario's "
+        "routes (`route: {random: ...}`), drawn from (seed, generation), so a population cannot learn one "
+        "route by heart (0-1000)", lo=0, hi=1000)
     stall_measure: str = option(
         "progress", "what the stall rule measures over each window: route progress [m], or fitness (the "
         "thesis's tool: a car off the route keeps gaining fitness, so it keeps driving)",
@@ -308,7 +340,8 @@ GA_ONLY_KEYS = ("seed", "generations", "selection", "tournament_size", "elitist_
 # Keys added after runs were first recorded, with their defaults: left out of the digest at the default.
 LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
                   "init_from.genomes_sha256": None, "episode.stall_measure": "progress",
-                  "rules.oneway": "ignore", "thesis_quirks": False, "policy": "network"}
+                  "rules.oneway": "ignore", "thesis_quirks": False, "policy": "network",
+                  "episode.route_sample": 0}
 MAX_SCENARIOS = 16
 NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
 MAX_LOOKAHEADS = 8
@@ -405,9 +438,10 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
         names = value if isinstance(value, list) else [value]
         if not names or len(names) > MAX_SCENARIOS:
             bad(f"expected a name or a list of 1 to {MAX_SCENARIOS} names, got {len(names)} entries")
+        names = [generated_ref(v) if isinstance(v, dict) and v.get("kind") == "procedural" else v for v in names]
         for v in names:
             if not isinstance(v, str) or not v:
-                bad(f"expected a non-empty string, got {_short(v)}")
+                bad(f"expected a non-empty string or a {{kind: procedural, ...}} block, got {_short(v)}")
         twice = shared_label(names)
         if twice:
             bad(f"two entries are both named {_short(twice)} in the records (a path counts by its file stem)")

@@ -81,15 +81,15 @@ _EVAL_FIELDS: dict[tuple, tuple] = {}
 EVAL_SETS_KEPT = 8  # distinct evaluations a process keeps (each also holds its memory)
 
 
-def _eval_fields(cfg: RunConfig, scenarios, n_drivers: int, n_weights: int, spawns: int):
+def _eval_fields(cfg: RunConfig, scenarios, n_drivers: int, n_weights: int, spawns: int, max_routes=None):
     import taichi as ti
 
     from . import runtime
     from .sim.episodes import EpisodeSet
 
-    key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_drivers, n_weights, spawns)
+    key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_drivers, n_weights, spawns, max_routes)
     return runtime.kept(_EVAL_FIELDS, key, lambda: (
-        EpisodeSet(cfg, scenarios, n_drivers, spawns),
+        EpisodeSet(cfg, scenarios, n_drivers, spawns, max_routes=max_routes, sample=False),
         ti.field(ti.f32, shape=(n_drivers, n_weights))), EVAL_SETS_KEPT)  # (D, n_weights) f32 the drivers' weights
 
 
@@ -98,26 +98,30 @@ def follower_config(cfg: RunConfig) -> RunConfig:
     return dataclasses.replace(cfg, policy="follower")
 
 
-def evaluate(cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spawns: int) -> list[dict]:
+def evaluate(cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spawns: int,
+             max_routes: int | None = None) -> list[dict]:
     """One row per (driver, scenario, route, spawn), in that order; needs Taichi initialised. Under
     `policy: follower` the rows' driver is "follower"."""
     from .config import scenario_label
     from .scenario.store import load_scenario
 
     return evaluate_loaded(cfg, genomes, [(scenario_label(ref), load_scenario(ref)) for ref in scenario_refs],
-                           spawns)
+                           spawns, max_routes)
 
 
-def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns: int) -> list[dict]:
-    """`evaluate` on scenarios already loaded: [(name, Scenario)]."""
+def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns: int,
+                    max_routes: int | None = None) -> list[dict]:
+    """`evaluate` on scenarios already loaded: [(name, Scenario)]; max_routes: the first this many
+    routes of each (default all)."""
     from .sim.vehicles import END_NAMES
 
     genomes = np.asarray(genomes, np.float32)
     n = len(genomes)
-    sim, field = _eval_fields(cfg, scenarios, n, genomes.shape[1], spawns)
+    sim, field = _eval_fields(cfg, scenarios, n, genomes.shape[1], spawns, max_routes)
     field.from_numpy(genomes)
     sim.run(field)
     res = sim.results()
+    ahead = np.concatenate([route_ahead_m(sc, sp) for (_, sc), sp in zip(scenarios, sim.spawn_sets)])
     rows = []
     for d in range(n):
         for e, (name, r, k) in enumerate(sim.labels):
@@ -125,8 +129,20 @@ def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns
                          "progress_m": float(res["progress_m"][d, e]),
                          "distance_m": float(res["distance_m"][d, e]),
                          "time_s": float(res["steps"][d, e] * cfg.episode.dt_s),
-                         "end": END_NAMES[int(res["end"][d, e])], "collisions": int(res["collisions"][d, e])})
+                         "end": END_NAMES[int(res["end"][d, e])], "collisions": int(res["collisions"][d, e]),
+                         "route_fraction": float(float(res["progress_m"][d, e]) / ahead[e])})
     return rows
+
+
+def route_ahead_m(sc, starts) -> np.ndarray:
+    """(K,) per start: the route left to drive from it [m] (an open route's rest, a loop's lap), what
+    route_fraction divides by."""
+    out = []
+    for r, s in zip(starts.route_of(), starts.route_s):
+        one = sc.with_route(int(r))
+        out.append(one.route_length_m if one.route_closed else max(one.route_length_m - float(s), 1e-9))
+    return np.asarray(out, np.float64)
+
 
 
 def eval_csv(rows: list[dict]) -> str:
@@ -134,16 +150,26 @@ def eval_csv(rows: list[dict]) -> str:
 
 
 def summary_table(rows: list[dict]) -> str:
-    """Per scenario: drivers, mean / median / max route progress, and how the episodes ended."""
+    """Per scenario: drivers, mean / median / max route progress, the share of episodes that completed
+    their route (done %) and that hit a wall (crash %), the mean fraction of the route driven (capped
+    at 1), and how the episodes ended; the reference driver's episodes on a line of their own."""
     out = io.StringIO()
-    out.write(f"{'scenario':16s} {'drivers':>7s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s}  ends\n")
+    out.write(f"{'scenario':16s} {'drivers':>8s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s} "
+              f"{'done %':>6s} {'crash %':>7s} {'route':>5s}  ends\n")
     for name in dict.fromkeys(r["scenario"] for r in rows):
-        part = [r for r in rows if r["scenario"] == name]
-        p = np.array([r["progress_m"] for r in part])
-        ends = ", ".join(f"{e} {sum(r['end'] == e for r in part)}" for e in END_ORDER
-                         if any(r["end"] == e for r in part))
-        out.write(f"{name:16s} {len({r['driver'] for r in part}):7d} {len(part):8d} {p.mean():8.1f} "
-                  f"{np.median(p):8.1f} {p.max():8.1f}  {ends}\n")
+        for follower in (False, True):
+            part = [r for r in rows if r["scenario"] == name and (r["driver"] == records.FOLLOWER_DRIVER) == follower]
+            if not part:
+                continue
+            p = np.array([r["progress_m"] for r in part])
+            ends = ", ".join(f"{e} {sum(r['end'] == e for r in part)}" for e in END_ORDER
+                             if any(r["end"] == e for r in part))
+            who = "follower" if follower else str(len({r["driver"] for r in part}))
+            done = 100.0 * np.mean([records.completed(r) for r in part])
+            crash = 100.0 * np.mean([r["end"] == "collided" for r in part])
+            fraction = np.mean([min(r["route_fraction"], 1.0) for r in part])
+            out.write(f"{name:16s} {who:>8s} {len(part):8d} {p.mean():8.1f} "
+                      f"{np.median(p):8.1f} {p.max():8.1f} {done:6.0f} {crash:7.0f} {fraction:5.2f}  {ends}\n")
     return out.getvalue()
 
 

@@ -320,7 +320,7 @@ def _fields_for(cfg: RunConfig, scenarios, n_pop: int, n_weights: int, n_runs: i
         # the episodes first: a map's shared track, made by the first of them, then gets an SNode tree of
         # its own, whose upload kernels Taichi's offline cache finds again whatever the batch size and
         # shape; allocated after the population, the track shared the population's tree and its key
-        sim = EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record)
+        sim = EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record, n_groups=n_runs)
         return PopulationFields(n_pop, n_weights, n_runs=n_runs), sim
     return runtime.kept(_FIELDS, key, make, FIELD_SETS_KEPT)
 
@@ -360,6 +360,7 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> Non
             for r in run.reporters:
                 r.on_chunk(reports[run.slot], steps_done, cars_driving)
 
+    sim.sample_routes([(run.cfg.seed, run.gen) for run in sorted(runs, key=lambda r: r.slot)])  # route_sample
     sim.run(pop.current, record=any(rep.record for rep in reports.values()), on_chunk=on_chunk,
             chunk_steps=min(chunks) if chunks else None)
     results = sim.results()

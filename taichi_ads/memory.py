@@ -19,11 +19,12 @@ POSE_BYTES = 5 * 4  # x, y, z, heading, speed as f32 per logged step
 SCENARIO_BYTES_PER_WALL = 2 * (6 * 8 + 4 * 4 + 8)  # NumPy and field copies plus grid entries, roughly
 
 
-def estimate(cfg: RunConfig, n_walls: int = 0, n_faces: int = 0) -> dict[str, float]:
-    """Bytes by part for a run of `cfg` on scenarios with n_walls walls and n_faces triangles in all."""
+def estimate(cfg: RunConfig, n_walls: int = 0, n_faces: int = 0, n_episodes: int | None = None) -> dict[str, float]:
+    """Bytes by part for a run of `cfg` on scenarios with n_walls walls and n_faces triangles in all and
+    n_episodes per genome (default cfg.n_episodes: one route per scenario)."""
     sizes = cfg.layer_sizes
     n_weights = sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
-    cars = cfg.population * cfg.n_episodes
+    cars = cfg.population * (cfg.n_episodes if n_episodes is None else n_episodes)
     width = max(sizes)
     parts = {
         "cars": cars * 4.0 * (CAR_SCALARS + cfg.sensors.count + 2 * width + n_weights),
@@ -54,12 +55,13 @@ def _gb(b: float) -> str:
 
 def check(cfg: RunConfig, scenarios=(), available: float | None = None) -> dict[str, float]:
     """Raise a one-line ConfigError when the run cannot fit in the available memory; else the estimate."""
-    parts = estimate(cfg, sum(len(s.walls) for s in scenarios), sum(len(s.faces) for s in scenarios))
+    episodes = sum(s.n_routes for s in scenarios) * cfg.episode.spawns if scenarios else None
+    parts = estimate(cfg, sum(len(s.walls) for s in scenarios), sum(len(s.faces) for s in scenarios), episodes)
     free = available_bytes() if available is None else available
     if free is not None and parts["total"] > free:
         big = max((k for k in parts if k not in ("total",)), key=parts.get)
         hint = {"recording": "record fewer generations or cars (record.every: 0 turns recording off)",
-                "cars": "fewer cars: population x scenarios x episode.spawns",
+                "cars": "fewer cars: population x scenarios x routes x episode.spawns",
                 "population": "a smaller population or network",
                 "scenario": "a smaller map", "taichi": "more memory"}[big]
         raise ConfigError(f"needs about {_gb(parts['total'])} of memory ({big}: {_gb(parts[big])}) but "

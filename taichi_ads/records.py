@@ -279,9 +279,16 @@ def episode_history_csv(rows: list[dict]) -> str:
 
 
 EVAL_COLUMNS = ("driver", "scenario", "route", "spawn", "fitness", "progress_m", "distance_m", "time_s", "end",
-                "collisions")
-EVAL_COLUMNS_BEFORE_ROUTES = tuple(c for c in EVAL_COLUMNS if c != "route")  # eval.csv files written before
+                "collisions", "route_fraction")
+# eval.csv files written before routes were counted, and before route_fraction: read as route 0, fraction ''
+EVAL_COLUMNS_BEFORE_FRACTION = EVAL_COLUMNS[:-1]
+EVAL_COLUMNS_BEFORE_ROUTES = tuple(c for c in EVAL_COLUMNS_BEFORE_FRACTION if c != "route")
 FOLLOWER_DRIVER = "follower"  # eval.csv's `driver` of the reference driver's rows (others: the rank, 0 = best)
+
+
+def completed(row: dict) -> bool:
+    """Did an eval.csv episode complete its route: an open route's end, or a loop's lap?"""
+    return row["end"] == "route_end" or row["route_fraction"] >= 1.0
 
 
 def read_eval(path: Path) -> list[dict]:
@@ -291,15 +298,16 @@ def read_eval(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         columns = tuple(reader.fieldnames or ())
-        if columns not in (EVAL_COLUMNS, EVAL_COLUMNS_BEFORE_ROUTES):
+        if columns not in (EVAL_COLUMNS, EVAL_COLUMNS_BEFORE_FRACTION, EVAL_COLUMNS_BEFORE_ROUTES):
             raise ValueError(f"expected the columns {','.join(EVAL_COLUMNS)}")
         try:
             rows = []
             for r in reader:
                 r.setdefault("route", "0")
+                fraction = r.get("route_fraction") or "nan"
                 driver = r["driver"] if r["driver"] == FOLLOWER_DRIVER else int(r["driver"])
                 rows.append({**r, "driver": driver, **{k: int(r[k]) for k in ints},
-                             **{k: float(r[k]) for k in floats}})
+                             **{k: float(r[k]) for k in floats}, "route_fraction": float(fraction)})
             return rows
         except (TypeError, ValueError) as exc:
             raise ValueError(f"line {reader.line_num}: {exc}") from None

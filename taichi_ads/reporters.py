@@ -125,5 +125,5 @@ class ConsoleProgress(Reporter):
         rate = row["car_steps"] / row["wall_s"] if row["wall_s"] > 0 else 0.0
         self.console.print(
             f"generation {gen.index:>4} ({done}/{cfg.generations} done)  best {row['max_fitness']:8.1f}  "
-            f"median {row['median_fitness']:8.1f}  alive {row['alive_at_end']:>5}/{cfg.population * cfg.n_episodes}"
+            f"median {row['median_fitness']:8.1f}  alive {row['alive_at_end']:>5}/{cfg.population * gen.sim.n_episodes}"
             f"  {rate / 1e6:6.2f} M car-steps/s  elapsed {_clock(elapsed)}  left {_clock(left)}")

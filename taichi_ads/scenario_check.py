@@ -16,13 +16,13 @@ import numpy as np
 from .config import RunConfig
 from .scenario.core import Scenario
 from .scenario.route_check import CHECKS, UNITS, RouteCheck, check_route
-from .scenario.route_check import CLEARANCE_M, LEVEL_TOL_M, MAX_GRADE
+from .scenario.route_check import CLEARANCE_M, LEVEL_TOL_M, MAX_GRADE, START_CLEARANCE_M
 from .scenario.explore import MAX_TURN_DEG
 
 FOLLOWER_MIN_SPEED_MPS = 2.0  # the follower's drive may last route length / this + FOLLOWER_SLACK_S [s]
 FOLLOWER_SLACK_S = 30.0
 LIMITS = {"clearance": f">= {CLEARANCE_M:g} m", "grade": f"<= {100 * MAX_GRADE:g} %",
-          "level": f"<= {LEVEL_TOL_M:g} m", "turn": f"<= {MAX_TURN_DEG:g} deg"}
+          "level": f"<= {LEVEL_TOL_M:g} m", "turn": f"<= {MAX_TURN_DEG:g} deg", "start": f">= {START_CLEARANCE_M:g} m"}
 
 
 @dataclass(frozen=True)
@@ -49,8 +49,8 @@ class RouteVerdict:
 
 
 def routes_of(sc: Scenario) -> list[Scenario]:
-    """The scenario once per route it holds (today: its one route)."""
-    return [sc]
+    """The scenario once per route it holds, each with that route as its only one."""
+    return [sc.with_route(r) for r in range(sc.n_routes)]
 
 
 def follower_config(base: RunConfig, sc: Scenario) -> RunConfig:
@@ -91,7 +91,7 @@ def report_lines(name: str, verdicts: list[RouteVerdict]) -> list[str]:
         lines.append(f"route {v.index}: {'loop' if sc.route_closed else 'open path'} of {sc.route_length_m:.0f} m")
         for check in CHECKS:
             value = v.check.value(check)
-            shown = "none near" if not np.isfinite(value) and check == "clearance" else (
+            shown = "none near" if not np.isfinite(value) and check in ("clearance", "start") else (
                 "off the road" if not np.isfinite(value) else f"{value:.2f} {UNITS[check]}")
             lines.append(f"  {check:10s} {shown:>14s}  {LIMITS[check]:12s} {'FAIL' if v.check.failed(check) else 'ok'}")
             lines += [f"    {f.describe()}" for f in v.check.failures if f.check == check]

@@ -289,10 +289,10 @@ def _eval_spec(data: dict, file: str) -> dict | None:
         raise ConfigError(f"expected a whole number 1 to {MAX_SPAWNS}, got {spawns!r}", file=file,
                           key="eval.spawns")
     from .errors import ScenarioError
-    from .scenario.store import resolve_scenario_path
+    from .scenario.store import check_scenario_ref
     for ref in scen:
         try:
-            resolve_scenario_path(ref)
+            check_scenario_ref(ref)
         except ScenarioError as exc:
             raise ConfigError(exc.message, file=file, key="eval.scenarios") from None
     return {"scenarios": list(scen), "spawns": spawns}
@@ -314,10 +314,10 @@ def _resolve_named(base_data: dict, overrides: dict, file: str, key: str | None,
 
 def _check_scenarios(runs: list[SweepRun], file: str) -> None:
     from .errors import ScenarioError
-    from .scenario.store import resolve_scenario_path
+    from .scenario.store import check_scenario_ref
     for ref in dict.fromkeys(ref for r in runs for ref in r.config.scenarios):
         try:
-            resolve_scenario_path(ref)
+            check_scenario_ref(ref)
         except ScenarioError as exc:
             raise ConfigError(exc.message, file=file, key="scenario") from None
 

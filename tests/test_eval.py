@@ -20,7 +20,7 @@ from . import ga_reference as ref
 from .conftest import REPO
 from . import sim_helpers as H
 
-EVAL_HEADER = "driver,scenario,route,spawn,fitness,progress_m,distance_m,time_s,end,collisions"
+EVAL_HEADER = "driver,scenario,route,spawn,fitness,progress_m,distance_m,time_s,end,collisions,route_fraction"
 SMALL = ["population=12", "generations=3", "episode.max_s=12"]
 
 
@@ -176,9 +176,12 @@ def test_eval_reproduces_the_best_fitness_bit_for_bit(saved_run, tmp_path, capsy
     rc, text, err = main_rc(capsys, "eval", saved_run, "--out", out)
     assert rc == 0, err
     lines = out.read_text().splitlines()
-    assert lines[0] == EVAL_HEADER and len(lines) == 2
-    row = records.read_eval(out)[0]
-    assert (row["driver"], row["scenario"], row["spawn"]) == (0, "town", 0)
+    assert lines[0] == EVAL_HEADER and len(lines) == 3  # the best driver, then the reference driver
+    row, follower = records.read_eval(out)
+    assert (row["driver"], row["scenario"], row["route"], row["spawn"]) == (0, "town", 0, 0)
+    assert (follower["driver"], follower["scenario"], follower["route"]) == ("follower", "town", 0)
+    assert follower["collisions"] == 0 and follower["progress_m"] > 500.0
+    assert "follower" in text
     assert row["fitness"] == float(np.load(saved_run / "best.npz")["fitness"])
     assert row["end"] in ("collided", "stalled", "timed_out", "route_end")
     assert row["distance_m"] > 0 and row["time_s"] > 0
@@ -213,7 +216,8 @@ def test_eval_rows_come_in_driver_scenario_spawn_order(saved_run, tmp_path, caps
     assert rc == 0, err
     rows = records.read_eval(out)
     assert [(r["driver"], r["scenario"], r["spawn"]) for r in rows] == \
-        [(d, s, k) for d in range(3) for s in ("town", "town2") for k in range(2)]
+        [(d, s, k) for d in [*range(3), "follower"] for s in ("town", "town2") for k in range(2)]
+    rows = rows[:-4]
     # the same scenario twice, by name and from a copy of its file, drives identically
     for d in range(3):
         a = [r["fitness"] for r in rows if r["driver"] == d]
@@ -386,3 +390,31 @@ def test_the_city_setup_learns_the_first_junction_turn_of_the_town_junctions_rou
     spawn0 = [float(r["max_progress_m"]) for r in rows if r["spawn"] == "0"]
     assert spawn0[0] < 80.0  # generation 0 does not reach the junction
     assert max(spawn0) > 110.0  # through the left turn and up Church Street
+
+
+def test_eval_without_the_follower_and_of_the_follower_alone(saved_run, tmp_path, capsys):
+    out = tmp_path / "e.csv"
+    rc, _, err = main_rc(capsys, "eval", saved_run, "--no-follower", "--out", out)
+    assert rc == 0, err
+    assert [r["driver"] for r in records.read_eval(out)] == [0]
+    rc, text, err = main_rc(capsys, "eval", saved_run, "--drivers", "follower", "--spawns", "2", "--out", out)
+    assert rc == 0, err
+    rows = records.read_eval(out)
+    assert [(r["driver"], r["spawn"]) for r in rows] == [("follower", 0), ("follower", 1)]
+
+
+def test_eval_of_a_map_with_several_routes_has_a_row_per_route(saved_run, tmp_path, capsys):
+    from .test_explored_routes import grid, write_osm
+    write_osm(tmp_path / "grid.osm", grid(3, 200.0))
+    spec = tmp_path / "grid.yaml"
+    spec.write_text("kind: osm\nsource: grid.osm\nroute: {random: {count: 3, length_m: 400, seed: 1}}\n")
+    out = tmp_path / "e.csv"
+    rc, text, err = main_rc(capsys, "eval", saved_run, "--scenario", spec, "--spawns", "2", "--out", out)
+    assert rc == 0, err
+    rows = records.read_eval(out)
+    assert [(r["driver"], r["route"], r["spawn"]) for r in rows] == \
+        [(d, r, k) for d in (0, "follower") for r in range(3) for k in range(2)]
+    assert all(r["collisions"] == 0 and r["end"] in ("route_end", "timed_out") for r in rows[6:])
+    rc, _, err = main_rc(capsys, "eval", saved_run, "--scenario", spec, "--routes", "2", "--no-follower", "--out", out)
+    assert rc == 0, err
+    assert [r["route"] for r in records.read_eval(out)] == [0, 1]

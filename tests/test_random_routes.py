@@ -9,6 +9,7 @@ from taichi_ads.scenario import cities
 from taichi_ads.scenario.city import build_city
 from taichi_ads.scenario.core import Scenario
 from taichi_ads.scenario.oneway import wrong_way
+from taichi_ads.scenario.random_routes import START_IN_M
 from taichi_ads.scenario.routing import DEAD_END_TRIM_M
 from taichi_ads.scenario.route_check import check_route
 from taichi_ads.scenario.store import load_scenario
@@ -43,8 +44,8 @@ def test_random_routes_repeat_from_the_seed_and_each_passes_the_check():
         mid = 0.5 * (one.route[1:] + one.route[:-1])
         heading = np.arctan2(*(one.route[1:, 1::-1] - one.route[:-1, 1::-1]).T)
         assert not any(wrong_way(a.way_pieces, p[0], p[1], p[2], hh) for p, hh in zip(mid, heading))
-    # 600 m each, less the trim where one starts at a dead end (the resampled line cuts no corner here)
-    assert all(600.0 - DEAD_END_TRIM_M - 1e-6 <= x <= 600.0 + 1e-6 for x in lengths), lengths
+    # 600 m each, less the start on the first road, a dead end's trim, and a corner's arc inside its kink
+    assert all(600.0 - START_IN_M - DEAD_END_TRIM_M - 10.0 <= x <= 600.0 + 1e-6 for x in lengths), lengths
 
 
 def test_routes_survive_the_cache_file():
@@ -129,3 +130,61 @@ def test_every_route_of_a_map_drives_in_one_rollout_as_it_does_alone():
         assert many["end"][0, r] == one["end"][0, 0]
         assert many["progress_m"][0, r] == pytest.approx(one["progress_m"][0, 0], abs=0.05)
         assert many["progress_m"][0, r] > 100.0  # the follower drives each route
+
+
+def test_sample_routes_comes_from_the_seed_and_generation_alone():
+    from taichi_ads.sim.episodes import sample_routes
+    a = sample_routes(20, 4, 3, 7, 0)
+    assert a == sample_routes(20, 4, 3, 7, 0) and a == sorted(set(a)) and len(a) == 4
+    assert a != sample_routes(20, 4, 3, 8, 0) or a != sample_routes(20, 4, 4, 7, 0)
+    assert len({tuple(sample_routes(20, 4, 3, g, 0)) for g in range(10)}) > 5  # each generation its own
+    assert sample_routes(3, 4, 1, 1, 0) == [0, 1, 2]
+
+
+@pytest.fixture(scope="module")
+def routes_spec(tmp_path_factory):
+    from .test_explored_routes import grid, write_osm
+    d = tmp_path_factory.mktemp("routes")
+    write_osm(d / "grid.osm", grid(3, 200.0))
+    spec = d / "grid6.yaml"
+    spec.write_text("kind: osm\nsource: grid.osm\nroute: {random: {count: 6, length_m: 300, seed: 2}}\n")
+    return spec
+
+
+def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_spec, tmp_path):
+    import csv
+
+    from taichi_ads import config
+    from taichi_ads.evolve import RunJob, evolve, evolve_batch
+    from taichi_ads.rundir import RunDir
+    from taichi_ads.sim.episodes import sample_routes
+
+    from .test_evolve import history_without_timing
+    base = {"population": 6, "generations": 4, "scenario": str(routes_spec), "navigator": {"kind": "route"},
+            "episode": {"max_s": 8, "route_sample": 2, "spawns": 2}}
+    cfgs = [config.resolve({**base, "seed": s}) for s in (1, 2)]
+    jobs = []
+    for k, cfg in enumerate(cfgs):
+        RunDir.create(tmp_path / f"alone{k}", cfg, f"r{k}")
+        evolve(cfg, f"r{k}", tmp_path / f"alone{k}")
+        RunDir.create(tmp_path / f"batched{k}", cfg, f"r{k}")
+        jobs.append(RunJob(cfg, f"r{k}", tmp_path / f"batched{k}"))
+    evolve_batch(jobs)
+    for k, cfg in enumerate(cfgs):
+        a, b = tmp_path / f"alone{k}", tmp_path / f"batched{k}"
+        assert history_without_timing(a) == history_without_timing(b)
+        assert (a / "history_by_episode.csv").read_text() == (b / "history_by_episode.csv").read_text()
+        with open(a / "history_by_episode.csv", newline="") as f:
+            rows = list(csv.DictReader(f))
+        for g in range(4):  # each generation drove the routes its (seed, generation) draws, 2 spawns each
+            got = [int(r["route"]) for r in rows if int(r["generation"]) == g]
+            assert got == [r for r in sample_routes(6, 2, cfg.seed, g, 0) for _ in range(2)]
+    # resumed from generation 2: the same records as uninterrupted
+    cfg2 = config.resolve({**base, "seed": 1, "generations": 2})
+    part = tmp_path / "part"
+    RunDir.create(part, cfg2, "r0")
+    evolve(cfg2, "r0", part)
+    from taichi_ads import cli
+    assert cli.main(["run", "--resume", str(part), "--set", "generations=4", "--quiet"]) == 0
+    assert history_without_timing(part) == history_without_timing(tmp_path / "alone0")
+    assert (part / "history_by_episode.csv").read_text() == (tmp_path / "alone0" / "history_by_episode.csv").read_text()

@@ -168,3 +168,39 @@ def test_explored_city_route_avoids_a_street_too_narrow_to_pass():
     assert sc.metadata["route_check"]["ok"], sc.metadata["route_check"]
     near_row = np.abs(sc.route[:, 1] - 250.0) < 1.0
     assert not (near_row & (sc.route[:, 0] % 250.0 > 10.0)).any()  # never along row 1
+
+
+def test_a_car_started_against_a_wall_fails_the_start_check():
+    from taichi_ads.scenario.route_check import START_CLEARANCE_M, start_clearance
+    walls, v, f = _box_road(half_width=4.0)
+    sc = _scenario(walls, v, f, [[10, 0, 0], [100, 0, 0]])
+    assert start_clearance(walls, [10, 0, 0, 0]) == pytest.approx(4.0 - 0.9)
+    assert check_route(sc).ok and check_route(sc).start_clearance_m == pytest.approx(3.1)
+    across = _scenario(walls, v, f, [[10, 0, 0], [100, 0, 0]])
+    tight = check_route(across, spawn=[10, 0, 0, np.pi / 2])  # turned across the road: 4.0 - 2.25 m
+    assert tight.ok and tight.start_clearance_m == pytest.approx(1.75)
+    kerb = check_route(across, spawn=[10, 3.0, 0, 0.0])
+    assert kerb.failed("start") and kerb.start_clearance_m == pytest.approx(0.1) and 0.1 < START_CLEARANCE_M
+    assert "starts a car 0.10 m from a wall" in kerb.failures[0].describe()
+
+
+def test_rounded_corners_are_arcs_of_the_radius_tangent_to_both_legs():
+    from taichi_ads.scenario.corners import CORNER_RADIUS_M, resample_curved, round_corners
+    leg = np.arange(0.0, 51.0, 5.0)
+    pts = np.vstack([np.column_stack([leg, 0 * leg, 0 * leg]),
+                     np.column_stack([50 + 0 * leg[1:], leg[1:], leg[1:] * 0.02])])  # east, then a left turn north
+    line = round_corners(pts)
+    centre = np.array([50.0 - CORNER_RADIUS_M, CORNER_RADIUS_M])
+    on_arc = (line[:, 0] > 50 - CORNER_RADIUS_M + 1e-6) & (line[:, 1] < CORNER_RADIUS_M - 1e-6)
+    assert on_arc.sum() > 5
+    assert np.allclose(np.linalg.norm(line[on_arc, :2] - centre, axis=1), CORNER_RADIUS_M, atol=1e-6)
+    assert np.all(np.diff(line[:, 2]) >= -1e-12)  # heights still climb along the line
+    wp = resample_curved(line, 10.0)
+    assert np.array_equal(wp[0], line[0]) and np.array_equal(wp[-1], line[-1])
+    gaps = np.linalg.norm(np.diff(wp[:, :2], axis=0), axis=1)
+    assert gaps.max() <= 10.0 + 1e-9 and (gaps < 3.0).sum() >= 3  # straights thinned, the arc kept
+    # every resampled chord keeps within 0.1 m of the rounded line (shapely as the reference)
+    ref = LineString(line[:, :2])
+    for a, b in zip(wp[:-1], wp[1:]):
+        mid = 0.5 * (a[:2] + b[:2])
+        assert ref.distance(shapely.Point(mid)) <= 0.1 + 1e-9

@@ -176,18 +176,24 @@ def plot_eval(eval_csv: Path, out: Path) -> Path:
     if not rows:
         raise ConfigError("holds no rows", file=str(eval_csv))
     scen = list(dict.fromkeys(r["scenario"] for r in rows))
-    drivers = sorted({r["driver"] for r in rows})
-    spawns = sorted({r["spawn"] for r in rows})
+    ranks = {r["driver"] for r in rows}
+    drivers = sorted(d for d in ranks if d != records.FOLLOWER_DRIVER) + (
+        [records.FOLLOWER_DRIVER] if records.FOLLOWER_DRIVER in ranks else [])  # the reference driver last
+    spawns = sorted({(r["route"], r["spawn"]) for r in rows})  # each (route, spawn) episode
     prog = np.full((len(drivers), len(scen), len(spawns)), np.nan)
     for r in rows:
-        prog[drivers.index(r["driver"]), scen.index(r["scenario"]), spawns.index(r["spawn"])] = r["progress_m"]
+        prog[drivers.index(r["driver"]), scen.index(r["scenario"]), spawns.index((r["route"], r["spawn"]))] = \
+            r["progress_m"]
+    several_routes = len({rs[0] for rs in spawns}) > 1
     out = Path(out)
     if len(drivers) == 1:
         fig, ax = plt.subplots(figsize=(max(5.0, 1.2 * len(scen) * max(1, len(spawns)) ** 0.5 + 2), 4), dpi=120)
         width = 0.8 / len(spawns)
         for k in range(len(spawns)):
             x = np.arange(len(scen)) + (k - (len(spawns) - 1) / 2) * width
-            ax.bar(x, prog[0, :, k], width * 0.95, label=f"spawn {spawns[k]}")
+            route, spawn = spawns[k]
+            ax.bar(x, prog[0, :, k], width * 0.95,
+                   label=f"route {route}, spawn {spawn}" if several_routes else f"spawn {spawn}")
         ax.set_xticks(np.arange(len(scen)), scen)
         ax.set_ylabel("route progress [m]")
         ax.set_title("the best driver on each scenario and spawn")
@@ -203,8 +209,8 @@ def plot_eval(eval_csv: Path, out: Path) -> Path:
         im = ax.imshow(mean, aspect="auto", cmap="viridis")
         ax.set_xticks(np.arange(len(scen)), scen)
         ax.set_yticks(np.arange(len(drivers)), [str(d) for d in drivers])
-        ax.set_ylabel("driver rank (0 = best)")
-        ax.set_title(f"mean route progress over {len(spawns)} spawn(s) [m]")
+        ax.set_ylabel("driver rank (0 = best; follower: the reference driver)")
+        ax.set_title(f"mean route progress over {len(spawns)} {'episode' if several_routes else 'spawn'}(s) [m]")
         if len(drivers) * len(scen) <= 200:
             hi = np.nanmax(mean)
             for (d, c), v in np.ndenumerate(mean):

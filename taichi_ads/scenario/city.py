@@ -416,7 +416,7 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     elif kind == "random":
         count, length_m, seed = route[1], route[2], route[3]
         routes = random_routes(roadmap, count, length_m, seed, spacing_m, z_of=heights, index=index, graph=graph,
-                               accept=lambda r: checker(r).ok)
+                               accept=lambda r, clear_m: _random_ok(checker(r, route_spawn(r)), clear_m))
         rt = routes[0]
     elif kind == "explore":
         rt = explore_route(roadmap, spacing_m, z_of=heights, index=index, graph=graph,
@@ -427,10 +427,6 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
                             f"not {route!r}", file=roadmap.source, key="route")
     if kind != "random":
         routes = [rt]
-    check = checker(rt)
-    if not check.ok:  # explore found no candidate that passes: say so, `scenario check` exits 1
-        rt = replace(rt, note=(rt.note + "; " if rt.note else "") + "fails the route check: "
-                     + "; ".join(f.describe() for f in check.failures[:3]))
     if kind == "random":  # each route starts at its own start
         spawns = route_spawn(rt)[None, :]
     elif spawn and spawn[0] == "auto":
@@ -446,6 +442,10 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
             w = int(piece_way[piece_under(pieces, x, y, z)])
             raise ScenarioError(f"spawn at ({x:.1f}, {y:.1f}) m heads against the one-way direction of "
                                 f"'{index.name(w)}' (way {ways[w].id})", file=roadmap.source, key="spawn")
+    check = checker(rt, spawns[0])
+    if not check.ok:  # explore found no candidate that passes (or a given spawn is tight): `scenario check` exits 1
+        rt = replace(rt, note=(rt.note + "; " if rt.note else "") + "fails the route check: "
+                     + "; ".join(f.describe() for f in check.failures[:3]))
 
     meta = dict(metadata or {})
     meta.setdefault("source", roadmap.source)
@@ -482,8 +482,12 @@ class RouteChecker:
     def street_of(self, xy) -> str:
         return self.index.name(self.index.nearest(xy)[0])
 
-    def __call__(self, rt) -> RouteCheck:
-        return check_route(self.map, rt.waypoints, rt.closed, street_of=self.street_of)
+    def __call__(self, rt, spawn=None) -> RouteCheck:
+        return check_route(self.map, rt.waypoints, rt.closed, street_of=self.street_of, spawn=spawn)
+
+
+def _random_ok(check: RouteCheck, clear_m: float) -> bool:
+    return check.ok and check.min_clearance_m >= clear_m
 
 
 def check_summary(check: RouteCheck) -> dict:

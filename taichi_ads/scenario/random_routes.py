@@ -3,7 +3,7 @@
 N origin-destination routes of L metres on the drivable graph, keeping to one-way directions, drawn
 from the seed alone (the same N routes on every machine): an origin node at random, then at random
 one of the road edges where a shortest drive from it reaches L metres; the route ends there.
-Each route must pass the builder's route check (`accept`, `route_check`) and the explorer's turn
+Corners are rounded into arcs a car can drive (`corners`). Each route must pass the builder's route check (`accept`, `route_check`) and the explorer's turn
 rule; a failing one is drawn again, at most MAX_TRIES_PER_ROUTE times per route. Every route starts
 on the road heading along itself (its own spawn). Imports numpy, networkx and `routing`.
 """
@@ -14,14 +14,26 @@ import networkx as nx
 import numpy as np
 
 from ..errors import ScenarioError
+from .corners import resample_curved, round_corners
 from .explore import MAX_TURN_DEG, max_turn_deg
 from .roads import RoadMap
-from .routing import Route, WayIndex, _finish, _flat, _path_points, directed, drop_spurs, road_graph, trim_dead_ends
+from .routing import Route, WayIndex, _flat, _path_points, directed, drop_spurs, road_graph, trim_dead_ends
 
 MAX_TRIES_PER_ROUTE = 40  # draws per wanted route before giving up
 RANDOM_COUNT_RANGE = (1, 1000)  # allowed route.random.count
 RANDOM_LENGTH_RANGE_M = (50.0, 20000.0)  # allowed route.random.length_m [m]
 HEADING_SPAN_M = 5.0  # a route's spawn heads along its first HEADING_SPAN_M [m]
+START_IN_M = 8.0  # a route starts this far along its first road: a car on it is clear of the junction [m]
+RANDOM_CLEARANCE_M = 1.5  # drawn freely, random routes keep this far from walls (the check asks 1 m) [m]
+
+
+def _start_in(points: np.ndarray, start_m: float = START_IN_M) -> np.ndarray:
+    """The points from start_m along on (a car spawned at a junction node overhangs its kerbs)."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1))])
+    if s[-1] <= 3.0 * start_m:
+        return points
+    first = np.array([np.interp(start_m, s, points[:, c]) for c in range(3)])
+    return np.vstack([first, points[s > start_m]])
 
 
 def strongly_connected_core(g: nx.Graph) -> nx.DiGraph:
@@ -46,8 +58,8 @@ def route_spawn(rt: Route) -> np.ndarray:
 def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spacing_m: float = 10.0, *,
                   z_of=_flat, index: WayIndex | None = None, graph: nx.Graph | None = None,
                   accept=None) -> list[Route]:
-    """`count` open routes of length_m (less DEAD_END_TRIM_M where one starts at a dead end), drawn from
-    `seed`; accept: Route -> bool (the route check).
+    """`count` open routes of about length_m (less START_IN_M, and DEAD_END_TRIM_M where one starts at
+    a dead end), drawn from `seed`; accept: (Route, least clearance [m]) -> bool, the route check.
 
     Too few found after MAX_TRIES_PER_ROUTE draws per route is a ScenarioError saying how many were found.
     """
@@ -84,11 +96,13 @@ def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spac
         if path != paths[u] + [v]:
             rejected["turn"] += 1  # turned back on itself
             continue
-        rt = _finish(trim_dead_ends(points, g, paths[u][:1] + [None]), spacing_m, False)
+        line = round_corners(_start_in(trim_dead_ends(points, g, paths[u][:1] + [None])))  # drivable arcs
+        wp = resample_curved(line, spacing_m)
+        rt = Route(wp, False, float(np.linalg.norm(np.diff(wp[:, :2], axis=0), axis=1).sum()))
         if max_turn_deg(rt.waypoints, False) > MAX_TURN_DEG:
             rejected["turn"] += 1
             continue
-        if accept is not None and not accept(rt):
+        if accept is not None and not accept(rt, RANDOM_CLEARANCE_M):
             rejected["check"] += 1
             continue
         out.append(rt)

@@ -1,4 +1,4 @@
-"""Is a route drivable? Four checks every route builder runs (explored, via, random, generated).
+"""Is a route drivable? Five checks every route builder runs (explored, via, random, generated).
 
 A route is a fair test only if a good driver can complete it, so each route line must:
 - `clearance`: keep at least CLEARANCE_M from every wall whose z range meets the route's height
@@ -28,8 +28,10 @@ MAX_GRADE = 0.12  # steepest rise or fall over any GRADE_SPAN_M [-]
 GRADE_SPAN_M = 10.0  # the span the grade is measured over [m]
 LEVEL_TOL_M = 0.5  # the road surface under the route lies within this of the route's height [m]
 SAMPLE_M = 1.0  # the route is checked at points at most this far apart [m]
-CHECKS = ("clearance", "grade", "level", "turn")
-UNITS = {"clearance": "m", "grade": "%", "level": "m", "turn": "deg"}
+START_CAR_M = (4.5, 1.8)  # the car body at the route's spawn: the default car's length and width [m]
+START_CLEARANCE_M = 0.5  # ... keeps this far from every wall at its height [m]
+CHECKS = ("clearance", "grade", "level", "turn", "start")
+UNITS = {"clearance": "m", "grade": "%", "level": "m", "turn": "deg", "start": "m"}
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,8 @@ class Failure:
                 "level": (f"leaves the road surface: the nearest surface at its height is {self.worst:.1f} m "
                           f"away in height (at most {self.limit:g} m)" if math.isfinite(self.worst)
                           else "runs off the road surface"),
-                "turn": f"turns {self.worst:.0f} deg (at most {self.limit:g} {unit})"}[self.check]
+                "turn": f"turns {self.worst:.0f} deg (at most {self.limit:g} {unit})",
+                "start": f"starts a car {self.worst:.2f} m from a wall (its body at least {self.limit:g} m)"}[self.check]
         on = f" on '{self.street}'" if self.street else ""
         return f"{self.check}: {self.s_from_m:.0f}-{self.s_to_m:.0f} m along the route{on} {what}"
 
@@ -66,6 +69,7 @@ class RouteCheck:
     max_level_gap_m: float  # inf where the route runs off the surface
     max_turn_deg: float
     failures: list[Failure] = field(default_factory=list)
+    start_clearance_m: float = float("inf")  # the car body at the spawn to the nearest wall [m]
 
     @property
     def ok(self) -> bool:
@@ -77,7 +81,7 @@ class RouteCheck:
     def value(self, check: str) -> float:
         """The worst value of a check in its display unit (grade in %)."""
         return {"clearance": self.min_clearance_m, "grade": 100.0 * self.max_grade,
-                "level": self.max_level_gap_m, "turn": self.max_turn_deg}[check]
+                "level": self.max_level_gap_m, "turn": self.max_turn_deg, "start": self.start_clearance_m}[check]
 
 
 def densify(route: np.ndarray, closed: bool, step_m: float = SAMPLE_M):
@@ -183,12 +187,34 @@ def _stretches(check: str, bad: np.ndarray, value: np.ndarray, s: np.ndarray, pt
     return out
 
 
+def start_clearance(walls: np.ndarray, pose, car_m=START_CAR_M) -> float:
+    """Distance from the car body (length x width, centred on pose x, y, heading) to the nearest wall whose
+    z range holds the pose's z [m] (0 when they touch; inf where none is near)."""
+    x, y, z, h = (float(v) for v in np.asarray(pose).reshape(4))
+    half_l, half_w = car_m[0] / 2.0, car_m[1] / 2.0
+    c, s = np.cos(h), np.sin(h)
+    corners = [(x + a * c - b * s, y + a * s + b * c) for a, b in
+               ((half_l, half_w), (-half_l, half_w), (-half_l, -half_w), (half_l, -half_w))]
+    body = shapely.Polygon(corners)
+    w = np.asarray(walls, np.float64).reshape(-1, 6)
+    near = (np.minimum(w[:, 0], w[:, 2]) < x + 10) & (np.maximum(w[:, 0], w[:, 2]) > x - 10) \
+        & (np.minimum(w[:, 1], w[:, 3]) < y + 10) & (np.maximum(w[:, 1], w[:, 3]) > y - 10) \
+        & (w[:, 4] <= z) & (z <= w[:, 5])
+    if not near.any():
+        return float("inf")
+    lines = shapely.linestrings(np.stack([w[near, 0:2], w[near, 2:4]], axis=1))
+    return float(shapely.distance(body, lines).min())
+
+
 def check_route(sc: Scenario, route: np.ndarray | None = None, closed: bool | None = None,
-                street_of=None) -> RouteCheck:
-    """The four checks of a route over the scenario's walls and surface (default: its own route).
+                street_of=None, spawn=None) -> RouteCheck:
+    """The five checks of a route over the scenario's walls and surface (default: its own route and
+    spawn; a given route is checked from `spawn`, or without the start check).
 
     street_of: optional (x, y) -> road name, to say on which street a failure lies.
     """
+    if route is None:
+        spawn = sc.spawns[0] if spawn is None else spawn
     route = np.asarray(sc.route if route is None else route, dtype=np.float64)
     closed = sc.route_closed if closed is None else bool(closed)
     pts, s, rows = densify(route, closed)
@@ -211,10 +237,17 @@ def check_route(sc: Scenario, route: np.ndarray | None = None, closed: bool | No
     wp_s = s[rows]
     failures += _stretches("turn", turn > MAX_TURN_DEG, turn, wp_s, route, MAX_TURN_DEG, True, street_of)
 
+    start = float("inf")
+    if spawn is not None:
+        start = start_clearance(sc.walls, spawn)
+        if start < START_CLEARANCE_M:
+            xy = (float(spawn[0]), float(spawn[1]))
+            failures.append(Failure("start", 0.0, 0.0, start, START_CLEARANCE_M, xy, street_of(xy) if street_of else ""))
+
     failures.sort(key=lambda f: (f.s_from_m, CHECKS.index(f.check)))
     return RouteCheck(length_m=float(s[-1]), min_clearance_m=float(clear.min(initial=np.inf)),
                       max_grade=float(grade.max(initial=0.0)), max_level_gap_m=float(gap.max(initial=0.0)),
-                      max_turn_deg=float(turn.max(initial=0.0)), failures=failures)
+                      max_turn_deg=float(turn.max(initial=0.0)), failures=failures, start_clearance_m=start)
 
 
 __all__ = ["check_route", "RouteCheck", "Failure", "densify", "clearance_per_piece", "grades", "surface_gaps",

@@ -19,8 +19,9 @@ from .core import Scenario
 from .paths import SCENARIO_DIR, cache_dir
 from .town import build_roads_scenario, included_file, read_spec
 
-BUILD_VERSION = "7"  # bump whenever a builder's output changes for the same file
-BUILDERS = {"roads": build_roads_scenario, "osm": cities.build_osm_scenario}  # kind -> builder(spec, file)
+BUILD_VERSION = "8"  # bump whenever a builder's output changes for the same file
+BUILDERS = {"roads": build_roads_scenario, "osm": cities.build_osm_scenario,
+            "procedural": lambda spec, file: build_procedural_file(spec, file)}  # kind -> builder(spec, file)
 
 
 def list_scenarios() -> list[str]:
@@ -101,6 +102,46 @@ def check_route_fits(scenario: Scenario, car_length_m: float, where=None) -> Non
                             "least one car length", file=None if where is None else str(where), key="route")
 
 
+def _cached_map(use_cache: bool):
+    """generated.build_one through the cache: each generated map is built once per machine."""
+    from .generated import build_one, map_key
+
+    def load(seed, params, route, name):
+        entry = cache_dir() / f"procedural-{map_key(seed, params, route)}-{cache_key(b'')[:8]}.npz"
+        return _through_cache(entry, lambda: build_one(seed, params, route, name), use_cache)
+    return load
+
+
+def load_generated(ref: str, use_cache: bool = True) -> Scenario:
+    """The scenario of a `procedural:...` reference (one map or a pool of them), its maps cached."""
+    from .generated import build_generated, parse_ref
+
+    spec = parse_ref(ref)
+    sc = build_generated(spec, None, load_map=_cached_map(use_cache))
+    return dataclasses.replace(sc, metadata={**sc.metadata, "build_version": BUILD_VERSION, "ref": str(ref)})
+
+
+def build_procedural_file(spec: dict, file) -> Scenario:
+    """Builder for `kind: procedural` scenario files (registered in BUILDERS)."""
+    from .generated import build_generated
+
+    return build_generated(spec, str(file), name=str(spec.get("name") or Path(file).stem),
+                           load_map=_cached_map(True))
+
+
+def is_generated(ref) -> bool:
+    return str(ref).startswith("procedural:")
+
+
+def check_scenario_ref(ref) -> None:
+    """A ScenarioError unless ref names a scenario: a file, a name, or a valid generated map (not built)."""
+    if is_generated(ref):
+        from .generated import map_spec, parse_ref
+        map_spec(parse_ref(ref))
+    else:
+        resolve_scenario_path(ref)
+
+
 def load_scenario(ref, use_cache: bool = True, car_length_m: float | None = None) -> Scenario:
     """The `Scenario` for a name or path, from the cache when the file is unchanged.
 
@@ -108,9 +149,9 @@ def load_scenario(ref, use_cache: bool = True, car_length_m: float | None = None
     car_length_m: the run's car length [m] (`vehicle.length_m`); given, a route shorter than it is
     a ScenarioError (`check_route_fits`).
     """
-    scenario = _load_scenario(ref, use_cache)
+    scenario = load_generated(ref, use_cache) if is_generated(ref) else _load_scenario(ref, use_cache)
     if car_length_m is not None:
-        check_route_fits(scenario, float(car_length_m), resolve_scenario_path(ref))
+        check_route_fits(scenario, float(car_length_m), None if is_generated(ref) else resolve_scenario_path(ref))
     return scenario
 
 
@@ -129,12 +170,18 @@ def _load_scenario(ref, use_cache: bool) -> Scenario:
         elif spec.get("kind", "roads") == "roads" and included_file(spec, path) is not None:
             data += included_file(spec, path).read_bytes()  # the roads file it takes its roads from
     entry = cache_dir() / f"scenario-{path.stem}-{cache_key(data)[:32]}.npz"
+    return _through_cache(entry, lambda: build_scenario_file(path), use_cache)
+
+
+def _through_cache(entry: Path, build, use_cache: bool) -> Scenario:
+    """The scenario cached at entry, else build() (then cached): an entry that cannot be read is rebuilt,
+    a cache that cannot be written is skipped."""
     if use_cache and entry.is_file():
         try:
             return Scenario.from_npz_bytes(entry.read_bytes())
         except Exception:  # corrupt or from an incompatible build: rebuild below
             pass
-    scenario = build_scenario_file(path)
+    scenario = build()
     if use_cache:
         try:
             write_atomic(entry, scenario.to_npz_bytes())

@@ -35,19 +35,51 @@ class EpisodeSet:
     """The scenarios and spawns one population drives, one Rollout per scenario."""
 
     def __init__(self, cfg: RunConfig, scenarios: list[tuple[str, Scenario]], n_genomes: int, n_spawns: int,
-                 record: bool = False, max_routes: int | None = None):
-        """max_routes: drive at most the first this many routes of each scenario (default: all)."""
+                 record: bool = False, max_routes: int | None = None, n_groups: int = 1,
+                 sample: bool = True):
+        """max_routes: drive at most the first this many routes of each scenario (default: all).
+        Under `episode.route_sample: K` (and sample, as training does; an evaluation drives them all)
+        each scenario drives K of its routes, drawn per group of genomes (a batch's runs: n_groups equal
+        groups) and generation by `sample_routes`."""
         self.cfg = cfg
         self.n_genomes = int(n_genomes)
         self.n_spawns = int(n_spawns)
+        self.n_groups = int(n_groups)
+        self.scenarios = [sc for _, sc in scenarios]
         self.names = [name for name, _ in scenarios]
-        self.routes = [list(range(min(sc.n_routes, max_routes or sc.n_routes))) for _, sc in scenarios]
-        self.spawn_sets = [episode_starts(sc, routes, self.n_spawns) for (_, sc), routes in zip(scenarios, self.routes)]
+        cap = [min(sc.n_routes, max_routes or sc.n_routes) for sc in self.scenarios]
+        self.route_sample = int(cfg.episode.route_sample) if sample else 0
+        if self.route_sample:
+            cap = [min(c, self.route_sample) for c in cap]
+        self.routes = [list(range(c)) for c in cap]  # per scenario, the routes driven (until sampled)
+        self.spawn_sets = [episode_starts(sc, routes, self.n_spawns) for sc, routes in zip(self.scenarios, self.routes)]
         # recordings and the live view show the first scenario from its first route and spawn
-        self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0)
-                         for n, ((_, sc), sp) in enumerate(zip(scenarios, self.spawn_sets))]
-        self.labels = [(name, r, k) for name, routes in zip(self.names, self.routes)
-                       for r in routes for k in range(self.n_spawns)]  # (scenario, route, spawn)
+        self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0, n_groups=self.n_groups)
+                         for n, (sc, sp) in enumerate(zip(self.scenarios, self.spawn_sets))]
+        self.group_labels = [self._labels(self.routes)] * self.n_groups
+        self._idle: np.ndarray | None = None  # what set_idle last uploaded (the fields start all 0)
+
+    def _labels(self, routes: list[list[int]]) -> list[tuple[str, int, int]]:
+        """(scenario, route, spawn) of each episode, in result order."""
+        return [(name, r, k) for name, rs in zip(self.names, routes) for r in rs for k in range(self.n_spawns)]
+
+    @property
+    def labels(self) -> list[tuple[str, int, int]]:
+        """The first group's episodes (every group's, without route sampling)."""
+        return self.group_labels[0]
+
+    def sample_routes(self, keys: list[tuple[int, int]]) -> None:
+        """Under route sampling: each group's routes for the next run, drawn from its (seed, generation)
+        key, scenario by scenario (a scenario with no more routes than K drives them all)."""
+        if not self.route_sample:
+            return
+        if len(keys) != self.n_groups:
+            raise ValueError(f"expected {self.n_groups} (seed, generation) keys")
+        chosen = [[sample_routes(sc.n_routes, len(self.routes[s]), seed, gen, s) for s, sc in enumerate(self.scenarios)]
+                  for seed, gen in keys]
+        for s, (sc, ro) in enumerate(zip(self.scenarios, self.rollouts)):
+            ro.set_starts([episode_starts(sc, routes[s], self.n_spawns) for routes in chosen])
+        self.group_labels = [self._labels(routes) for routes in chosen]
         self._idle: np.ndarray | None = None  # what set_idle last uploaded (the fields start all 0)
 
     @property
@@ -91,6 +123,15 @@ class EpisodeSet:
         return RunSlice(self, first, n_genomes)
 
 
+def sample_routes(n_routes: int, k: int, seed: int, generation: int, scenario: int) -> list[int]:
+    """k of a scenario's n_routes, sorted, drawn from (seed, generation, scenario index) alone: the same
+    on any machine, on resume and in any batch."""
+    if k >= n_routes:
+        return list(range(n_routes))
+    rng = np.random.default_rng([int(seed), int(generation), int(scenario)])
+    return sorted(int(r) for r in rng.choice(n_routes, size=k, replace=False))
+
+
 def run_stats(results: dict[str, np.ndarray]) -> dict:
     """A drive's figures from its per-episode results (of one run, or of a whole set): the longest
     car's steps, all car-steps, cars still going at the end (driving, timed out or at the route's
@@ -107,8 +148,15 @@ class RunSlice:
 
     def __init__(self, episodes: EpisodeSet, first: int, n_genomes: int):
         self.first, self.n_genomes = int(first), int(n_genomes)
-        self.names, self.labels, self.n_spawns = episodes.names, episodes.labels, episodes.n_spawns
+        self._episodes = episodes
+        self.group = self.first * episodes.n_groups // max(episodes.n_genomes, 1)  # its runs' group of genomes
+        self.names, self.n_spawns = episodes.names, episodes.n_spawns
         self.rollouts = [_RolloutSlice(ro, self.first, self.n_genomes) for ro in episodes.rollouts]
+
+    @property
+    def labels(self) -> list[tuple[str, int, int]]:
+        """(scenario, route, spawn) of each of this run's episodes in the last (or next) drive."""
+        return self._episodes.group_labels[self.group]
 
     @property
     def n_episodes(self) -> int:

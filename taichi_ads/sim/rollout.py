@@ -39,7 +39,9 @@ class Rollout:
     the scenario (`track.shared_track`) unless one is given."""
 
     def __init__(self, cfg: RunConfig, scenario: Scenario, n_genomes: int, track=None,
-                 spawns: SpawnSet | None = None, record: bool = False):
+                 spawns: SpawnSet | None = None, record: bool = False, n_groups: int = 1):
+        """n_groups: the genomes come in this many equal groups (a batch's runs), each of which may be
+        given start poses of its own (`set_starts`); all start from `spawns` until then."""
         self.cfg = cfg
         self.scenario = scenario
         self.track = shared_track(scenario) if track is None else track
@@ -63,9 +65,14 @@ class Rollout:
         self.oneway_freeze = cfg.rules.oneway == "freeze" and self.track.n_pieces > 0
 
         self.alive = ti.field(ti.i32, shape=())  # 0-D cars still driving after the last launch
-        self.spawn_pose = ti.Vector.field(4, ti.f32, shape=self.n_spawns)  # (K,) x, y, z [m], heading [rad]
-        self.spawn_segment = ti.field(ti.i32, shape=self.n_spawns)  # (K,) segment of its route under each pose
-        self.spawn_route = ti.field(ti.i32, shape=self.n_spawns)  # (K,) the track route each pose follows
+        self.n_groups = int(n_groups)
+        if self.n_genomes % self.n_groups:
+            raise ValueError(f"{self.n_genomes} genomes do not make {self.n_groups} equal groups")
+        self.group_size = self.n_genomes // self.n_groups
+        n_starts = self.n_groups * self.n_spawns
+        self.spawn_pose = ti.Vector.field(4, ti.f32, shape=n_starts)  # (G K,) x, y, z [m], heading [rad]
+        self.spawn_segment = ti.field(ti.i32, shape=n_starts)  # (G K,) segment of its route under each pose
+        self.spawn_route = ti.field(ti.i32, shape=n_starts)  # (G K,) the track route each pose follows
         self.summary = ti.field(ti.i64, shape=4)  # (4,) longest car steps, car-steps, alive, collisions
         # Taichi 1.7's CPU range-for hands out blocks of >= 512 iterations whatever loop_config says,
         # so 20 cars would run on one thread. Spacing cars CAR_STRIDE iterations apart puts each in
@@ -84,16 +91,14 @@ class Rollout:
         self.pose_log = ti.field(ti.f32, shape=(log_rows, cfg.max_steps + 1, 5))  # (n_genomes, T+1, 5) x, y, z [m], heading [rad], vx [m/s]
         # data goes in only now that every field exists: one SNode tree per Rollout (see TrackFields)
         self.sensors.upload()
-        self.spawn_pose.from_numpy(np.asarray(spawns.poses, np.float32))
-        self.spawn_segment.from_numpy(np.asarray(spawns.segments, np.int32))
-        self.spawn_route.from_numpy(spawns.route_of())
+        self.set_starts([spawns] * self.n_groups)
 
     # ------------------------------------------------------------ kernels
 
     @ti.kernel
     def _reset(self):
         for i in range(self.n_cars):
-            k = i % self.n_spawns
+            k = (i // self.n_spawns) // self.group_size * self.n_spawns + i % self.n_spawns  # its group's start
             p = self.spawn_pose[k]
             x0, y0, z0, h0 = p[0], p[1], p[2], p[3]
             self.vehicles.place(i, x0, y0, z0, h0)
@@ -174,6 +179,15 @@ class Rollout:
             ti.atomic_add(self.summary[3], ti.cast(self.contacts.collisions[i], ti.i64))
 
     # ------------------------------------------------------------ host API
+
+    def set_starts(self, sets: list[SpawnSet]) -> None:
+        """Each group's K start poses (and the routes they follow), from the next run on."""
+        if len(sets) != self.n_groups or any(len(s.poses) != self.n_spawns for s in sets):
+            raise ValueError(f"expected {self.n_groups} sets of {self.n_spawns} starts")
+        self.spawn_sets = list(sets)
+        self.spawn_pose.from_numpy(np.vstack([s.poses for s in sets]).astype(np.float32))
+        self.spawn_segment.from_numpy(np.concatenate([s.segments for s in sets]).astype(np.int32))
+        self.spawn_route.from_numpy(np.concatenate([s.route_of() for s in sets]).astype(np.int32))
 
     def set_idle(self, idle: np.ndarray) -> None:
         """(n_genomes,) bool: genomes whose cars are frozen as IDLE from the start of every run until

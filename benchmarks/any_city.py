@@ -1,0 +1,129 @@
+"""The any-city benchmark (issue 21): drivers trained on N maps, tested on cities they never saw.
+
+    python benchmarks/any_city.py RUN_DIR [RUN_DIR ...] [--out DIR] [--spawns 2] [--plot FILE.png]
+
+Each run's best driver, and the reference driver (`policy: follower`) on the run's own car, drives the
+test set: 20 random routes of 500 m on each of Austin downtown and Greenville downtown
+(benchmarks/any_city/*_test.yaml, read from $TAICHI_ADS_OSM_DIR; never trained on), 2 spawns per
+route. Runs are grouped by what they trained on (their scenarios, or a sweep's configuration label);
+the table gives per (training set, test city) the success, crash, stalled, timeout and wrong-way
+rates and the mean fraction of the route driven, each the mean over the group's runs (seeds) with a
+95 % t-interval, and flags cells the map decides. Writes RUN_DIR/eval_any_city.csv per run, and
+DIR/any_city.md, DIR/any_city.csv and, with --plot, success against the number of training maps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+TEST_SET = [HERE / "any_city" / "austin_test.yaml", HERE / "any_city" / "greenville_test.yaml"]
+
+
+def training_label(cfg) -> str:
+    from taichi_ads.config import scenario_label
+    return " + ".join(scenario_label(s) for s in cfg.scenarios)
+
+
+def n_training_maps(cfg) -> int:
+    """Generated maps count one each (a pool its size); a city counts as one map."""
+    import json
+    n = 0
+    for ref in cfg.scenarios:
+        if ref.startswith("procedural:") and not ref[len("procedural:"):].isdigit():
+            n += int(json.loads(ref[len("procedural:"):]).get("pool", 1))
+        else:
+            n += 1
+    return n
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", type=Path)
+    ap.add_argument("--out", type=Path, default=Path("results/any_city"))
+    ap.add_argument("--spawns", type=int, default=2)
+    ap.add_argument("--plot", type=Path, default=None)
+    args = ap.parse_args(argv)
+
+    from taichi_ads import evaluate, records, runtime
+    from taichi_ads.analysis.outcomes import markdown_table, outcome_cells
+    from taichi_ads.rundir import RunDir
+
+    runtime.init("cpu")
+    tests = [str(p) for p in TEST_SET]
+    groups, maps = [], {}
+    follower_rows = None
+    for run_dir in args.runs:
+        run = RunDir(run_dir)
+        cfg = run.config()
+        t0 = time.perf_counter()
+        rows = evaluate.evaluate(cfg, evaluate.saved_drivers(run, "best"), tests, args.spawns)
+        if follower_rows is None:  # the reference driver on the first run's car: the same for every run here
+            follower_rows = evaluate.evaluate(evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"),
+                                              tests, args.spawns)
+        rows = rows + follower_rows
+        records.write_atomic(Path(run_dir) / "eval_any_city.csv", evaluate.eval_csv(rows))
+        label = training_label(cfg)
+        maps[label] = n_training_maps(cfg)
+        groups.append((label, rows))
+        print(f"{run_dir}: trained on {label}; evaluated in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        print(evaluate.summary_table(rows), end="", file=sys.stderr)
+
+    cells = outcome_cells(groups)
+    args.out.mkdir(parents=True, exist_ok=True)
+    table = markdown_table(cells)
+    records.write_atomic(args.out / "any_city.md", table)
+    with open(args.out / "any_city.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["trained_on", "training_maps", "tested_on", "runs", "measure", "mean", "ci_lo", "ci_hi",
+                    "follower", "map_bound"])
+        for c in cells:
+            for k, (m, lo, hi) in c.values.items():
+                w.writerow([c.train, maps[c.train], c.test, c.n_runs, k, m, lo, hi, c.follower.get(k, ""),
+                            c.map_bound])
+    print(table)
+    if args.plot:
+        plot(cells, maps, args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def plot(cells, maps: dict, out: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    for n, test in enumerate(dict.fromkeys(c.test for c in cells)):
+        mine = sorted((maps[c.train], c) for c in cells if c.test == test)
+        x = [m for m, _ in mine]
+        y = [100 * c.values["success"][0] for _, c in mine]
+        lo = [100 * c.values["success"][1] for _, c in mine]
+        hi = [100 * c.values["success"][2] for _, c in mine]
+        colour = f"C{n}"
+        ax.plot(x, y, "o-", color=colour, label=f"best driver on {test}")
+        if all(np.isfinite(lo)):
+            ax.fill_between(x, lo, hi, color=colour, alpha=0.2)
+        ref = next((c.follower for _, c in mine if c.follower), None)
+        if ref:
+            ax.axhline(100 * ref["success"], color=colour, ls="--", lw=1, label=f"follower on {test}")
+    ax.set_xscale("log")
+    ax.set_xlabel("maps trained on")
+    ax.set_ylabel("routes completed [%]")
+    ax.set_ylim(-2, 102)
+    ax.set_title("success on cities never seen (95 % CI over seeds)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.text(0.01, 0.01, "test cities: © OpenStreetMap contributors", fontsize=7, color="0.4")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
+    fig.savefig(out)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
