@@ -99,27 +99,37 @@ def plot(cells, maps: dict, out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=120)
+    fig, ax = plt.subplots(figsize=(7.5, 5.6), dpi=110)
     for n, test in enumerate(dict.fromkeys(c.test for c in cells)):
-        mine = sorted((maps[c.train], c) for c in cells if c.test == test)
+        colour = f"C{n}"
+        # training sets with a city besides generated maps: a marker apart from the generated-only line
+        for c in cells:
+            if c.test == test and not all(part.startswith("procedural-") for part in c.train.split(" + ")):
+                m, lo, hi = (100 * v for v in c.values["success"])
+                err = None if not np.isfinite(lo) else [[m - lo], [hi - m]]
+                ax.errorbar([maps[c.train]], [m], yerr=err, fmt="*", ms=12, color=colour, capsize=4,
+                            label=f"{len(c.train.split(' + ')) - 1} cities' routes + generated maps, on {test}")
+        mine = sorted((maps[c.train], i, c) for i, c in enumerate(cells) if c.test == test
+                      and all(part.startswith("procedural-") for part in c.train.split(" + ")))
+        mine = [(m, c) for m, _, c in mine]
         x = [m for m, _ in mine]
         y = [100 * c.values["success"][0] for _, c in mine]
         lo = [100 * c.values["success"][1] for _, c in mine]
         hi = [100 * c.values["success"][2] for _, c in mine]
-        colour = f"C{n}"
-        ax.plot(x, y, "o-", color=colour, label=f"best driver on {test}")
+        ax.plot(x, y, "o-", color=colour, label=f"generated maps only, on {test}")
         if all(np.isfinite(lo)):
             ax.fill_between(x, lo, hi, color=colour, alpha=0.2)
-        ref = next((c.follower for _, c in mine if c.follower), None)
+        ref = next((c.follower for c in cells if c.test == test and c.follower), None)
         if ref:
-            ax.axhline(100 * ref["success"], color=colour, ls="--", lw=1, label=f"follower on {test}")
+            ax.axhline(100 * ref["success"] - 0.8 * n, color=colour, ls="--", lw=1,
+                       label=f"follower (reference) on {test}: {100 * ref['success']:.0f} %")
     ax.set_xscale("log")
-    ax.set_xlabel("maps trained on")
+    ax.set_xlabel("maps trained on (a city counts as one)")
     ax.set_ylabel("routes completed [%]")
     ax.set_ylim(-2, 102)
-    ax.set_title("success on cities never seen (95 % CI over seeds)")
+    ax.set_title("best drivers on cities never seen: routes completed (95 % CI over seeds)", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.text(0.01, 0.01, "test cities: © OpenStreetMap contributors", fontsize=7, color="0.4")
     fig.tight_layout(rect=(0, 0.03, 1, 1))
     fig.savefig(out)

@@ -24,7 +24,7 @@ def test_rates_count_each_end_and_cap_the_route_fraction():
 
 def test_cells_average_over_runs_with_a_t_interval_and_flag_the_maps_cells():
     runs = []
-    for seed, wins in enumerate((1, 2, 3)):
+    for seed, wins in enumerate((2, 2, 3)):
         rows = [_row(0, "city", "route_end" if k < wins else "collided", 1.0 if k < wins else 0.1) for k in range(4)]
         rows += [_row(0, "wall", "collided", 0.0)]
         rows += [_row("follower", "city", "route_end", 1.0)] * 4 + [_row("follower", "wall", "collided", 0.0)]
@@ -32,10 +32,11 @@ def test_cells_average_over_runs_with_a_t_interval_and_flag_the_maps_cells():
     cells = {c.test: c for c in outcome_cells(runs)}
     city = cells["city"]
     m, lo, hi = city.values["success"]
-    assert city.n_runs == 3 and m == pytest.approx(0.5)
-    assert (lo, hi) == pytest.approx(mean_ci([0.25, 0.5, 0.75])[1:])
-    assert hi - m == pytest.approx(4.302653 * np.std([0.25, 0.5, 0.75], ddof=1) / math.sqrt(3), rel=1e-5)  # t(0.975, 2)
+    assert city.n_runs == 3 and m == pytest.approx(7 / 12)
+    assert (lo, hi) == pytest.approx(mean_ci([0.5, 0.5, 0.75])[1:])
+    assert mean_ci([0.0, 1.0])[1:] == (0.0, 1.0)  # two seeds far apart: the interval is clipped to a share
+    assert hi - m == pytest.approx(4.302653 * np.std([0.5, 0.5, 0.75], ddof=1) / math.sqrt(3), rel=1e-5)  # t(0.975, 2)
     assert not city.map_bound and city.follower["success"] == 1.0
     assert cells["wall"].map_bound  # every driver and the follower: 0 %
     text = markdown_table(list(cells.values()))
-    assert "| maps-10 | city | 3 | 50 (" in text and "the map's" in text and "*follower (reference)*" in text
+    assert "| maps-10 | city | 3 | 58 (" in text and "the map's" in text and "*follower (reference)*" in text

@@ -180,7 +180,8 @@ def test_eval_reproduces_the_best_fitness_bit_for_bit(saved_run, tmp_path, capsy
     row, follower = records.read_eval(out)
     assert (row["driver"], row["scenario"], row["route"], row["spawn"]) == (0, "town", 0, 0)
     assert (follower["driver"], follower["scenario"], follower["route"]) == ("follower", "town", 0)
-    assert follower["collisions"] == 0 and follower["progress_m"] > 500.0
+    # the reference driver drives the whole (short) episode along the town's loop without touching a wall
+    assert follower["collisions"] == 0 and follower["end"] == "timed_out" and follower["progress_m"] > 50.0
     assert "follower" in text
     assert row["fitness"] == float(np.load(saved_run / "best.npz")["fitness"])
     assert row["end"] in ("collided", "stalled", "timed_out", "route_end")

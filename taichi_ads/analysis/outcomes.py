@@ -32,14 +32,15 @@ def episode_rates(rows: list[dict]) -> dict[str, float]:
     return out
 
 
-def mean_ci(values) -> tuple[float, float, float]:
-    """(mean, lo, hi): a 95 % t-interval over the values (NaN bounds with one value)."""
+def mean_ci(values, lo_bound: float = 0.0, hi_bound: float = 1.0) -> tuple[float, float, float]:
+    """(mean, lo, hi): a 95 % t-interval over the values, clipped to [lo_bound, hi_bound] (every measure
+    here is a share; with few seeds the interval is wide); NaN bounds with one value."""
     v = np.asarray(values, np.float64)
     m = float(v.mean())
     if len(v) < 2:
         return m, float("nan"), float("nan")
     half = float(stats.t.ppf(0.975, len(v) - 1) * v.std(ddof=1) / np.sqrt(len(v)))
-    return m, m - half, m + half
+    return m, max(m - half, lo_bound), min(m + half, hi_bound)
 
 
 @dataclass
