@@ -159,8 +159,16 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
     from . import plots  # matplotlib.pyplot: only when animating, never for the live window
     paths = [rec.path(int(i)) for rec, rs in zip(recordings, rows) for i in rs]
     frame = plots.replay_frame(scenario, paths, extent)
-    renderer = FrameRenderer(scenario, size, frame, follow=follow == "best", rays=rays, car_size_m=car_size_m)
-    clips = [_clip(rec, rs, scenario, fps, speed) for rec, rs in zip(recordings, rows)]
+    def on_route(rec):  # the scenario with the route the recording's cars drove
+        return scenario.with_route(rec.route) if rec.route < scenario.n_routes else scenario
+    renderers = {}  # route -> its renderer (the background carries the route band)
+
+    def renderer_for(rec):
+        if rec.route not in renderers:
+            renderers[rec.route] = FrameRenderer(on_route(rec), size, frame, follow=follow == "best", rays=rays,
+                                                 car_size_m=car_size_m)
+        return renderers[rec.route]
+    clips = [_clip(rec, rs, on_route(rec), fps, speed) for rec, rs in zip(recordings, rows)]
     n_title = max(1, round(TITLE_S * fps))
     total = sum(n_title + len(c.steps) for c in clips)
 
@@ -175,6 +183,7 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
         writer = writer_cls(tmp, size, fps)
         for clip in clips:
             rec, n = clip.rec, len(clip.rows)
+            renderer = renderer_for(rec)
             poses, rank = rec.poses[clip.rows], np.asarray(rec.rank)[clip.rows]
             stop, end = np.asarray(rec.steps)[clip.rows], np.asarray(rec.end)[clip.rows]
             best = int(np.argmin(rank))

@@ -53,6 +53,7 @@ class Recording:
     end: np.ndarray
     steps: np.ndarray
     poses: np.ndarray
+    route: int = 0  # the first scenario's route the cars drove (0 for recordings made before routes were many)
 
     @property
     def n_cars(self) -> int:
@@ -84,7 +85,8 @@ class Recording:
                 "genome": np.asarray(self.genome, np.int32), "rank": np.asarray(self.rank, np.int32),
                 "fitness": np.asarray(self.fitness, np.float32), "end": np.asarray(self.end, np.int8),
                 "end_names": np.array(END_NAMES), "steps": np.asarray(self.steps, np.int32),
-                "start": q[:, 0].astype(np.int32), "delta": np.ascontiguousarray(delta.transpose(0, 2, 1), small)}
+                "start": q[:, 0].astype(np.int32), "delta": np.ascontiguousarray(delta.transpose(0, 2, 1), small),
+                "route": np.int64(self.route)}
 
     @classmethod
     def decode(cls, z: dict) -> "Recording":
@@ -96,7 +98,7 @@ class Recording:
         poses = (q / _SCALE).astype(np.float32)
         return cls(generation=int(z["generation"]), dt_s=float(z["dt_s"]), genome=np.asarray(z["genome"]),
                    rank=np.asarray(z["rank"]), fitness=np.asarray(z["fitness"]), end=np.asarray(z["end"]),
-                   steps=np.asarray(z["steps"]), poses=poses)
+                   steps=np.asarray(z["steps"]), poses=poses, route=int(z["route"]) if "route" in z else 0)
 
     def save(self, run_dir: Path) -> Path:
         out = file_for(run_dir, self.generation)

@@ -97,7 +97,7 @@ class Recorder(Reporter):
         self.pending.append(recordings.Recording(
             generation=gen.index, dt_s=gen.cfg.episode.dt_s, genome=chosen, rank=rank_of[chosen],
             fitness=np.asarray(gen.fitness)[chosen], end=first_spawn["end"][chosen],
-            steps=first_spawn["steps"][chosen], poses=poses))
+            steps=first_spawn["steps"][chosen], poses=poses, route=int(gen.sim.labels[0][1])))
 
 
 def _clock(seconds: float) -> str:

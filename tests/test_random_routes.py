@@ -176,9 +176,12 @@ def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_s
         assert (a / "history_by_episode.csv").read_text() == (b / "history_by_episode.csv").read_text()
         with open(a / "history_by_episode.csv", newline="") as f:
             rows = list(csv.DictReader(f))
+        from taichi_ads import recordings
         for g in range(4):  # each generation drove the routes its (seed, generation) draws, 2 spawns each
             got = [int(r["route"]) for r in rows if int(r["generation"]) == g]
             assert got == [r for r in sample_routes(6, 2, cfg.seed, g, 0) for _ in range(2)]
+            # its recording says which route its cars drove: the generation's first
+            assert recordings.load(recordings.file_for(a, g)).route == sample_routes(6, 2, cfg.seed, g, 0)[0]
     # resumed from generation 2: the same records as uninterrupted
     cfg2 = config.resolve({**base, "seed": 1, "generations": 2})
     part = tmp_path / "part"

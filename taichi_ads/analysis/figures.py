@@ -136,18 +136,22 @@ def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | Non
     if not generations and not have:
         run.recording(0)  # raises: says nothing was recorded
     chosen = generations or sorted({min(have), max(have), *have[:: max(1, len(have) // 4)]})
-    paths = {}
+    paths, routes = {}, {}
     for g in chosen:
         rec = run.recording(g)
         paths[g] = rec.path(rec.best())
+        routes.setdefault(rec.route, []).append(g)  # the route each recorded generation drove
     lo, hi = replay_frame(scenario, list(paths.values()), extent)
     tall = float(np.clip((hi[1] - lo[1]) / max(hi[0] - lo[0], 1.0), 0.5, 2.0))  # the frame's shape
     fig, ax = plt.subplots(figsize=(8.0 / tall ** 0.5 + 2.6, 8.0 * tall ** 0.5), dpi=120)
     w = scenario.walls
     # one collection, not a line per wall: a city has 30,000 walls
     ax.add_collection(LineCollection(w[:, :4].reshape(-1, 2, 2), colors="0.25", linewidths=0.8))
-    r = np.vstack([scenario.route, scenario.route[:1]]) if scenario.route_closed else scenario.route
-    ax.plot(r[:, 0], r[:, 1], color="tab:blue", alpha=0.35, lw=3, label="route")  # a loop drawn closed
+    for n, route in enumerate(sorted(routes)):
+        sc = scenario.with_route(route) if route < scenario.n_routes else scenario
+        r = np.vstack([sc.route, sc.route[:1]]) if sc.route_closed else sc.route  # a loop drawn closed
+        ax.plot(r[:, 0], r[:, 1], color="tab:blue", alpha=0.35, lw=3,
+                label=("route" if len(routes) == 1 else "the routes driven") if n == 0 else None)
     cmap = plt.get_cmap("viridis")
     for n, (g, t) in enumerate(paths.items()):
         ax.plot(t[:, 0], t[:, 1], color=cmap(n / max(1, len(chosen) - 1)), lw=1.8, label=f"best of gen {g}")
