@@ -191,3 +191,48 @@ def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_s
     assert cli.main(["run", "--resume", str(part), "--set", "generations=4", "--quiet"]) == 0
     assert history_without_timing(part) == history_without_timing(tmp_path / "alone0")
     assert (part / "history_by_episode.csv").read_text() == (tmp_path / "alone0" / "history_by_episode.csv").read_text()
+
+
+def _left_turns_at_centre(sc) -> int:
+    """Routes that come into the centre junction eastbound from the west arm and leave it northbound."""
+    xmin, ymin, xmax, ymax = sc.bounds
+    centre = np.array([(xmin + xmax) / 2.0, (ymin + ymax) / 2.0])  # the map's frame is centred on its data
+    n = 0
+    for r in range(sc.n_routes):
+        wp = sc.with_route(r).route[:, :2]
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(wp, axis=0), axis=1))])
+        k = int(np.argmin(np.linalg.norm(wp - centre, axis=1)))
+        if np.linalg.norm(wp[k] - centre) > 6.0 or s[k] < 20.0 or s[-1] - s[k] < 20.0:
+            continue
+        before = np.array([np.interp(s[k] - 20.0, s, wp[:, c]) for c in range(2)])
+        after = np.array([np.interp(s[k] + 20.0, s, wp[:, c]) for c in range(2)])
+        n += bool(before[0] < centre[0] - 10.0 and after[1] > centre[1] + 10.0)
+    return n
+
+
+@pytest.mark.parametrize("kind", ["no_left_turn", "only_straight_on"])
+def test_random_routes_keep_to_the_extracts_turn_restrictions(tmp_path, kind):
+    from taichi_ads.scenario.osm import read_osm
+
+    from .test_explored_routes import grid, write_osm
+    ways = grid(2, 150.0)
+    write_osm(tmp_path / "free.osm", ways)
+    ids: dict = {}
+    for _, _, pts in ways:  # write_osm's node numbering: points in order of first use
+        for x, y in pts:
+            ids.setdefault((round(x, 3), round(y, 3)), len(ids) + 1)
+    west = next(n for n, (_, _, p) in enumerate(ways, 1) if p == [(0.0, 150.0), (150.0, 150.0)])
+    north = next(n for n, (_, _, p) in enumerate(ways, 1) if p == [(150.0, 150.0), (150.0, 300.0)])
+    east = next(n for n, (_, _, p) in enumerate(ways, 1) if p == [(150.0, 150.0), (300.0, 150.0)])
+    to = north if kind.startswith("no_") else east
+    relation = (f'  <relation id="1" version="1">\n    <member type="way" ref="{west}" role="from"/>\n'
+                f'    <member type="node" ref="{ids[(150.0, 150.0)]}" role="via"/>\n'
+                f'    <member type="way" ref="{to}" role="to"/>\n    <tag k="type" v="restriction"/>\n'
+                f'    <tag k="restriction" v="{kind}"/>\n  </relation>\n</osm>\n')
+    (tmp_path / "kept.osm").write_text((tmp_path / "free.osm").read_text().replace("</osm>\n", relation))
+    kept = read_osm(tmp_path / "kept.osm")
+    assert kept.restrictions == [(kind, west, ids[(150.0, 150.0)], to)]
+    free = build_city(read_osm(tmp_path / "free.osm"), name="g", route=("random", 60, 250.0, 3))
+    ruled = build_city(kept, name="g", route=("random", 60, 250.0, 3))
+    assert _left_turns_at_centre(free) > 0  # the turn is there to be taken
+    assert _left_turns_at_centre(ruled) == 0

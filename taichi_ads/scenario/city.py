@@ -385,7 +385,7 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     if not ways:
         raise ScenarioError("no drivable ways in the map", file=roadmap.source)
     roadmap = RoadMap(roadmap.source, roadmap.origin_lat, roadmap.origin_lon, ways, roadmap.buildings,
-                      roadmap.bounds_latlon)
+                      roadmap.bounds_latlon, roadmap.restrictions)
     index = WayIndex(roadmap)
     levels = way_levels(index)
     heights = WayHeights(index, levels, layer_height_m, ramp_m)

@@ -300,14 +300,20 @@ def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
             source = osmium.io.FileBuffer(_decompressed(path, comp), "osm")
         else:
             source = osmium.io.File(str(path), "pbf" if fmt == "pbf" else "osm" + comp)
-        fp = osmium.FileProcessor(source, osmium.osm.NODE | osmium.osm.WAY).with_locations()
+        fp = osmium.FileProcessor(source, osmium.osm.NODE | osmium.osm.WAY | osmium.osm.RELATION).with_locations()
         box = fp.header.box()
         bounds = ((box.bottom_left.lat, box.bottom_left.lon, box.top_right.lat, box.top_right.lon)
                   if box.valid() else None)
+        restrictions: list[tuple] = []
         for obj in fp:
             if obj.is_node():  # nodes feed the location cache, and the duplicate check
                 loc = obj.location
                 nodes.add(obj.id, loc.x, loc.y, [(t.k, t.v) for t in obj.tags])
+                continue
+            if obj.is_relation():
+                found = turn_restriction(dict(obj.tags), [(m.type, m.ref, m.role) for m in obj.members])
+                if found:
+                    restrictions.append(found)
                 continue
             if not _wanted(obj.tags, classes):
                 continue
@@ -326,7 +332,7 @@ def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
     except (RuntimeError, ValueError, osmium.InvalidLocationError) as e:
         raise ScenarioError(f"truncated or malformed {label}: {e}", file=str(path)) from None
     nodes.check(path, lambda k: f"lat {nodes.b[k] / 1e7:.7f}, lon {nodes.a[k] / 1e7:.7f}")
-    return ways, bounds
+    return ways, bounds, restrictions
 
 
 def _read_overpass_json(path: Path, comp: str, classes: frozenset):
@@ -346,7 +352,7 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
                             file=where)
     coords: dict[int, tuple[float, float]] = {}
     nodes = _NodeLog()
-    way_elements = []
+    way_elements, restrictions = [], []
     for k, el in enumerate(elements):
         try:
             kind = el.get("type")
@@ -359,6 +365,12 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
                     _off_the_globe(int(el["id"]), *coords[int(el["id"])], where)
             elif kind == "way":
                 way_elements.append((k, el))
+            elif kind == "relation":
+                members = [({"node": "n", "way": "w", "relation": "r"}.get(m.get("type"), "?"), int(m["ref"]),
+                            str(m.get("role", ""))) for m in el.get("members") or []]
+                found = turn_restriction({str(a): str(b) for a, b in (el.get("tags") or {}).items()}, members)
+                if found:
+                    restrictions.append(found)
         except (AttributeError, KeyError, TypeError, ValueError) as e:
             message = f"malformed Overpass JSON: element {k}: {e!r}"
             raise ScenarioError(message, file=where) from None
@@ -386,10 +398,28 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
         except (AttributeError, KeyError, TypeError, ValueError) as e:
             message = f"malformed Overpass JSON: element {k} (a way): {e!r}"
             raise ScenarioError(message, file=where) from None
-    return ways, None
+    return ways, None, restrictions
 
 
 # --- the road map -----------------------------------------------------------------------------
+
+def turn_restriction(tags: dict, members: list[tuple[str, int, str]]) -> tuple | None:
+    """(kind, from way id, via node id, to way id) of a `type=restriction` relation (kind e.g.
+    no_left_turn, only_straight_on; `restriction:motorcar` counts too), or None: not one, or one whose
+    via is a way (not read)."""
+    if tags.get("type") != "restriction":
+        return None
+    kind = tags.get("restriction") or tags.get("restriction:motorcar")
+    if not kind or not (kind.startswith("no_") or kind.startswith("only_")):
+        return None
+    role = {r: [(kind_, ref) for kind_, ref, rr in members if rr == r] for r in ("from", "via", "to")}
+    if len(role["from"]) != 1 or len(role["via"]) != 1 or len(role["to"]) != 1:
+        return None
+    (fk, f), (vk, v), (tk, to) = role["from"][0], role["via"][0], role["to"][0]
+    if not (fk == "w" and vk == "n" and tk == "w"):
+        return None
+    return (kind, int(f), int(v), int(to))
+
 
 def _present_runs(valid: np.ndarray) -> list[slice]:
     """Maximal runs of nodes present in the file, at least 2 long: a way leaving a cropped extract
@@ -456,9 +486,9 @@ def read_osm(path, classes: Iterable[str] = DRIVABLE_CLASSES, bbox=None, origin=
     except OSError as e:
         raise ScenarioError(f"cannot read the file: {e.strerror}", file=str(path)) from None
     if fmt == "json":
-        raw, file_bounds = _read_overpass_json(path, comp, classes)
+        raw, file_bounds, restrictions = _read_overpass_json(path, comp, classes)
     else:
-        raw, file_bounds = _read_osmium(path, fmt, comp, classes)
+        raw, file_bounds, restrictions = _read_osmium(path, fmt, comp, classes)
 
     raw = _without_duplicate_ways(raw, path)
     roads, houses, n_incomplete = [], [], 0
@@ -521,4 +551,4 @@ def read_osm(path, classes: Iterable[str] = DRIVABLE_CLASSES, bbox=None, origin=
         buildings.append(Building(id=int(way_id), xy=np.ascontiguousarray(xy),
                                   height_m=float(height), height_rule=rule))
     return RoadMap(source=str(path), origin_lat=float(origin[0]), origin_lon=float(origin[1]),
-                   ways=ways, buildings=buildings, bounds_latlon=bounds)
+                   ways=ways, buildings=buildings, bounds_latlon=bounds, restrictions=restrictions)

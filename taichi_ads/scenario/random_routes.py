@@ -1,6 +1,7 @@
 """Random routes on a road map: `route: {random: {count: N, length_m: L, seed: S}}`.
 
-N origin-destination routes of L metres on the drivable graph, keeping to one-way directions, drawn
+N origin-destination routes of L metres on the drivable graph, keeping to one-way directions and the
+extract's turn restrictions (`type=restriction`: a drawn path that breaks one is drawn again), drawn
 from the seed alone (the same N routes on every machine): an origin node at random, then at random
 one of the road edges where a shortest drive from it reaches L metres; the route ends there.
 Corners are rounded into arcs a car can drive (`corners`). Each route must pass the builder's route check (`accept`, `route_check`) and the explorer's turn
@@ -55,6 +56,17 @@ def route_spawn(rt: Route) -> np.ndarray:
     return np.array([wp[0, 0], wp[0, 1], wp[0, 2], float(np.arctan2(d[1], d[0]))])
 
 
+def breaks_restriction(path: list, g: nx.Graph, index: WayIndex, banned: set, only: dict) -> bool:
+    """Does a node path turn where an OSM turn restriction forbids it: from way A through node n onto way
+    B where a no_* restriction names (A, n, B), or onto any way but the one an only_* restriction names?"""
+    ids = [index.ways[g.edges[u, v]["way"]].id for u, v in zip(path[:-1], path[1:])]
+    for k in range(1, len(ids)):
+        a, n, b = ids[k - 1], path[k], ids[k]
+        if (a, n, b) in banned or ((a, n) in only and only[(a, n)] != b):
+            return True
+    return False
+
+
 def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spacing_m: float = 10.0, *,
                   z_of=_flat, index: WayIndex | None = None, graph: nx.Graph | None = None,
                   accept=None) -> list[Route]:
@@ -71,8 +83,10 @@ def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spac
         raise ScenarioError("no two places on the map are joined both ways by roads", file=roadmap.source,
                             key="route.random")
     rng = np.random.default_rng(seed)
+    banned = {(f, v, to) for kind, f, v, to in roadmap.restrictions if kind.startswith("no_")}
+    only = {(f, v): to for kind, f, v, to in roadmap.restrictions if kind.startswith("only_")}
     out: list[Route] = []
-    tries, rejected = 0, {"length": 0, "turn": 0, "check": 0}
+    tries, rejected = 0, {"length": 0, "turn": 0, "restriction": 0, "check": 0}
     while len(out) < count and tries < MAX_TRIES_PER_ROUTE * count:
         tries += 1
         origin = nodes[int(rng.integers(len(nodes)))]
@@ -95,6 +109,9 @@ def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spac
         path = drop_spurs(paths[u] + [v], False)
         if path != paths[u] + [v]:
             rejected["turn"] += 1  # turned back on itself
+            continue
+        if (banned or only) and breaks_restriction(path, g, index, banned, only):
+            rejected["restriction"] += 1
             continue
         line = round_corners(_start_in(trim_dead_ends(points, g, paths[u][:1] + [None])))  # drivable arcs
         wp = resample_curved(line, spacing_m)

@@ -48,3 +48,6 @@ class RoadMap:
     ways: list[Way]
     buildings: list[Building] = field(default_factory=list)
     bounds_latlon: tuple[float, float, float, float] | None = None  # south, west, north, east [deg]
+    # OSM turn restrictions (type=restriction): (kind, from way id, via node id, to way id), kind as
+    # tagged (no_left_turn, only_straight_on, ...); random routes keep to them
+    restrictions: list = field(default_factory=list)
