@@ -242,7 +242,7 @@ class RunConfig:
     mutation_rate: float = option(3.0, "mutation size r in percent (0-1000)", lo=0.0, hi=1000.0)
     network: NetworkConfig = section(NetworkConfig)
     policy: str = option(
-        "network", "who drives: network (each genome's MLP), or follower (the pure-pursuit reference driver of "
+        "network", "who drives: network (each genome's MLP), or follower (the path-tracking reference driver of "
         "sim/follower.py on the same car, sensors and route; it ignores the genome)", choices=("network", "follower"))
     sensors: SensorConfig = section(SensorConfig)
     normalize_inputs: bool = option(True, "inputs scaled: distances / ray length, speed / 30 m/s (true|false)")

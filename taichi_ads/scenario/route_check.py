@@ -8,8 +8,10 @@ A route is a fair test only if a good driver can complete it, so each route line
   between levels without a ramp, or runs off the surface, leaves the road there;
 - `turn`: turn no sharper than the car can, measured as the explorer measures it (MAX_TURN_DEG
   over TURN_SPANS_M: 120 deg over 10 m is a radius of 4.8 m, the default car's tightest circle of
-  3.9 m, wheelbase 2.7 m / tan 35 deg, plus a margin; over 40 m it rules out U-turns).
-Each check reports where it fails as stretches of metres along the route. NumPy and shapely only.
+  3.9 m, wheelbase 2.7 m / tan 35 deg, plus a margin; over 40 m it rules out U-turns);
+- `start`: a car body (START_CAR_M) at the route's spawn keeps START_CLEARANCE_M from every wall.
+Each check reports where it fails as stretches of metres along the route. Imports numpy, shapely,
+`scenario.core` and `scenario.explore` (its turn rule).
 """
 
 from __future__ import annotations

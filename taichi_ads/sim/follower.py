@@ -48,7 +48,7 @@ def np_follower_command(heading_error: float, offset_m: float, speed_points, vx:
 
 @ti.data_oriented
 class Follower:
-    """The pure-pursuit driver's constants, baked into the kernels at construction."""
+    """The reference driver's constants, baked into the kernels at construction."""
 
     def __init__(self, cfg: RunConfig):
         self.front_m = float(cfg.vehicle.cg_to_front_m)
