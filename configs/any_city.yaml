@@ -13,7 +13,7 @@ scenario:
   - san_diego_routes
 seed: 1
 population: 60
-generations: 300
+generations: 800
 selection: elitist
 elitist_fraction: 0.2
 elites: 2

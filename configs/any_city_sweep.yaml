@@ -2,7 +2,8 @@
 # generated maps, and on 40 generated maps plus the shipped cities' random routes, seeds 1-5; then
 # `python benchmarks/any_city.py results/any_city_sweep-*/runs/*` tests every run's best driver on
 # Austin and Greenville (never trained on) and writes the table and figure (benchmarks/README.md).
-# The 1000-map pool builds about 1,000 maps once (about 20 minutes, then cached).
+# 25 runs of 800 generations: hours on 2 cores. The 1000-map pool builds its maps once (about 20
+# minutes, then cached). benchmarks/README.md has a shortened version (150 generations, seeds 1-2).
 name: any_city_sweep
 base: any_city.yaml
 runs:
