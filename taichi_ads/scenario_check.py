@@ -55,8 +55,11 @@ def routes_of(sc: Scenario) -> list[Scenario]:
 
 def follower_config(base: RunConfig, sc: Scenario) -> RunConfig:
     """The base config driven by the follower, long enough for the route at a crawl."""
+    from .evaluate import follower_config as driven_by_follower
+
     max_s = min(3600.0, sc.route_length_m / FOLLOWER_MIN_SPEED_MPS + FOLLOWER_SLACK_S)
-    return dataclasses.replace(base, policy="follower", episode=dataclasses.replace(base.episode, max_s=max_s))
+    cfg = driven_by_follower(base)
+    return dataclasses.replace(cfg, episode=dataclasses.replace(cfg.episode, max_s=max_s))
 
 
 def follower_drives(base: RunConfig, name: str, sc: Scenario) -> FollowerDrive:

@@ -24,7 +24,6 @@ PREFIX = "procedural:"
 POOL_RANGE = (1, 1000)  # maps in a pool
 DEFAULT_ROUTES = {"random": {"count": 8, "length_m": 300}}  # a generated map's routes unless `route` says
 TILE_GAP_M = 200.0  # between the tiles of a pool: far beyond any ray, so maps never see each other [m]
-GENERATED_KEYS = ("pool", "route")  # keys of a procedural block besides the generator's own
 
 
 def parse_ref(ref: str, file=None) -> dict:
