@@ -499,6 +499,13 @@ def _start_taichi(arch: str, threads: int | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    code = _run_command(argv)
+    if code == EXIT_INTERRUPTED:  # handled: under `python -m` it must not end as death by SIGINT
+        interrupts.forget_unhandled()
+    return code
+
+
+def _run_command(argv: list[str] | None) -> int:
     interrupts.install()  # before any heavy import (this module imports only the standard library)
     try:
         args = build_parser().parse_args(argv)

@@ -28,10 +28,21 @@ def install() -> None:
             signal.signal(sig, on_signal)
 
 
+def forget_unhandled() -> None:
+    """Clear CPython's "a KeyboardInterrupt went unhandled" flag once we have handled it.
+
+    A KeyboardInterrupt that leaves a string `exec` (dataclasses and namedtuple build methods that
+    way while modules import) sets that flag even when a caller catches it, and under `python -m`
+    the interpreter then dies by SIGINT (exit -2) instead of exiting 130. Every string eval resets
+    the flag when it starts, so an empty one clears it.
+    """
+    exec("", {})
+
+
 def check() -> None:
     """KeyboardInterrupt if a signal arrived since install(), whoever swallowed it."""
     if SEEN:
         raise KeyboardInterrupt
 
 
-__all__ = ["SEEN", "check", "install", "on_signal"]
+__all__ = ["SEEN", "check", "forget_unhandled", "install", "on_signal"]

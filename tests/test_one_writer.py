@@ -149,3 +149,18 @@ def test_paths_that_cannot_be_written_are_one_line_and_exit_2(tmp_path):
     for args, says in cases:
         proc = run(*args)
         assert proc.returncode == 2 and says in proc.stderr and proc.stderr.count("\n") == 1, (args, proc.stderr)
+
+
+def test_an_interrupt_caught_inside_a_string_exec_still_exits_130_under_python_m(tmp_path):
+    """A KeyboardInterrupt leaving a string exec (how dataclasses build methods mid-import) made
+    `python -m taichi_ads` die by SIGINT (-2) after printing "interrupted" (the CI failure of stop 27)."""
+    (tmp_path / "exec_hit.py").write_text(
+        "from taichi_ads import cli\n"
+        "def hit(args):\n"
+        "    exec('raise KeyboardInterrupt', {})\n"
+        "cli.COMMANDS['keys'] = hit\n"
+        "raise SystemExit(cli.main(['keys']))\n")
+    proc = subprocess.run([sys.executable, "-m", "exec_hit"], capture_output=True, text=True, cwd=tmp_path,
+                          env={**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"})
+    assert proc.returncode == 130, (proc.returncode, proc.stderr[-2000:])
+    assert "interrupted" in proc.stderr
