@@ -6,7 +6,9 @@
 # - episode.route_sample: each generation drives 6 routes of each scenario, drawn from (seed,
 #   generation), so a population cannot learn a route by heart;
 # - the route inputs (bearings of the route 10, 25 and 50 m ahead, and the offset from it): the driver
-#   is told where the route goes, it has to learn to drive there.
+#   is told where the route goes, it has to learn to drive there;
+# - the speed limit: two inputs (the limit where the car is, and its speed over it), and the speed rule
+#   `penalty`: each metre driven faster than the limit's pace costs 2 metres of fitness.
 scenario:
   - {kind: procedural, seed: 1000, pool: 40}
   - tampa_routes
@@ -30,6 +32,9 @@ navigator:
   kind: route
   lookahead_m: [10, 25, 50]
   offset_scale_m: 5
+  speed_limit: true
+rules:
+  speeding: penalty
 episode:
   max_s: 80
   spawns: 1

@@ -113,14 +113,18 @@ class NavigatorConfig:
     offset_scale_m: float = option(
         5.0, "route: the signed offset from the route (left positive) / this, clipped to [-1, 1], is an "
         "input; 0 leaves it out (0-100 m)", lo=0.0, hi=100.0)
+    speed_limit: bool = option(
+        False, "two more inputs, with any kind: the speed limit on the car's stretch of route and its speed "
+        "minus that limit, both / 30 m/s (in m/s with normalize_inputs: false) (true|false)")
 
     @property
     def n_inputs(self) -> int:
+        n = 2 if self.speed_limit else 0
         if self.kind == "turns":
-            return NAV_TURNS
+            return NAV_TURNS + n
         if self.kind == "route":
-            return len(self.lookahead_m) + (1 if self.offset_scale_m > 0 else 0)
-        return 0
+            return len(self.lookahead_m) + (1 if self.offset_scale_m > 0 else 0) + n
+        return n
 
 
 NAV_DEFAULTS = dataclasses.asdict(NavigatorConfig())
@@ -128,11 +132,18 @@ NAV_DEFAULTS = dataclasses.asdict(NavigatorConfig())
 
 @dataclass(frozen=True)
 class RulesConfig:
-    """Traffic rules that freeze a car."""
+    """Traffic rules: those that freeze a car, and those that cost fitness."""
 
     oneway: str = option(
         "ignore", "one-way streets: ignore, or freeze a car heading more than 90 degrees against a one-way "
         "way it is on (end reason wrong_way)", choices=("ignore", "freeze"))
+    speeding: str = option(
+        "ignore", "speed limits: ignore, or penalty: the fitness loses speeding_penalty metres per metre "
+        "driven beyond the limit's pace (the time over the limit is measured either way)",
+        choices=("ignore", "penalty"))
+    speeding_penalty: float = option(
+        2.0, "speeding: penalty: fitness metres lost per metre driven faster than the limit (0-100)",
+        lo=0.0, hi=100.0)
 
 
 @dataclass(frozen=True)
@@ -312,7 +323,8 @@ class RunConfig:
             if d[section_name] == {}:
                 d.pop(section_name)
         nav = d["navigator"]  # before the block, navigator was true (turns) or false (none)
-        if nav["kind"] in ("none", "turns") and nav == {**NAV_DEFAULTS, "kind": nav["kind"]}:
+        nav_first = {k: v for k, v in NAV_DEFAULTS.items() if f"navigator.{k}" not in LATER_DEFAULTS}
+        if nav["kind"] in ("none", "turns") and nav == {**nav_first, "kind": nav["kind"]}:
             d["navigator"] = nav["kind"] == "turns"
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -341,7 +353,8 @@ GA_ONLY_KEYS = ("seed", "generations", "selection", "tournament_size", "elitist_
 LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
                   "init_from.genomes_sha256": None, "episode.stall_measure": "progress",
                   "rules.oneway": "ignore", "thesis_quirks": False, "policy": "network",
-                  "episode.route_sample": 0}
+                  "episode.route_sample": 0, "navigator.speed_limit": False, "rules.speeding": "ignore",
+                  "rules.speeding_penalty": 2.0}
 MAX_SCENARIOS = 16
 NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
 MAX_LOOKAHEADS = 8

@@ -130,7 +130,8 @@ def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns
                          "distance_m": float(res["distance_m"][d, e]),
                          "time_s": float(res["steps"][d, e] * cfg.episode.dt_s),
                          "end": END_NAMES[int(res["end"][d, e])], "collisions": int(res["collisions"][d, e]),
-                         "route_fraction": float(float(res["progress_m"][d, e]) / ahead[e])})
+                         "route_fraction": float(float(res["progress_m"][d, e]) / ahead[e]),
+                         "speeding_share": float(res["over_steps"][d, e] / max(int(res["steps"][d, e]), 1))})
     return rows
 
 
@@ -152,10 +153,11 @@ def eval_csv(rows: list[dict]) -> str:
 def summary_table(rows: list[dict]) -> str:
     """Per scenario: drivers, mean / median / max route progress, the share of episodes that completed
     their route (done %) and that hit a wall (crash %), the mean fraction of the route driven (capped
-    at 1), and how the episodes ended; the reference driver's episodes on a line of their own."""
+    at 1), the share of the driving time over the speed limit (speed %), and how the episodes ended;
+    the reference driver's episodes on a line of their own."""
     out = io.StringIO()
     out.write(f"{'scenario':16s} {'drivers':>8s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s} "
-              f"{'done %':>6s} {'crash %':>7s} {'route':>5s}  ends\n")
+              f"{'done %':>6s} {'crash %':>7s} {'route':>5s} {'speed %':>7s}  ends\n")
     for name in dict.fromkeys(r["scenario"] for r in rows):
         for follower in (False, True):
             part = [r for r in rows if r["scenario"] == name and (r["driver"] == records.FOLLOWER_DRIVER) == follower]
@@ -168,8 +170,10 @@ def summary_table(rows: list[dict]) -> str:
             done = 100.0 * np.mean([records.completed(r) for r in part])
             crash = 100.0 * np.mean([r["end"] == "collided" for r in part])
             fraction = np.mean([min(r["route_fraction"], 1.0) for r in part])
+            speeding = 100.0 * np.mean([r["speeding_share"] for r in part])
             out.write(f"{name:16s} {who:>8s} {len(part):8d} {p.mean():8.1f} "
-                      f"{np.median(p):8.1f} {p.max():8.1f} {done:6.0f} {crash:7.0f} {fraction:5.2f}  {ends}\n")
+                      f"{np.median(p):8.1f} {p.max():8.1f} {done:6.0f} {crash:7.0f} {fraction:5.2f} "
+                      f"{speeding:7.0f}  {ends}\n")
     return out.getvalue()
 
 

@@ -239,7 +239,7 @@ class _Run:
             self.best_unsaved = True
         st.wall_s += wall_s
         row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
-                                     stats["sim_steps"], stats["car_steps"], wall_s)
+                                     stats["sim_steps"], stats["car_steps"], wall_s, stats["speeding_share"])
         self.log.append(row)
         if self.by_episode:
             st.episode_history += records.episode_rows(gen, report.sim.labels, episodes["fitness"],

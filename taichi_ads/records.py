@@ -21,10 +21,10 @@ import numpy as np
 
 HISTORY_COLUMNS = (
     "generation", "max_fitness", "median_fitness", "mean_fitness", "min_fitness", "std_fitness",
-    "alive_at_end", "diversity", "sim_steps", "car_steps", "wall_s", "distinct_progress",
+    "alive_at_end", "diversity", "sim_steps", "car_steps", "wall_s", "distinct_progress", "speeding_share",
 )
 # Columns added after the first release: runs written before them read as NaN there.
-LATER_COLUMNS = ("distinct_progress",)
+LATER_COLUMNS = ("distinct_progress", "speeding_share")
 PROGRESS_BIN_M = 10.0  # distinct_progress counts the 10 m stretches of route where cars ended
 TIMING_COLUMNS = ("wall_s",)
 UMASK = os.umask(0)  # the process's umask, read once (files are created 0666 & ~UMASK)
@@ -64,9 +64,11 @@ def distinct_progress(progress: np.ndarray) -> int:
 
 
 def generation_row(generation: int, fitness: np.ndarray, progress: np.ndarray, alive_at_end: int,
-                   diversity: float, sim_steps: int, car_steps: int, wall_s: float) -> dict:
-    """One history row from the generation's fitness array (median is the true median) and the
-    cars' final route progress in metres (not the fitness: the 'seed' formula differs from it)."""
+                   diversity: float, sim_steps: int, car_steps: int, wall_s: float,
+                   speeding_share: float) -> dict:
+    """One history row from the generation's fitness array (median is the true median), the
+    cars' final route progress in metres (not the fitness: the 'seed' formula differs from it) and
+    the share of the generation's car-steps driven faster than the speed limit."""
     f = np.asarray(fitness, dtype=np.float64)
     return {
         "generation": int(generation),
@@ -81,6 +83,7 @@ def generation_row(generation: int, fitness: np.ndarray, progress: np.ndarray, a
         "sim_steps": int(sim_steps),
         "car_steps": int(car_steps),
         "wall_s": float(wall_s),
+        "speeding_share": float(speeding_share),
     }
 
 
@@ -279,9 +282,10 @@ def episode_history_csv(rows: list[dict]) -> str:
 
 
 EVAL_COLUMNS = ("driver", "scenario", "route", "spawn", "fitness", "progress_m", "distance_m", "time_s", "end",
-                "collisions", "route_fraction")
-# eval.csv files written before routes were counted, and before route_fraction: read as route 0, fraction ''
-EVAL_COLUMNS_BEFORE_FRACTION = EVAL_COLUMNS[:-1]
+                "collisions", "route_fraction", "speeding_share")
+# eval.csv files written before speed limits, routes and route_fraction: read as route 0, NaN fraction and share
+EVAL_COLUMNS_BEFORE_SPEEDING = EVAL_COLUMNS[:-1]
+EVAL_COLUMNS_BEFORE_FRACTION = EVAL_COLUMNS_BEFORE_SPEEDING[:-1]
 EVAL_COLUMNS_BEFORE_ROUTES = tuple(c for c in EVAL_COLUMNS_BEFORE_FRACTION if c != "route")
 FOLLOWER_DRIVER = "follower"  # eval.csv's `driver` of the reference driver's rows (others: the rank, 0 = best)
 
@@ -298,16 +302,19 @@ def read_eval(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         columns = tuple(reader.fieldnames or ())
-        if columns not in (EVAL_COLUMNS, EVAL_COLUMNS_BEFORE_FRACTION, EVAL_COLUMNS_BEFORE_ROUTES):
+        if columns not in (EVAL_COLUMNS, EVAL_COLUMNS_BEFORE_SPEEDING, EVAL_COLUMNS_BEFORE_FRACTION,
+                           EVAL_COLUMNS_BEFORE_ROUTES):
             raise ValueError(f"expected the columns {','.join(EVAL_COLUMNS)}")
         try:
             rows = []
             for r in reader:
                 r.setdefault("route", "0")
                 fraction = r.get("route_fraction") or "nan"
+                speeding = r.get("speeding_share") or "nan"
                 driver = r["driver"] if r["driver"] == FOLLOWER_DRIVER else int(r["driver"])
                 rows.append({**r, "driver": driver, **{k: int(r[k]) for k in ints},
-                             **{k: float(r[k]) for k in floats}, "route_fraction": float(fraction)})
+                             **{k: float(r[k]) for k in floats}, "route_fraction": float(fraction),
+                             "speeding_share": float(speeding)})
             return rows
         except (TypeError, ValueError) as exc:
             raise ValueError(f"line {reader.line_num}: {exc}") from None

@@ -20,7 +20,7 @@ from . import ga_reference as ref
 from .conftest import REPO
 from . import sim_helpers as H
 
-EVAL_HEADER = "driver,scenario,route,spawn,fitness,progress_m,distance_m,time_s,end,collisions,route_fraction"
+EVAL_HEADER = "driver,scenario,route,spawn,fitness,progress_m,distance_m,time_s,end,collisions,route_fraction,speeding_share"
 SMALL = ["population=12", "generations=3", "episode.max_s=12"]
 
 

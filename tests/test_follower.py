@@ -1,6 +1,7 @@
 """The reference driver (`policy: follower`): its kernel against the NumPy reading of its control law,
 and that it completes the built-in maps' routes without touching a wall."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -52,16 +53,18 @@ def test_follower_commands_match_the_numpy_reading(route):
     sc = {"ring": H.ring, "left": lambda: _l_route(True), "right": lambda: _l_route(False)}[route]()
     cfg = H.cfg(policy="follower")
     rng = np.random.default_rng(11)
+    limits = rng.uniform(3.0, 20.0, len(sc.route_segments[2]))  # some below the curve's speed, some above
+    sc = dataclasses.replace(sc, route_limits=(limits,))
     poses, segs = _poses(sc, rng, 24)
     speeds = rng.uniform(0.0, 15.0, len(poses))
     got, s_now = FollowerProbe(Rollout(cfg, sc, len(poses)), poses, speeds, segs).run()
     front = cfg.vehicle.cg_to_front_m
     saturated = 0
     for i, ((x, y, h), vx) in enumerate(zip(poses, speeds)):
-        _, s = project_on_route(sc, x, y)
+        seg, s = project_on_route(sc, x, y)
         assert s_now[i] == pytest.approx(s, abs=1e-3)
         err, off, points = np_follower_inputs(sc, x, y, h, s, front)
-        want = np_follower_command(err, off, points, vx, math.radians(cfg.vehicle.max_steer_deg))
+        want = np_follower_command(err, off, points, vx, math.radians(cfg.vehicle.max_steer_deg), limits[seg])
         assert got[i] == pytest.approx(want, abs=2e-4), i
         saturated += abs(want[0]) == 1.0
     assert saturated < len(poses)  # the comparison reaches the unclipped law, not only full lock
@@ -81,6 +84,8 @@ def test_follower_law_by_hand():
     assert accel == 1.0
     _, accel = np_follower_command(0.0, 0.0, bend, math.sqrt(20.0) + 0.5, 0.6)
     assert accel == pytest.approx(-0.5, abs=1e-4)
+    # a 10 m/s limit on the straight: it aims at 9.5 m/s, so at 9.0 m/s it presses 0.5
+    assert np_follower_command(0.0, 0.0, straight, 9.0, 0.6, limit_mps=10.0)[1] == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize("name", ["town", "town_junctions"])

@@ -3,7 +3,8 @@
 Per (training set, test scenario): the share of episodes that completed their route (an open route's
 end, or a loop's lap), that hit a wall (`collided`; a car cannot leave the road here without touching
 a wall, so off-road is counted there), that stalled, that timed out and that turned against a one-way
-street, and the mean fraction of the route driven (capped at 1). A run's rates are over its episodes;
+street, the mean fraction of the route driven (capped at 1) and the share of the driving time over the
+speed limit. A run's rates are over its episodes;
 a cell is the mean over the training set's runs (seeds) with a 95 % t-interval. A cell where every
 driver and the reference driver (`driver=follower`) get the same value is flagged as the map's, not
 the drivers'. Reads record rows only (never Taichi).
@@ -29,6 +30,7 @@ def episode_rates(rows: list[dict]) -> dict[str, float]:
     for rate, end in END_OF_RATE.items():
         out[rate] = sum(r["end"] == end for r in rows) / n
     out["route_fraction"] = float(np.mean([min(r["route_fraction"], 1.0) for r in rows])) if rows else float("nan")
+    out["speeding"] = float(np.mean([r.get("speeding_share", float("nan")) for r in rows])) if rows else float("nan")
     return out
 
 
@@ -68,7 +70,7 @@ def outcome_cells(runs: list[tuple[str, list[dict]]]) -> list[Cell]:
                 follower[test] = episode_rates(theirs)
     out = []
     for (train, test), rates in per.items():
-        values = {k: mean_ci([r[k] for r in rates]) for k in (*RATES, "route_fraction")}
+        values = {k: mean_ci([r[k] for r in rates]) for k in (*RATES, "route_fraction", "speeding")}
         ref = follower.get(test, {})
         same = bool(ref) and all(r["success"] == ref["success"] for r in rates)
         out.append(Cell(train, test, len(rates), values, ref, same))
@@ -81,19 +83,19 @@ def markdown_table(cells: list[Cell]) -> str:
         m, lo, hi = v
         return f"{100 * m:.0f}" + (f" ({100 * lo:.0f}-{100 * hi:.0f})" if np.isfinite(lo) else "")
     head = ("| trained on | tested on | runs | success % | crash % | stalled % | timeout % | wrong way % | "
-            "route fraction | |\n|---|---|---|---|---|---|---|---|---|---|\n")
+            "route fraction | time over limit % | |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for c in cells:
         frac = c.values["route_fraction"]
         flag = "the map's: every driver and the follower alike" if c.map_bound else ""
         lines.append(f"| {c.train} | {c.test} | {c.n_runs} | " + " | ".join(pct(c.values[k]) for k in RATES)
                      + f" | {frac[0]:.2f}" + (f" ({frac[1]:.2f}-{frac[2]:.2f})" if np.isfinite(frac[1]) else "")
-                     + f" | {flag} |")
+                     + f" | {pct(c.values['speeding'])} | {flag} |")
     for test in dict.fromkeys(c.test for c in cells):
         ref = next((c.follower for c in cells if c.test == test and c.follower), None)
         if ref:
             lines.append(f"| *follower (reference)* | {test} | - | " + " | ".join(f"{100 * ref[k]:.0f}" for k in RATES)
-                         + f" | {ref['route_fraction']:.2f} | |")
+                         + f" | {ref['route_fraction']:.2f} | {100 * ref['speeding']:.0f} | |")
     return head + "\n".join(lines) + "\n"
 
 

@@ -29,6 +29,7 @@ from .level_area import buffer_ways, clean_area
 from .roads import RoadMap
 from .explore import auto_spawn, explore_route
 from .oneway import piece_under, way_pieces, wrong_way
+from .speed_limits import route_limits
 from .route_check import RouteCheck, check_route
 from .random_routes import random_routes, route_spawn
 from .routing import WayIndex, road_graph, route_via, snap_spawn
@@ -463,10 +464,13 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     if kind == "random":
         meta["routes"] = {"count": len(routes), "length_m": [round(r.length_m, 1) for r in routes],
                           "seed": int(route[3])}
+    limits = tuple(route_limits(index, heights, r.waypoints, r.closed) for r in [rt, *routes[1:]])
+    meta["speed_rules"] = dict(Counter("maxspeed" if w.maxspeed_mps is not None else "class_default" for w in ways))
     return Scenario(name=name, walls=walls, vertices=np.vstack(verts),
                     faces=np.vstack(faces).astype(np.int32),
                     route=rt.waypoints, route_closed=rt.closed, spawns=spawns, metadata=meta, cell_m=cell_m,
-                    way_pieces=pieces, more_routes=tuple((r.waypoints, r.closed, route_spawn(r)) for r in routes[1:]))
+                    way_pieces=pieces, more_routes=tuple((r.waypoints, r.closed, route_spawn(r)) for r in routes[1:]),
+                    route_limits=limits)
 
 
 class RouteChecker:

@@ -15,6 +15,7 @@ from functools import cached_property
 import numpy as np
 
 DEFAULT_CELL_M = 10.0
+DEFAULT_LIMIT_MPS = 50.0 / 3.6  # the speed limit of routes without limits of their own: 50 km/h [m/s]
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,9 @@ class Scenario:
     # routes 1, 2, ... of a scenario with several (`route: {random: ...}`), each (waypoints (n, 3) f64
     # [m], closed, spawn (4,) f64 x, y, z [m], heading [rad]); route 0 is `route`, `route_closed`, spawns[0]
     more_routes: tuple = ()
+    # the speed limit of each route's segments, one (n_segments,) f64 array [m/s] per route (route 0
+    # first); empty: DEFAULT_LIMIT_MPS everywhere (the town, maps built before limits were read)
+    route_limits: tuple = ()
 
     def __post_init__(self):
         if len(self.route) < 2:
@@ -126,19 +130,36 @@ class Scenario:
             raise ValueError("a scenario needs at least one spawn pose")
         if any(len(wp) < 2 for wp, _, _ in self.more_routes):
             raise ValueError("a route needs at least 2 waypoints")
+        if self.route_limits:
+            if len(self.route_limits) != self.n_routes:
+                raise ValueError(f"{len(self.route_limits)} routes' speed limits for {self.n_routes} routes")
+            for r, lim in enumerate(self.route_limits):
+                if len(lim) != self._n_segments(r):
+                    raise ValueError(f"route {r} has {self._n_segments(r)} segments, {len(lim)} speed limits")
 
     @property
     def n_routes(self) -> int:
         return 1 + len(self.more_routes)
 
+    def _n_segments(self, r: int) -> int:
+        wp, closed = (self.route, self.route_closed) if r == 0 else self.more_routes[r - 1][:2]
+        return len(wp) if closed else len(wp) - 1
+
+    def limits_of(self, r: int) -> np.ndarray:
+        """(n_segments,) f64 the speed limit of each segment of route r [m/s]."""
+        if self.route_limits:
+            return np.asarray(self.route_limits[r], np.float64)
+        return np.full(self._n_segments(r), DEFAULT_LIMIT_MPS)
+
     def with_route(self, r: int) -> "Scenario":
         """This map with route r as its only route (route 0: this scenario unchanged). The arrays are
         shared, not copied."""
+        limits = (self.route_limits[r],) if self.route_limits else ()
         if r == 0:
-            return self if not self.more_routes else replace(self, more_routes=())
+            return self if not self.more_routes else replace(self, more_routes=(), route_limits=limits)
         wp, closed, spawn = self.more_routes[r - 1]
         return replace(self, route=wp, route_closed=bool(closed), spawns=np.asarray(spawn, np.float64).reshape(1, 4),
-                       more_routes=())
+                       more_routes=(), route_limits=limits)
 
     # ------------------------------------------------------------ derived, cached
 
@@ -173,6 +194,8 @@ class Scenario:
         for wp, closed, spawn in self.more_routes:  # absent on a one-route map: its digest is unchanged
             h.update(np.ascontiguousarray(wp, np.float64).tobytes() + repr(bool(closed)).encode()
                      + np.ascontiguousarray(spawn, np.float64).tobytes())
+        for lim in self.route_limits:  # absent where a map has no limits of its own
+            h.update(b"limits" + np.ascontiguousarray(lim, np.float64).tobytes())
         return h.hexdigest()
 
     @property
@@ -237,6 +260,8 @@ class Scenario:
                     "more_routes_n": np.array([len(wp) for wp, _, _ in self.more_routes], np.int64),
                     "more_routes_closed": np.array([bool(c) for _, c, _ in self.more_routes]),
                     "more_routes_spawn": np.array([np.asarray(s, np.float64).reshape(4) for _, _, s in self.more_routes])}
+        if self.route_limits:
+            more["route_limits"] = np.concatenate([np.asarray(lim, np.float64) for lim in self.route_limits])
         np.savez_compressed(buf, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
                             **{k: getattr(self, k) for k in self._ARRAYS}, **more)
         return buf.getvalue()
@@ -250,5 +275,10 @@ class Scenario:
             if "more_routes_n" in z:
                 parts = np.split(z["more_routes_xyz"], np.cumsum(z["more_routes_n"])[:-1])
                 more = tuple((wp, bool(c), s) for wp, c, s in zip(parts, z["more_routes_closed"], z["more_routes_spawn"]))
-        return cls(name=meta["name"], route_closed=meta["route_closed"], cell_m=meta["cell_m"],
-                   metadata=meta["metadata"], more_routes=more, **arrays)
+            flat = z["route_limits"] if "route_limits" in z else None
+        sc = cls(name=meta["name"], route_closed=meta["route_closed"], cell_m=meta["cell_m"],
+                 metadata=meta["metadata"], more_routes=more, **arrays)
+        if flat is None:
+            return sc
+        counts = [sc._n_segments(r) for r in range(sc.n_routes)]
+        return replace(sc, route_limits=tuple(np.split(flat, np.cumsum(counts)[:-1])))

@@ -27,6 +27,7 @@ import pyproj
 
 from taichi_ads.errors import ScenarioError
 from taichi_ads.scenario.roads import Building, RoadMap, Way
+from taichi_ads.scenario.speed_limits import parse_maxspeed
 
 DRIVABLE_CLASSES = frozenset({
     "motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
@@ -544,7 +545,8 @@ def read_osm(path, classes: Iterable[str] = DRIVABLE_CLASSES, bbox=None, origin=
         ways.append(Way(id=int(way_id), name=tags.get("name") or tags.get("ref") or "",
                         highway=highway, node_ids=np.ascontiguousarray(refs),
                         xy=np.ascontiguousarray(xy), width_m=float(width), width_rule=rule,
-                        layer=layer, bridge=bridge, tunnel=tunnel, oneway=oneway))
+                        layer=layer, bridge=bridge, tunnel=tunnel, oneway=oneway,
+                        maxspeed_mps=parse_maxspeed(tags.get("maxspeed"))))
     buildings = []
     for (way_id, tags, _, _, _), xy in zip(houses, xys[len(roads):]):
         height, rule = building_height(tags)

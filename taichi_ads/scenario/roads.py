@@ -10,6 +10,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .speed_limits import class_limit_mps
+
 
 @dataclass(frozen=True)
 class Way:
@@ -26,6 +28,12 @@ class Way:
     bridge: bool
     tunnel: bool
     oneway: bool
+    maxspeed_mps: float | None = None  # the `maxspeed` tag [m/s], None where it gives no number
+
+    @property
+    def speed_limit_mps(self) -> float:
+        """`maxspeed`, else its class's default (`speed_limits.CLASS_LIMIT_KMH`) [m/s]."""
+        return self.maxspeed_mps if self.maxspeed_mps is not None else class_limit_mps(self.highway)
 
 
 @dataclass(frozen=True)

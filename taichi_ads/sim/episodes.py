@@ -18,7 +18,7 @@ from ..scenario.spawns import episode_starts
 from .rollout import Rollout
 from .vehicles import STILL_GOING
 
-RESULT_KEYS = ("fitness", "progress_m", "distance_m", "steps", "end", "collisions")
+RESULT_KEYS = ("fitness", "progress_m", "distance_m", "steps", "end", "collisions", "over_steps")
 
 
 def aggregate(values: np.ndarray, how: str) -> np.ndarray:
@@ -135,11 +135,13 @@ def sample_routes(n_routes: int, k: int, seed: int, generation: int, scenario: i
 def run_stats(results: dict[str, np.ndarray]) -> dict:
     """A drive's figures from its per-episode results (of one run, or of a whole set): the longest
     car's steps, all car-steps, cars still going at the end (driving, timed out or at the route's
-    end) and wall contacts."""
+    end), wall contacts and the share of the car-steps driven faster than the speed limit."""
     ends = results["end"]
-    return {"sim_steps": int(results["steps"].max(initial=0)), "car_steps": int(results["steps"].sum(dtype=np.int64)),
+    car_steps = int(results["steps"].sum(dtype=np.int64))
+    return {"sim_steps": int(results["steps"].max(initial=0)), "car_steps": car_steps,
             "alive_at_end": int(np.isin(ends, STILL_GOING).sum()),
-            "collisions": int(results["collisions"].sum(dtype=np.int64))}
+            "collisions": int(results["collisions"].sum(dtype=np.int64)),
+            "speeding_share": float(results["over_steps"].sum(dtype=np.int64) / max(car_steps, 1))}
 
 
 class RunSlice:

@@ -3,7 +3,10 @@
 Progress is the car's arc length along the route polyline, found by projecting onto a small
 window of segments around the car's current one (O(1) per step) and unwrapped across a loop's
 seam with a lap counter, so laps accumulate and driving backwards lowers it. Fitness is
-maximised: 'route' is the progress in metres; 'seed' is the thesis's formula. Imports only `config`.
+maximised: 'route' is the progress in metres; 'seed' is the thesis's formula; under `rules.speeding:
+penalty` each metre driven faster than the limit's pace costs `speeding_penalty` metres of it. The
+steps over the limit are counted whatever the rule (the time share in history and eval). Imports only
+`config`.
 """
 
 
@@ -21,7 +24,7 @@ class FitnessFields:
     """Route position, progress, stall window and fitness per car."""
 
     STATE = ("segment", "laps", "s_now", "progress", "window_progress", "window_steps", "fitness",
-             "offset", "route")
+             "offset", "route", "over_steps", "excess_m")
 
     def __init__(self, cfg: RunConfig, n_cars: int):
         self.n_cars = n_cars
@@ -29,6 +32,7 @@ class FitnessFields:
         self.stall_steps = max(1, int(round(cfg.episode.stall_s / cfg.episode.dt_s)))
         self.stall_progress_m = float(cfg.episode.stall_progress_m)
         self.stall_on_fitness = cfg.episode.stall_measure == "fitness"  # the thesis's tool: fitness gained
+        self.speeding_penalty = float(cfg.rules.speeding_penalty) if cfg.rules.speeding == "penalty" else 0.0
         self.route = ti.field(ti.i32, shape=n_cars)  # (n_cars,) the track route the car follows [-]
         self.segment = ti.field(ti.i32, shape=n_cars)  # (n_cars,) current segment of its route [-]
         self.laps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) seam crossings, forward positive [-]
@@ -39,6 +43,8 @@ class FitnessFields:
         self.window_steps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) steps into the stall window [-]
         self.offset = ti.field(ti.f32, shape=n_cars)  # (n_cars,) 'seed' formula at reset, subtracted [m]
         self.fitness = ti.field(ti.f32, shape=n_cars)  # (n_cars,) fitness, maximised [m]
+        self.over_steps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) steps driven faster than the limit [-]
+        self.excess_m = ti.field(ti.f32, shape=n_cars)  # (n_cars,) metres driven beyond the limit's pace [m]
 
     def state_dict(self) -> dict[str, np.ndarray]:
         return {k: getattr(self, k).to_numpy() for k in self.STATE + ("s_start",)}
@@ -112,6 +118,7 @@ class FitnessFields:
         self.s_now[i], self.s_start[i] = s, s
         self.progress[i], self.window_progress[i], self.window_steps[i] = 0.0, 0.0, 0
         self.offset[i] = 0.0
+        self.over_steps[i], self.excess_m[i] = 0, 0.0
         if ti.static(self.seed_formula):
             self.offset[i] = self._seed_value(track, i, x, y)
         self.fitness[i] = 0.0
@@ -135,6 +142,18 @@ class FitnessFields:
             self.fitness[i] = self._seed_value(track, i, x, y) - self.offset[i]
         else:
             self.fitness[i] = p
+
+    @ti.func
+    def score_speed(self, track: ti.template(), i, vx, dt):
+        """After `update`: count the step if car i drives faster than the limit on its stretch of route;
+        under rules.speeding: penalty, charge the metres beyond the limit's pace to its fitness."""
+        limit = track.limit_of(self.route[i], self.segment[i])
+        if vx > limit:
+            self.over_steps[i] += 1
+            if ti.static(self.speeding_penalty > 0.0):
+                self.excess_m[i] += (vx - limit) * dt
+        if ti.static(self.speeding_penalty > 0.0):
+            self.fitness[i] -= self.speeding_penalty * self.excess_m[i]
 
     @ti.func
     def at_route_end(self, track: ti.template(), i):

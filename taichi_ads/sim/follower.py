@@ -10,8 +10,9 @@ heading theta, the wheel angle is (theta - heading) - atan(STANLEY_GAIN * e / (v
 e the front axle's offset from P across the route (left positive), sent as a fraction of full lock.
 Speed: the circle through the car, tangent to its heading, through the route point d metres ahead
 (d in SPEED_LOOKAHEAD_M) has radius c / (2 |sin a|) for chord c and bearing a; the target speed is
-sqrt(LATERAL_ACCEL_MPS2 * the smallest such radius), within [MIN_SPEED_MPS, MAX_SPEED_MPS]; the pedal
-is SPEED_GAIN * (target - v), clipped to [-1, 1]. `np_follower_command` is the plain NumPy reading.
+sqrt(LATERAL_ACCEL_MPS2 * the smallest such radius), within [MIN_SPEED_MPS, MAX_SPEED_MPS], and at most
+LIMIT_SHARE of the speed limit on the car's stretch of route (a reference driver keeps the law); the
+pedal is SPEED_GAIN * (target - v), clipped to [-1, 1]. `np_follower_command` is the plain NumPy reading.
 Imports `config`; route points come from the `Observer`.
 """
 
@@ -29,20 +30,21 @@ LATERAL_ACCEL_MPS2 = 2.0  # comfortable lateral acceleration in the bends [m/s^2
 MIN_SPEED_MPS = 2.5  # target speed bounds [m/s]
 MAX_SPEED_MPS = 13.9  # 50 km/h
 SPEED_GAIN = 1.0  # pedal per m/s of speed error [1 / (m/s)]
+LIMIT_SHARE = 0.95  # the follower aims at most at this share of the speed limit [-]
 _TINY = 1e-6
 
 
 def np_follower_command(heading_error: float, offset_m: float, speed_points, vx: float,
-                        max_steer_rad: float) -> tuple[float, float]:
+                        max_steer_rad: float, limit_mps: float = math.inf) -> tuple[float, float]:
     """(steer, accelerate) in [-1, 1] from the route heading minus the car's [rad], the front axle's
-    offset from the route (left positive) [m], the (bearing [rad], chord [m]) of each speed point and the
-    forward speed [m/s]: the control law in NumPy."""
+    offset from the route (left positive) [m], the (bearing [rad], chord [m]) of each speed point, the
+    forward speed and the speed limit [m/s]: the control law in NumPy."""
     delta = heading_error - math.atan2(STANLEY_GAIN * offset_m, vx + SOFT_SPEED_MPS)
     steer = min(max(delta / max_steer_rad, -1.0), 1.0)
     radius = math.inf
     for bearing, chord in speed_points:
         radius = min(radius, chord / (2.0 * abs(math.sin(bearing)) + _TINY))
-    target = min(max(math.sqrt(LATERAL_ACCEL_MPS2 * radius), MIN_SPEED_MPS), MAX_SPEED_MPS)
+    target = min(max(math.sqrt(LATERAL_ACCEL_MPS2 * radius), MIN_SPEED_MPS), MAX_SPEED_MPS, LIMIT_SHARE * limit_mps)
     return steer, min(max(SPEED_GAIN * (target - vx), -1.0), 1.0)
 
 
@@ -78,7 +80,8 @@ class Follower:
             chord = ti.sqrt((px - x) ** 2 + (py - y) ** 2)
             b = self._wrap(ti.atan2(py - y, px - x) - h)
             radius = ti.min(radius, chord / (2.0 * ti.abs(ti.sin(b)) + _TINY))
-        target = ti.min(ti.max(ti.sqrt(LATERAL_ACCEL_MPS2 * radius), MIN_SPEED_MPS), MAX_SPEED_MPS)
+        target = ti.min(ti.max(ti.sqrt(LATERAL_ACCEL_MPS2 * radius), MIN_SPEED_MPS), MAX_SPEED_MPS,
+                        LIMIT_SHARE * tr.limit_of(r, seg))
         accel = ti.min(ti.max(SPEED_GAIN * (target - vx), -1.0), 1.0)
         return steer, accel
 

@@ -1,4 +1,5 @@
-"""`Observer`: the network's inputs for one car, in order: rays, speed, then the navigator's inputs.
+"""`Observer`: the network's inputs for one car, in order: rays, speed, the navigator's inputs, then
+with `navigator.speed_limit` the limit on the car's stretch of route and its speed minus that limit.
 
 The navigator says which way the route goes, so that a driver can learn to turn at a junction:
 - `turns`: the signed turn angles at the ends of the next 3 route segments / pi (10-30 m ahead);
@@ -15,7 +16,7 @@ import math
 import numpy as np
 import taichi as ti
 
-from ..config import RunConfig
+from ..config import NAV_TURNS, RunConfig
 from ..scenario.core import Scenario
 from ..scenario.spawns import point_at
 
@@ -55,10 +56,12 @@ class Observer:
         self.inv_ray = 1.0 / float(cfg.sensors.length_m) if normalize else 1.0
         self.inv_speed = 1.0 / SPEED_SCALE_MPS if normalize else 1.0
         self.kind = nav.kind
-        self.n_turns = nav.n_inputs if nav.kind == "turns" else 0
+        self.n_turns = NAV_TURNS if nav.kind == "turns" else 0
         self.lookahead = tuple(float(d) for d in nav.lookahead_m) if nav.kind == "route" else ()
         self.offset_scale = float(nav.offset_scale_m) if nav.kind == "route" else 0.0
         self.n_lookahead = len(self.lookahead)
+        self.speed_limit = bool(nav.speed_limit)
+        self.speed_limit_at = cfg.sensors.count + 1 + nav.n_inputs - 2  # index of the limit input
 
     @ti.func
     def _route_point(self, tr: ti.template(), r, k, s_target):
@@ -124,3 +127,7 @@ class Observer:
                 off = (e[0] * (y - a[1]) - e[1] * (x - a[0])) / ln
                 policy.set_input(i, n0 + self.n_lookahead,
                                  ti.min(ti.max(off / self.offset_scale, -1.0), 1.0))
+        if ti.static(self.speed_limit):
+            limit = tr.limit_of(r, seg)
+            policy.set_input(i, self.speed_limit_at, limit * self.inv_speed)
+            policy.set_input(i, self.speed_limit_at + 1, (v.vx[i] - limit) * self.inv_speed)

@@ -134,6 +134,7 @@ class Rollout:
         v.drive_on(i, tr, steer, accel, self.dt)  # integrate
         hit = self.contacts.collide(i, tr, v, px, py, ph, keep_driving)  # collide (bench: the wall stops it)
         self.fitness_fields.update(tr, i, v.x[i], v.y[i])  # score
+        self.fitness_fields.score_speed(tr, i, v.vx[i], self.dt)
         v.steps[i] += 1
         stalled = self.fitness_fields.stalled(i)
         if keep_driving == 0:  # freeze
@@ -264,7 +265,8 @@ class Rollout:
 
     @ti.kernel
     def _read_episodes(self, reals: ti.types.ndarray(), counts: ti.types.ndarray()):
-        """reals[:, i] = fitness, progress, odometer and counts[:, i] = steps, frozen, collisions of car i."""
+        """reals[:, i] = fitness, progress, odometer and counts[:, i] = steps, frozen, collisions, steps
+        over the speed limit of car i."""
         for i in range(self.n_cars):
             reals[0, i] = self.fitness_fields.fitness[i]
             reals[1, i] = self.fitness_fields.progress[i]
@@ -272,18 +274,20 @@ class Rollout:
             counts[0, i] = self.vehicles.steps[i]
             counts[1, i] = self.vehicles.frozen[i]
             counts[2, i] = self.contacts.collisions[i]
+            counts[3, i] = self.fitness_fields.over_steps[i]
 
     def episodes(self) -> dict[str, np.ndarray]:
         """Per car of the last run, each (n_genomes, n_spawns): fitness, progress_m, distance_m,
-        steps, end (END_NAMES code) and collisions: the bulk reads `eval` and per-episode records use,
-        in one kernel (six to_numpy calls compiled six)."""
+        steps, end (END_NAMES code), collisions and over_steps (steps over the speed limit): the bulk
+        reads `eval` and per-episode records use, in one kernel (seven to_numpy calls compiled seven)."""
         reals = np.empty((3, self.n_cars), np.float32)
-        counts = np.empty((3, self.n_cars), np.int32)
+        counts = np.empty((4, self.n_cars), np.int32)
         self._read_episodes(reals, counts)
         shape = (self.n_genomes, self.n_spawns)
         return {"fitness": reals[0].reshape(shape), "progress_m": reals[1].reshape(shape),
                 "distance_m": reals[2].reshape(shape), "steps": counts[0].reshape(shape),
-                "end": counts[1].reshape(shape), "collisions": counts[2].reshape(shape)}
+                "end": counts[1].reshape(shape), "collisions": counts[2].reshape(shape),
+                "over_steps": counts[3].reshape(shape)}
 
     def poses_now(self) -> dict[str, np.ndarray]:
         """Every car now, for a live view between launches: poses (n_cars, 5) x, y, z, heading,

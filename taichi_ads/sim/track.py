@@ -193,6 +193,7 @@ class TrackFields:
         self.seg_vec = ti.Vector.field(2, ti.f32, shape=self.n_segments)  # (n_segments,) end - start [m]
         self.seg_len = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) length [m]
         self.seg_turn = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) turn at its end [rad / pi]
+        self.seg_limit = ti.field(ti.f32, shape=self.n_segments)  # (n_segments,) speed limit there [m/s]
         self.route_wp0 = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) first waypoint of route r
         self.route_nwp = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) waypoints of route r
         self.route_s0 = ti.field(ti.i32, shape=self.n_routes)  # (n_routes,) first arc length of route r
@@ -210,6 +211,7 @@ class TrackFields:
         self._pending.append((self.seg_vec, np.vstack([vec.astype(np.float32) for _, vec, *_ in parts])))
         self._pending.append((self.seg_len, np.concatenate([ln.astype(np.float32) for _, _, ln, *_ in parts])))
         self._pending.append((self.seg_turn, np.concatenate([tn.astype(np.float32) for _, _, _, tn, _ in parts])))
+        self._pending.append((self.seg_limit, np.concatenate([sc.limits_of(r) for r in range(sc.n_routes)]).astype(np.float32)))
         starts = lambda n: np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int32)  # noqa: E731
         self._pending.append((self.route_wp0, starts(n_wp)))
         self._pending.append((self.route_nwp, np.asarray(n_wp, np.int32)))
@@ -225,6 +227,11 @@ class TrackFields:
         self._upload()
 
     # ------------------------------------------------------------ routes
+
+    @ti.func
+    def limit_of(self, r, k):
+        """The speed limit on segment k of route r [m/s]."""
+        return self.seg_limit[self.seg0_of(r) + k]
 
     @ti.func
     def closed_of(self, r):
