@@ -35,4 +35,5 @@ episode:
   spawns: 4
 fitness: route
 fitness_aggregate: mean
-record_best: false
+record:
+  every: 10              # the best car of every 10th generation and the last: replay and --animate show them

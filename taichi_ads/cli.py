@@ -239,9 +239,18 @@ def _cmd_run(args) -> int:
     print(f"taichi-ads: done: best fitness {summary['best_fitness']:.1f} (generation "
           f"{summary['best_generation']}), {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
           f"{summary['wall_s']:.1f} s. Results in {run_dir}", file=sys.stderr)
-    print(f"taichi-ads: look at it: taichi-ads plot {run_dir} | taichi-ads replay {run_dir} | "
-          f"taichi-ads replay {run_dir} --animate --out {run_dir}/best.gif", file=sys.stderr)
+    print(f"taichi-ads: look at it: {_look_at_it(run_dir)}", file=sys.stderr)
     return EXIT_OK
+
+
+def _look_at_it(run_dir: Path) -> str:
+    """The commands that show a finished run: replays only where a generation was recorded."""
+    from .rundir import RunDir
+    hint = f"taichi-ads plot {run_dir}"
+    if RunDir(run_dir).recorded():
+        return (hint + f" | taichi-ads replay {run_dir} | "
+                f"taichi-ads replay {run_dir} --animate --out {run_dir}/best.gif")
+    return hint + " (no generation was recorded, so there is nothing to replay: record.every sets that)"
 
 
 def _cmd_eval(args) -> int:
@@ -348,10 +357,17 @@ def _animate(args, run, cfg) -> int:
 def _cmd_scenario(args) -> int:
     from .scenario import store
     if args.action == "list":
+        from .scenario.cities import OSM_DIR_ENV
         rows = store.describe_scenarios()
-        print(f"{'name':12s} {'source':24s} data")
+        width = max([12] + [len(r["name"]) for r in rows])
+        source_width = max([24] + [len(r["source"]) for r in rows])
+        print(f"{'name':{width}s} {'source':{source_width}s} data")
         for r in rows:
-            print(f"{r['name']:12s} {r['source']:24s} {'present ' + r['where'] if r['present'] else 'missing (scenario fetch)'}")
+            data = "present " + r["where"] if r["present"] else "missing: looked in " + r["where"]
+            print(f"{r['name']:{width}s} {r['source']:{source_width}s} {data}")
+        if not all(r["present"] for r in rows):
+            print(f"missing data: point {OSM_DIR_ENV} at a folder of extracts (export {OSM_DIR_ENV}=/path/to/extracts) "
+                  "or download one with `taichi-ads scenario fetch NAME`")
         return EXIT_OK
     if args.action == "fetch":
         return _cmd_fetch(args)

@@ -329,6 +329,12 @@ class RunConfig:
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
+    def results_digests(self) -> set[str]:
+        """The digests that mean this config's results: its own with either `record_best`. What is
+        recorded never changes the results; `record.*` is outside the digest, but `record_best` was
+        in it from the start, so a checkpoint of either value resumes with the other."""
+        return {dataclasses.replace(self, record_best=b).digest() for b in (True, False)}
+
     def batch_key(self) -> str:
         """Hash of what runs simulated together must share (scenarios, cars, sensors, episodes, network
         shape, population): everything but the GA's settings, seed, length and records.

@@ -158,7 +158,7 @@ class _Run:
         self.evaluated = np.zeros((self.cfg.population, self.n_weights), np.float32)  # the genomes `fitness` belongs to
         if job.resume:
             ckpt = RunDir(self.out_dir).checkpoint()
-            if ckpt.config_digest != self.cfg.digest() or ckpt.genomes.shape != (self.cfg.population, self.n_weights):
+            if ckpt.config_digest not in self.cfg.results_digests() or ckpt.genomes.shape != (self.cfg.population, self.n_weights):
                 raise ConfigError("the checkpoint belongs to a different config",
                                   file=str(self.out_dir / "checkpoint.npz"))
             self.genomes = ckpt.genomes

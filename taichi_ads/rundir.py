@@ -47,7 +47,7 @@ class RunDir:
         "trajectories/": "runs made before recordings: gen_NNNNNN.npy, the best car's path, (T, 5) x, y, z, heading, speed",
         "eval.csv": "`taichi-ads eval`: the best genome driven again, one row per episode",
     }
-    _RESUMABLE = ("generations", "checkpoint_every")  # the only keys a resume may change
+    _RESUMABLE = ("generations=", "checkpoint_every=", "record.*", "record_best=")  # the only keys a resume may change
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -179,7 +179,8 @@ class RunDir:
         have = self.recorded()
         if not have:
             raise ConfigError("no generation was recorded (record.every: 0 and no record.generations, or "
-                              "record_best: false)", file=str(self.path))
+                              "record_best: false); record from now on with: taichi-ads run --resume "
+                              f"{self.path} --set record_best=true --set record.every=10", file=str(self.path))
         raise ConfigError(f"generation {generation} was not recorded; recorded: {_ranges(have)}",
                           file=str(self.path))
 
@@ -196,9 +197,10 @@ class RunDir:
         path = self.file("config.yaml")
         saved = self.config()
         cfg = self._resolve(overrides)
-        if cfg.digest() != saved.digest():
-            raise ConfigError(f"--resume accepts only {' and '.join(k + '=' for k in self._RESUMABLE)} overrides; "
-                              "start a new run to change anything else", file=str(path))
+        if saved.digest() not in cfg.results_digests():
+            raise ConfigError(f"--resume accepts only {', '.join(self._RESUMABLE[:-1])} and {self._RESUMABLE[-1]} "
+                              "overrides (recording changes what is written from then on); start a new run to "
+                              "change anything else", file=str(path))
         done = self.checkpoint().generation
         if cfg.generations < done:
             raise ConfigError(f"{cfg.generations} is fewer than the {done} generations already done; "

@@ -166,7 +166,7 @@ def test_resume_may_extend_generations_and_saves_the_config(run):
 
 
 def test_resume_refuses_any_other_change(run):
-    with pytest.raises(ConfigError, match="accepts only generations= and checkpoint_every=") as e:
+    with pytest.raises(ConfigError, match=r"accepts only generations=, checkpoint_every=, record\.\* and record_best=") as e:
         run.resume_config(["population=30"])
     assert_names(e, "config.yaml")
     assert RunDir(run.path).config() == CFG  # nothing written

@@ -41,6 +41,24 @@ def source_candidates(source: str, spec_file: Path) -> list[Path]:
     return out
 
 
+OSM_DIR_ENV = "TAICHI_ADS_OSM_DIR"  # a folder of extracts the user already has
+
+
+def looked_in(source: str, spec_file: Path) -> str:
+    """Every place an extract named `source` is looked for, $TAICHI_ADS_OSM_DIR said even when unset."""
+    p = Path(source).expanduser()
+    if p.is_absolute() or os.sep in source or "/" in source:
+        return str(source_candidates(source, spec_file)[0])
+    env = os.environ.get(OSM_DIR_ENV)
+    return (f"{Path(spec_file).parent} (beside the scenario file), "
+            f"${OSM_DIR_ENV} ({env if env else 'not set'}), {cache_dir()} (the user cache)")
+
+
+def how_to_get(name: str) -> str:
+    return (f"put the extract in one of them, point {OSM_DIR_ENV} at a folder that holds it "
+            f"(export {OSM_DIR_ENV}=/path/to/extracts), or download it with `taichi-ads scenario fetch {name}`")
+
+
 def find_source(spec: dict, spec_file: Path) -> Path | None:
     """The extract a spec names, or None when it is nowhere to be found."""
     for p in source_candidates(str(spec["source"]), spec_file):
@@ -52,10 +70,9 @@ def find_source(spec: dict, spec_file: Path) -> Path | None:
 def _need_source(spec: dict, spec_file: Path) -> Path:
     found = find_source(spec, spec_file)
     if found is None:
-        where = ", ".join(str(p.parent) for p in source_candidates(str(spec["source"]), spec_file))
         name = spec.get("name") or Path(spec_file).stem
-        raise ScenarioError(f"its extract {spec['source']!r} is not in {where}; download it with "
-                            f"`taichi-ads scenario fetch {name}`", file=str(spec_file), key="source")
+        raise ScenarioError(f"its extract {spec['source']!r} is not in {looked_in(str(spec['source']), spec_file)}; "
+                            f"{how_to_get(name)}", file=str(spec_file), key="source")
     return found
 
 

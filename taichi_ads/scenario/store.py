@@ -40,7 +40,7 @@ def describe_scenarios() -> list[dict]:
         if spec.get("kind", "roads") == "osm" and isinstance(spec.get("source"), str):
             found = cities.find_source(spec, path)
             out.append({"name": name, "source": spec["source"], "present": found is not None,
-                        "where": str(found) if found else ""})
+                        "where": str(found) if found else cities.looked_in(spec["source"], path)})
         else:
             out.append({"name": name, "source": "built in", "present": True, "where": str(path)})
     return out
