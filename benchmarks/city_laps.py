@@ -1,8 +1,9 @@
 """When did each run of a sweep first drive a full lap? Learning curves over seeds, from run files only.
 
     python benchmarks/city_laps.py results/city-targets [--plot docs/city-learning.png]
+    python benchmarks/city_laps.py results/city-<timestamp>        # one run
 
-For every run under DIR/runs/: the route length of its (first) scenario, the first generation whose
+For every run under DIR/runs/ (or the run DIR itself): the route length of its (first) scenario, the first generation whose
 best car from the scenario's own spawn (spawn 0) reached a route progress of at least one lap, that
 best progress, and the run's wall time. Then, per scenario and configuration, the median and range
 over seeds of that best spawn-0 progress at a few generations: the learning curve.
@@ -39,13 +40,20 @@ def spawn0_progress(run: RunDir) -> np.ndarray:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("sweep_dir", type=Path)
+    ap.add_argument("sweep_dir", type=Path, help="a sweep directory (its runs/) or one run directory")
     ap.add_argument("--plot", type=Path, help="write the learning curves as a PNG")
     args = ap.parse_args(argv)
     curves = defaultdict(list)  # (scenario, configuration) -> per-seed progress arrays
     lengths = {}
+    if (args.sweep_dir / "runs").is_dir():
+        dirs = sorted((args.sweep_dir / "runs").iterdir())
+    elif (args.sweep_dir / "config.yaml").is_file():
+        dirs = [args.sweep_dir]
+    else:
+        print(f"city_laps: {args.sweep_dir}: neither a sweep (no runs/) nor a run (no config.yaml)", file=sys.stderr)
+        return 2
     print(f"{'run':44s} {'lap m':>6s} {'first lap':>9s} {'best m':>7s} {'wall s':>7s}")
-    for d in sorted((args.sweep_dir / "runs").iterdir()):
+    for d in dirs:
         if not (d / "summary.json").exists():
             continue
         run = RunDir(d)

@@ -236,8 +236,11 @@ def _cmd_run(args) -> int:
         print(f"taichi-ads: interrupted; checkpoint saved. Continue with: taichi-ads run --resume {run_dir}",
               file=sys.stderr)
         return EXIT_INTERRUPTED
+    first = summary["first_lap_generation"]
+    laps = (f"{summary['laps']} whole lap(s) or route(s) in one episode, the first in generation {first}"
+            if first is not None else f"no whole lap or route yet (at most {summary['max_route_fraction']:.2f} of one)")
     print(f"taichi-ads: done: best fitness {summary['best_fitness']:.1f} (generation "
-          f"{summary['best_generation']}), {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
+          f"{summary['best_generation']}), {laps}, {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
           f"{summary['wall_s']:.1f} s. Results in {run_dir}", file=sys.stderr)
     print(f"taichi-ads: look at it: {_look_at_it(run_dir)}", file=sys.stderr)
     return EXIT_OK

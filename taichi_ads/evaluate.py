@@ -19,7 +19,7 @@ from . import records
 from .config import InitFromConfig, RunConfig
 from .errors import ConfigError, UserError
 from .rundir import RunDir
-from .scenario.spawns import MAX_SPAWNS
+from .scenario.spawns import MAX_SPAWNS, route_ahead_m
 
 END_ORDER = ("route_end", "timed_out", "stalled", "collided", "wrong_way")
 
@@ -133,17 +133,6 @@ def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns
                          "route_fraction": float(float(res["progress_m"][d, e]) / ahead[e]),
                          "speeding_share": float(res["over_steps"][d, e] / max(int(res["steps"][d, e]), 1))})
     return rows
-
-
-def route_ahead_m(sc, starts) -> np.ndarray:
-    """(K,) per start: the route left to drive from it [m] (an open route's rest, a loop's lap), what
-    route_fraction divides by."""
-    out = []
-    for r, s in zip(starts.route_of(), starts.route_s):
-        one = sc.with_route(int(r))
-        out.append(one.route_length_m if one.route_closed else max(one.route_length_m - float(s), 1e-9))
-    return np.asarray(out, np.float64)
-
 
 
 def eval_csv(rows: list[dict]) -> str:

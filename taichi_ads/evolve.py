@@ -37,7 +37,7 @@ from .memory import check as check_memory
 from .reporters import Generation, Recorder, Reporter
 from .rundir import RunDir, lock_directory, unlock_directory
 from .scenario.store import load_scenario
-from .sim.episodes import EpisodeSet, RunSlice, aggregate, run_stats
+from .sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, run_stats
 from .sim.policy import genome_size
 
 RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
@@ -239,7 +239,8 @@ class _Run:
             self.best_unsaved = True
         st.wall_s += wall_s
         row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
-                                     stats["sim_steps"], stats["car_steps"], wall_s, stats["speeding_share"])
+                                     stats["sim_steps"], stats["car_steps"], wall_s, stats["speeding_share"],
+                                     max_route_fraction(episodes, report.sim.route_ahead()))
         self.log.append(row)
         if self.by_episode:
             st.episode_history += records.episode_rows(gen, report.sim.labels, episodes["fitness"],
@@ -403,6 +404,7 @@ def _write_summary(cfg: RunConfig, name: str, out_dir: Path, state: RunState, th
         "best_generation": state.best_generation,
         "final_max_fitness": state.history[-1]["max_fitness"] if state.history else None,
         "final_median_fitness": state.history[-1]["median_fitness"] if state.history else None,
+        **records.route_summary(state.history),
         "wall_s": state.wall_s,
         "car_steps": car_steps,
         "car_steps_per_s": car_steps / sim_wall if sim_wall > 0 else 0.0,

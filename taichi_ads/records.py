@@ -22,9 +22,10 @@ import numpy as np
 HISTORY_COLUMNS = (
     "generation", "max_fitness", "median_fitness", "mean_fitness", "min_fitness", "std_fitness",
     "alive_at_end", "diversity", "sim_steps", "car_steps", "wall_s", "distinct_progress", "speeding_share",
+    "max_route_fraction",
 )
 # Columns added after the first release: runs written before them read as NaN there.
-LATER_COLUMNS = ("distinct_progress", "speeding_share")
+LATER_COLUMNS = ("distinct_progress", "speeding_share", "max_route_fraction")
 PROGRESS_BIN_M = 10.0  # distinct_progress counts the 10 m stretches of route where cars ended
 TIMING_COLUMNS = ("wall_s",)
 UMASK = os.umask(0)  # the process's umask, read once (files are created 0666 & ~UMASK)
@@ -65,10 +66,11 @@ def distinct_progress(progress: np.ndarray) -> int:
 
 def generation_row(generation: int, fitness: np.ndarray, progress: np.ndarray, alive_at_end: int,
                    diversity: float, sim_steps: int, car_steps: int, wall_s: float,
-                   speeding_share: float) -> dict:
+                   speeding_share: float, max_route_fraction: float) -> dict:
     """One history row from the generation's fitness array (median is the true median), the
-    cars' final route progress in metres (not the fitness: the 'seed' formula differs from it) and
-    the share of the generation's car-steps driven faster than the speed limit."""
+    cars' final route progress in metres (not the fitness: the 'seed' formula differs from it),
+    the share of the generation's car-steps driven faster than the speed limit and the most of its
+    route one episode drove (laps of a loop; 1 at an open route's end)."""
     f = np.asarray(fitness, dtype=np.float64)
     return {
         "generation": int(generation),
@@ -84,6 +86,7 @@ def generation_row(generation: int, fitness: np.ndarray, progress: np.ndarray, a
         "car_steps": int(car_steps),
         "wall_s": float(wall_s),
         "speeding_share": float(speeding_share),
+        "max_route_fraction": float(max_route_fraction),
     }
 
 
@@ -255,6 +258,18 @@ def trajectory_paths(run_dir: Path) -> dict[int, Path]:
         return {}
     found = {int(m.group(1)): p for p in folder.iterdir() if (m := re.fullmatch(r"gen_(\d+)\.npy", p.name))}
     return dict(sorted(found.items()))
+
+
+def route_summary(history: list[dict]) -> dict:
+    """summary.json's lap figures from history rows' max_route_fraction (rows from before it count as
+    none): the most of its route one episode drove, the most whole laps (or routes) that makes, and
+    the first generation one episode drove a whole lap or route (None: never)."""
+    fractions = np.array([r.get("max_route_fraction", float("nan")) for r in history], np.float64)
+    fractions = np.where(np.isfinite(fractions), fractions, 0.0)
+    done = np.flatnonzero(fractions >= 1.0)
+    best = float(fractions.max(initial=0.0))
+    return {"max_route_fraction": best, "laps": int(np.floor(best + 1e-9)),
+            "first_lap_generation": int(history[done[0]]["generation"]) if len(done) else None}
 
 
 def write_summary(run_dir: Path, summary: dict) -> None:

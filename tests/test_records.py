@@ -21,13 +21,13 @@ def test_atomic_write_leaves_old_file_when_writing_fails(tmp_path, monkeypatch):
 
 
 def test_generation_row_uses_the_true_median():
-    row = records.generation_row(3, np.array([1, 2, 3, 100], np.float32), np.zeros(4), 2, 0.5, 10, 40, 0.1, 0.0)
+    row = records.generation_row(3, np.array([1, 2, 3, 100], np.float32), np.zeros(4), 2, 0.5, 10, 40, 0.1, 0.0, 0.0)
     assert row["median_fitness"] == 2.5 and row["max_fitness"] == 100 and row["min_fitness"] == 1
     assert row["mean_fitness"] == pytest.approx(26.5)
 
 
 def test_history_csv_round_trips(tmp_path):
-    rows = [records.generation_row(g, np.array([g, g + 1.25]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25)
+    rows = [records.generation_row(g, np.array([g, g + 1.25]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
             for g in range(3)]
     records.write_atomic(tmp_path / "history.csv", records.history_csv(rows))
     assert records.read_history(tmp_path / "history.csv") == rows
@@ -36,7 +36,7 @@ def test_history_csv_round_trips(tmp_path):
 def test_distinct_progress_counts_the_10_m_stretches_cars_ended_in():
     progress = np.array([0.0, 3.0, 9.99, 10.0, 25.0, 29.0, -0.5], np.float32)  # stretches 0 0 0 1 2 2 -1
     assert records.distinct_progress(progress) == 4
-    row = records.generation_row(0, np.array([5.0, 5.0]), np.array([1.0, 50.0]), 2, 0.1, 5, 9, 0.01, 0.25)
+    row = records.generation_row(0, np.array([5.0, 5.0]), np.array([1.0, 50.0]), 2, 0.1, 5, 9, 0.01, 0.25, 0.5)
     assert row["distinct_progress"] == 2  # from the progress given, not the (equal) fitness
 
 
@@ -65,7 +65,8 @@ def test_history_log_keeps_the_same_text_as_formatting_every_row_again():
 
     rng = np.random.default_rng(3)
     rows = [records.generation_row(g, rng.normal(size=20).astype(np.float32), rng.uniform(0, 300, 20), 3,
-                                   float(rng.uniform()), 500, 4000 + g, float(rng.uniform()), float(rng.uniform())) for g in range(7)]
+                                   float(rng.uniform()), 500, 4000 + g, float(rng.uniform()), float(rng.uniform()),
+                                   float(rng.uniform())) for g in range(7)]
     log = records.HistoryLog(rows[:2])
     for row in rows[2:]:
         log.append(row)

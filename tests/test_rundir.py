@@ -29,7 +29,7 @@ def run(tmp_path):
     """A run of 3 finished generations: config, name, history, checkpoint, best, summary, trajectories."""
     d = tmp_path / "run"
     r = RunDir.create(d, CFG, "tiny")
-    rows = [records.generation_row(g, np.array([g, g + 1.0]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25)
+    rows = [records.generation_row(g, np.array([g, g + 1.0]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
             for g in range(3)]
     records.write_atomic(d / "history.csv", records.history_csv(rows))
     ckpt().save(d)
@@ -85,7 +85,7 @@ def test_missing_history_csv_is_named(run):
     (lambda t: t.replace("max_fitness", "maximum", 1), "unknown column 'maximum'"),
     (lambda t: t.replace("min_fitness,", "", 1), "no column min_fitness"),
     (lambda t: t.replace("\n2,", "\n2,x", 1), "line 4: column max_fitness is '[x0-9.]+', expected a number"),
-    (lambda t: t.rstrip("\n").rsplit(",", 3)[0], "line 4: 10 cells, the header has 13"),  # cut mid-row
+    (lambda t: t.rstrip("\n").rsplit(",", 3)[0], "line 4: 11 cells, the header has 14"),  # cut mid-row
 ])
 def test_corrupt_history_csv_is_named(run, damage, says):
     path = run.file("history.csv")

@@ -31,6 +31,16 @@ class SpawnSet:
         return np.zeros(len(self.poses), np.int32) if self.routes is None else np.asarray(self.routes, np.int32)
 
 
+def route_ahead_m(sc: Scenario, starts: SpawnSet) -> np.ndarray:
+    """(K,) per start: the route left to drive from it [m] (an open route's rest, a loop's lap), what
+    a route fraction divides by."""
+    out = []
+    for r, s in zip(starts.route_of(), starts.route_s):
+        one = sc.with_route(int(r))
+        out.append(one.route_length_m if one.route_closed else max(one.route_length_m - float(s), 1e-9))
+    return np.asarray(out, np.float64)
+
+
 def project_on_route(sc: Scenario, x: float, y: float) -> tuple[int, float]:
     """(segment, arc length) of the route point nearest (x, y): the NumPy reference, O(n)."""
     a, vec, length = sc.route_segments

@@ -14,9 +14,9 @@ import numpy as np
 
 from ..config import RunConfig
 from ..scenario.core import Scenario
-from ..scenario.spawns import episode_starts
+from ..scenario.spawns import episode_starts, route_ahead_m
 from .rollout import Rollout
-from .vehicles import STILL_GOING
+from .vehicles import ROUTE_END, STILL_GOING
 
 RESULT_KEYS = ("fitness", "progress_m", "distance_m", "steps", "end", "collisions", "over_steps")
 
@@ -109,6 +109,11 @@ class EpisodeSet:
         parts = [ro.episodes() for ro in self.rollouts]
         return {k: np.concatenate([p[k] for p in parts], axis=1) for k in RESULT_KEYS}
 
+    def route_ahead(self, group: int = 0) -> np.ndarray:
+        """(E,) per episode of a group's last (or next) drive, in `labels` order: the route left to
+        drive from its start [m] (an open route's rest, a loop's lap)."""
+        return np.concatenate([route_ahead_m(sc, ro.spawn_sets[group]) for sc, ro in zip(self.scenarios, self.rollouts)])
+
     def set_idle(self, idle: np.ndarray) -> None:
         """(n_genomes,) bool: genomes that sit out the next runs (see `Rollout.set_idle`); uploaded when it changes."""
         idle = np.asarray(idle, bool)
@@ -130,6 +135,14 @@ def sample_routes(n_routes: int, k: int, seed: int, generation: int, scenario: i
         return list(range(n_routes))
     rng = np.random.default_rng([int(seed), int(generation), int(scenario)])
     return sorted(int(r) for r in rng.choice(n_routes, size=k, replace=False))
+
+
+def max_route_fraction(results: dict[str, np.ndarray], ahead: np.ndarray) -> float:
+    """The most of its route any episode drove: progress / the route ahead of its start (a loop's
+    laps: 2.5 is two and a half), 1 for an episode that reached its open route's end."""
+    fraction = np.where(results["end"] == ROUTE_END, 1.0,
+                        results["progress_m"].astype(np.float64) / np.asarray(ahead, np.float64)[None, :])
+    return float(fraction.max(initial=0.0))
 
 
 def run_stats(results: dict[str, np.ndarray]) -> dict:
@@ -163,6 +176,10 @@ class RunSlice:
     @property
     def n_episodes(self) -> int:
         return len(self.labels)
+
+    def route_ahead(self) -> np.ndarray:
+        """(E,) the route left to drive from each of this run's episode starts [m]."""
+        return self._episodes.route_ahead(self.group)
 
     def part(self, results: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """This run's rows of a batched `EpisodeSet.results()`."""
