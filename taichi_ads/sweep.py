@@ -124,6 +124,12 @@ def _apply_sets(data: dict, sets: list[str], file: str) -> tuple[dict, list[str]
             other = {"seeds": "replicates", "replicates": "seeds"}.get(key)
             if other:
                 data.pop(other, None)  # the command line's choice replaces the file's
+        elif key == "eval" or key.startswith("eval."):
+            if key == "eval":
+                data["eval"] = value
+            else:  # eval.scenarios=[...] or eval.spawns=K, onto the file's block (checked with it)
+                block = data.get("eval")
+                data["eval"] = {**(block if isinstance(block, dict) else {}), key[len("eval."):]: value}
         elif key == "runs":
             raise ConfigError(f"--set {item}: runs cannot be set from the command line; edit the sweep file")
         else:

@@ -84,6 +84,22 @@ def test_set_overrides_sweep_keys_and_base_keys(tmp_path):
     assert [r.seed for r in load_sweep(path, ["seeds=[4, 9]"]).runs] == [4, 9]
 
 
+def test_set_gives_or_changes_the_eval_block(tmp_path):
+    """Issue 26, item 4: `--set eval.scenarios=[...]` (and eval.spawns) work from the command line."""
+    path = write_sweep(tmp_path, {"base": BASE, "runs": [{"name": "a"}]})
+    sw = load_sweep(path, ["eval.scenarios=[town_junctions]", "eval.spawns=2"])
+    assert sw.eval == {"scenarios": ["town_junctions"], "spawns": 2}
+    with_block = write_sweep(tmp_path, {"base": BASE, "runs": [{"name": "a"}],
+                                        "eval": {"scenarios": ["town"], "spawns": 3}}, "with.yaml")
+    assert load_sweep(with_block, ["eval.scenarios=[town_junctions]"]).eval == {"scenarios": ["town_junctions"],
+                                                                                "spawns": 3}
+    assert load_sweep(with_block, ["eval={scenarios: [town], spawns: 1}"]).eval == {"scenarios": ["town"], "spawns": 1}
+    with pytest.raises(ConfigError, match="eval.spawn"):
+        load_sweep(path, ["eval.scenarios=[town]", "eval.spawn=2"])
+    with pytest.raises(ConfigError, match="eval.scenarios"):
+        load_sweep(path, ["eval.scenarios=[no_such_place]"])
+
+
 # ---------------------------------------------------------------- validation
 
 
