@@ -239,6 +239,9 @@ class RunDir:
         return cls(path)
 
 
+WRITTEN_SUBFOLDERS = ("recordings", "analysis")  # where a run or a sweep also writes files atomically
+
+
 def lock_directory(path: Path) -> None:
     """Become the directory's only writer for this process's life: an OS lock (flock) on DIR/.lock,
     which holds the PID, so a killed holder releases it. A second writer gets a ConfigError naming
@@ -265,8 +268,9 @@ def lock_directory(path: Path) -> None:
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
     _HELD[key] = fd
-    for stale in path.glob(".*.tmp"):  # records.write_atomic's temp files, from a killed write
-        stale.unlink(missing_ok=True)
+    for folder in ("", *WRITTEN_SUBFOLDERS):  # records.write_atomic's temp files, from a killed write
+        for stale in (path / folder).glob(".*.tmp"):
+            stale.unlink(missing_ok=True)
 
 
 def unlock_directory(path: Path) -> None:

@@ -89,6 +89,23 @@ def test_a_start_killed_before_its_first_generation_may_start_again(tmp_path):
     assert not (d / ".config.yaml.abc123.tmp").exists() and (d / LOCK_FILE).exists()
 
 
+def test_temp_files_of_killed_writes_go_from_recordings_and_analysis_too(tmp_path):
+    """Issue 26, item 13: only the top level was cleaned."""
+    from taichi_ads.rundir import lock_directory, unlock_directory
+    d = tmp_path / "run"
+    stale = [d / ".history.csv.a1.tmp", d / "recordings" / ".gen_000003.npz.b2.tmp", d / "analysis" / ".report.md.c3.tmp"]
+    for p in stale:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text("half")
+    keep = d / "recordings" / "gen_000003.npz"
+    keep.write_text("whole")
+    lock_directory(d)
+    try:
+        assert not any(p.exists() for p in stale) and keep.exists()
+    finally:
+        unlock_directory(d)
+
+
 def test_a_file_is_not_a_run_directory(tmp_path):
     f = tmp_path / "file"
     f.write_text("x")
