@@ -41,9 +41,31 @@ def check_display() -> None:
         raise UserError(f"--view needs a display (no DISPLAY is set); on a headless machine record the run and "
                         f"{NO_WINDOW}")
     try:
-        import pygame  # noqa: F401 (only: is it installed)
+        import pygame
     except ImportError:
         raise UserError("--view needs pygame-ce: pip install pygame-ce") from None
+    problem = window_problem(pygame)
+    if problem:
+        raise UserError(f"--view could not open a window ({problem}); {NO_WINDOW}")
+
+
+HEADLESS_DRIVERS = ("offscreen", "dummy")  # SDL's fallbacks when no window system answers: nothing is shown
+
+
+def window_problem(pygame) -> str | None:
+    """Why no window would show, or None: SDL falls back to an invisible driver when DISPLAY names
+    no running X server, and then every frame goes nowhere (unless the user asked for that driver)."""
+    try:
+        pygame.display.init()
+        driver = pygame.display.get_driver()
+    except Exception as exc:  # pygame.error
+        return " ".join(str(exc).split()) or type(exc).__name__
+    finally:
+        pygame.display.quit()
+    if driver in HEADLESS_DRIVERS and os.environ.get("SDL_VIDEODRIVER", "").lower() != driver:
+        where = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        return f"no window system answers on {where!r}; SDL fell back to its invisible '{driver}' driver"
+    return None
 
 
 class LiveView(Reporter):

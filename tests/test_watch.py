@@ -105,6 +105,16 @@ def test_view_without_a_display_points_to_animate(tmp_path):
     assert not (tmp_path / "v").exists()
 
 
+def test_view_with_a_display_nobody_serves_says_so(tmp_path):
+    """Issue 26, item 15: DISPLAY set, no X server behind it: SDL drew into an invisible surface, exit 0."""
+    env = {**{k: v for k, v in os.environ.items() if k not in ("WAYLAND_DISPLAY", "SDL_VIDEODRIVER")},
+           "DISPLAY": ":97"}
+    proc = cli("run", *RUN, "--view", "--out", str(tmp_path / "v"), env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert "could not open a window" in proc.stderr and "':97'" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "v").exists()
+
+
 def xvfb_run() -> str:
     path = shutil.which("xvfb-run")
     if path is None:
