@@ -268,6 +268,19 @@ def write_run_files(run_dir: Path, files: dict) -> None:
         records.write_atomic(Path(run_dir) / rel, files[rel])
 
 
+def check_scheduler_address(scheduler: str) -> None:
+    """A ConfigError before anything starts when `scheduler` is no address a dask client could dial
+    (reaching it is checked when the sweep connects)."""
+    from distributed.comm.addressing import parse_address, parse_host_port
+    try:
+        protocol, location = parse_address(scheduler)
+        if protocol in ("tcp", "tls"):
+            parse_host_port(location)
+    except ValueError as exc:
+        raise ConfigError(f"--scheduler {scheduler}: not a dask scheduler address, expected tcp://HOST:PORT "
+                          f"({_error_line(exc)})") from None
+
+
 def run_dask(batches, workers: int, scheduler: str | None = None, arch: str = "cpu",
              threads: int | None = None) -> Iterator[tuple]:
     """Submit every batch to a cluster at `scheduler`, or to a LocalCluster of `workers` processes."""
@@ -278,6 +291,9 @@ def run_dask(batches, workers: int, scheduler: str | None = None, arch: str = "c
         if scheduler:
             try:
                 client = stack.enter_context(dd.Client(scheduler, timeout=30))
+            except ValueError as exc:  # distributed's parser: no port, an unknown protocol, ...
+                raise ConfigError(f"--scheduler {scheduler}: not a dask scheduler address, expected "
+                                  f"tcp://HOST:PORT ({_error_line(exc)})") from None
             except (OSError, TimeoutError) as exc:
                 raise ConfigError(f"--scheduler {scheduler}: cannot reach the dask scheduler ({_error_line(exc)})") \
                     from None

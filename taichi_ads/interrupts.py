@@ -9,6 +9,7 @@ once a generation), so a swallowed interrupt still stops the work. Stdlib only.
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 
 SEEN: list[int] = []  # signal numbers received since install()
@@ -21,11 +22,25 @@ def on_signal(signum, frame):
 
 def install() -> None:
     """Ctrl-C and SIGTERM raise KeyboardInterrupt and are remembered (only the main thread may
-    install handlers; elsewhere, as in a dask worker's task thread, nothing changes)."""
+    install handlers; elsewhere, as in a dask worker's task thread, nothing changes). An interrupt
+    that lands where Python cannot raise it (a finalizer, a weakref callback) is remembered, not
+    printed as "Exception ignored"."""
     SEEN.clear()
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, on_signal)
+        if sys.unraisablehook is not _quiet_unraisable:
+            _quiet_unraisable.default = sys.unraisablehook
+            sys.unraisablehook = _quiet_unraisable
+
+
+def _quiet_unraisable(info) -> None:
+    if isinstance(info.exc_value, KeyboardInterrupt) and SEEN:
+        return  # ours: check() raises it at the next safe point
+    _quiet_unraisable.default(info)
+
+
+_quiet_unraisable.default = sys.__unraisablehook__
 
 
 def forget_unhandled() -> None:

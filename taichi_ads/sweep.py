@@ -520,6 +520,8 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
         raise ConfigError(f"--workers {workers}: must be at least 1")
     if executor == "dask":
         executors.require_dask()
+        if scheduler:
+            executors.check_scheduler_address(scheduler)
     elif scheduler:
         raise ConfigError("--scheduler needs --executor dask")
     out = Path(out) if out else default_out(sweep)

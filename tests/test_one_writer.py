@@ -181,3 +181,37 @@ def test_an_interrupt_caught_inside_a_string_exec_still_exits_130_under_python_m
                           env={**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"})
     assert proc.returncode == 130, (proc.returncode, proc.stderr[-2000:])
     assert "interrupted" in proc.stderr
+
+
+@pytest.mark.parametrize("swallowed", [False, True])
+def test_an_interrupt_while_the_command_line_imports_is_one_line_and_130(monkeypatch, capsys, swallowed):
+    """Issue 26, item 16: SIGINT in the first tenth of a second landed while `cli` imported and printed
+    Python's traceback. A real SIGINT is sent from inside the import of taichi_ads.cli; a library may
+    also swallow it there."""
+    import importlib.abc
+    from taichi_ads import cli, entry, interrupts
+
+    class SignalDuringImport(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name != "taichi_ads.cli":
+                return None
+            try:
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.01)  # the handler runs here, in the import
+            except KeyboardInterrupt:
+                if not swallowed:
+                    raise
+            return None  # then import it as usual
+
+    monkeypatch.delitem(sys.modules, "taichi_ads.cli")
+    monkeypatch.setattr(sys, "meta_path", [SignalDuringImport(), *sys.meta_path])
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        assert entry.main() == 130
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        sys.modules["taichi_ads.cli"] = cli
+        interrupts.SEEN.clear()
+    err = capsys.readouterr().err
+    assert err.strip() == "taichi-ads: interrupted"

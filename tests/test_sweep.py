@@ -300,3 +300,12 @@ def test_batch_sizes_follow_the_option_and_keep_unlike_runs_apart():
     for bad in ("0", "-2", "many"):
         with pytest.raises(ConfigError, match="--batch"):
             parse_batch(bad)
+
+
+def test_a_scheduler_that_is_no_address_is_one_line_before_anything_is_written(tmp_path):
+    """Issue 26, item 16: `--scheduler 'not a url'` gave a traceback (after writing sweep.yaml)."""
+    pytest.importorskip("distributed")
+    path = write_sweep(tmp_path, {"base": BASE, "runs": [{"name": "a"}]})
+    with pytest.raises(ConfigError, match="not a dask scheduler address, expected tcp://HOST:PORT"):
+        run_sweep_command(path, out=tmp_path / "out", executor="dask", scheduler="not a url")
+    assert not (tmp_path / "out").exists()
