@@ -274,7 +274,9 @@ def _cmd_eval(args) -> int:
                         "its file stem)", key="--scenario")
     for ref in refs:
         load_scenario(ref)  # unknown scenario: one line before Taichi starts
-    out = args.out or run.file("eval.csv")
+    out = records.check_output_file(args.out if args.out is not None else run.file("eval.csv"))
+    if args.plot is not None:
+        records.check_output_file(args.plot, key="--plot")
     _start_taichi(args.arch, args.threads)
     t0 = time.perf_counter()
     rows = evaluate.evaluate(cfg, genomes, refs, args.spawns, args.routes)
@@ -314,6 +316,9 @@ def _cmd_replay(args) -> int:
     from .scenario.store import load_scenario
     run = RunDir(args.run_dir)
     cfg = run.config()
+    from . import records
+    records.check_output_file(args.glb if args.glb is not None else args.out if args.out is not None
+                              else run.file("replay.png"), key="--glb" if args.glb is not None else "--out")
     if args.glb is not None:
         from .paths3d import export_paths
         out, what = export_paths(run, load_scenario(cfg.scenarios[0]), args.glb, args.generation or [])
@@ -322,7 +327,7 @@ def _cmd_replay(args) -> int:
     if args.animate:
         return _animate(args, run, cfg)
     from .plots import plot_replay
-    out = plot_replay(run.path, load_scenario(cfg.scenarios[0]), args.out or run.file("replay.png"),
+    out = plot_replay(run.path, load_scenario(cfg.scenarios[0]), args.out if args.out is not None else run.file("replay.png"),
                       args.generation, extent=args.extent)
     print(f"wrote {out}")
     return EXIT_OK
@@ -381,6 +386,9 @@ def _cmd_scenario(args) -> int:
         return EXIT_OK
     if args.action == "check":
         return _cmd_scenario_check(args)
+    if args.action == "show":
+        from . import records
+        records.check_output_file(args.out)
     t0 = time.perf_counter()
     scenario = store.load_scenario(args.name)
     took = time.perf_counter() - t0
@@ -411,6 +419,9 @@ def _cmd_scenario_check(args) -> int:
     from .scenario import store
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UserError(f"--out {args.out}: expected a .png file", key="--out")
+    if args.out is not None:
+        from . import records
+        records.check_output_file(args.out)
     cfg, _ = config_mod.load(args.config, [])
     scenario = store.load_scenario(args.name)
     _start_taichi("cpu", args.threads)

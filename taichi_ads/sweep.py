@@ -392,12 +392,16 @@ def _even_batches(group: list[Task], n: int) -> list[list[Task]]:
 
 
 def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
-    """("new" | "done" | "resume" | "restart" | "changed", detail) for one run against its folder."""
+    """("new" | "done" | "resume" | "restart" | "changed" | "unreadable", detail) for one run against its
+    folder; "unreadable": its config.yaml cannot be read (the sweep reports it and goes on with the others)."""
     try:
         folder = RunDir(run_dir)
     except ConfigError:  # no folder, or one without config.yaml: nothing was started there
         return "new", ""
-    saved = folder.config()
+    try:
+        saved = folder.config()
+    except ConfigError as exc:
+        return "unreadable", exc.line()
     if saved.digest() != run.config.digest():
         a, b = config_mod.flatten(saved.to_dict()), config_mod.flatten(run.config.to_dict())
         diff = [k for k in b if a.get(k) != b[k] and k not in ("generations", "checkpoint_every")]
@@ -534,16 +538,20 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
     lock_directory(out)  # one sweep writes a sweep directory (its runs are locked by their workers)
     records.write_atomic(out / "sweep.yaml", yaml.safe_dump(sweep.resolved(), sort_keys=False))
     tasks = []
+    unreadable = [(run, detail) for run, status, detail in steps if status == "unreadable"]
+    for run, detail in unreadable:
+        print_fn(f"sweep {sweep.name}: run '{run.name}' left alone: {detail}; mend or delete "
+                 f"{out / 'runs' / run.name} and run the sweep again")
     for run, status, _ in steps:
         run_dir = out / "runs" / run.name
-        if status == "done":
+        if status in ("done", "unreadable"):
             continue
         if status == "restart" and run_dir.exists():
             shutil.rmtree(run_dir)
         tasks.append(Task(name=run.name, label=run.label, seed=run.seed, config=run.config.to_dict(),
                           run_dir=str(run_dir), resume=status == "resume", eval=sweep.eval,
                           batch_key=run.config.batch_key()))
-    n_done = len(steps) - len(tasks)
+    n_done = len(steps) - len(tasks) - len(unreadable)
     n_resume = sum(t.resume for t in tasks)
     workers = workers or (1 if arch != "cpu" else os.cpu_count() or 1)  # one GPU: one worker drives it
     cars = {run.config.batch_key(): run.config.population * run.config.n_episodes for run, _, _ in steps}
@@ -563,7 +571,9 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
     except KeyboardInterrupt:
         print_fn(f"sweep {sweep.name}: interrupted; run the same command with --out {out} to continue")
         return 130
-    print_fn(f"sweep {sweep.name}: {progress.done + n_done}/{len(steps)} runs done, {failed} failed, "
+    failed += len(unreadable)
+    print_fn(f"sweep {sweep.name}: {progress.done + n_done}/{len(steps)} runs done, {failed} failed"
+             f"{f' ({len(unreadable)} unreadable)' if unreadable else ''}, "
              f"{_clock(time.perf_counter() - progress.started)}. Results in {out}")
     from .analysis import analyze
     try:  # the analysis of whatever finished, failed runs or not

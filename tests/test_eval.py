@@ -419,3 +419,26 @@ def test_eval_of_a_map_with_several_routes_has_a_row_per_route(saved_run, tmp_pa
     rc, _, err = main_rc(capsys, "eval", saved_run, "--scenario", spec, "--routes", "2", "--no-follower", "--out", out)
     assert rc == 0, err
     assert [r["route"] for r in records.read_eval(out)] == [0, 1]
+
+
+@pytest.mark.parametrize("where", ["folder-is-a-file", "empty", "a-directory"])
+def test_eval_and_replay_check_out_before_the_work(saved_run, tmp_path, capsys, where):
+    """Issue 26, item 16: eval and replay checked --out only after driving and drawing, and the error
+    named their temp file."""
+    blocker = tmp_path / "afile"
+    blocker.write_text("mine")
+    out = {"folder-is-a-file": str(blocker / "e.csv"), "empty": "", "a-directory": str(tmp_path)}[where]
+    for command in (["eval", str(saved_run)], ["replay", str(saved_run)]):
+        rc = cli.main([*command, "--out", out])
+        err = capsys.readouterr().err
+        assert rc == 2 and len(err.strip().splitlines()) == 1, err
+        assert ".tmp" not in err and "--out" in err and "wrote" not in err
+    assert blocker.read_text() == "mine"
+
+
+def test_an_atomic_write_that_fails_names_the_file_not_its_temp_file(tmp_path):
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    with pytest.raises(OSError) as e:
+        records.write_atomic(blocker / "sub" / "eval.csv", "data")
+    assert e.value.filename == str(blocker / "sub" / "eval.csv")

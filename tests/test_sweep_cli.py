@@ -78,6 +78,25 @@ def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
     assert all(after[name] == mtime for name, mtime in finished.items())  # finished runs were not redone
 
 
+def test_a_run_with_a_corrupt_config_is_reported_and_the_others_go_on(tmp_path):
+    """Issue 26, item 16: one damaged runs/X/config.yaml stopped the whole sweep."""
+    sweep = write(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}})
+    out = tmp_path / "out"
+    assert cli("sweep", str(sweep), "--out", str(out), "--workers", "1").returncode == 0
+    (out / "runs" / "selection-roulette-s0" / "config.yaml").write_text("population: [unclosed\n")
+    again = cli("sweep", str(sweep), "--out", str(out), "--workers", "1", "--set", "base.generations=4")
+    assert again.returncode == 1, again.stderr
+    said = again.stdout + again.stderr
+    assert "run 'selection-roulette-s0' left alone" in said and "config.yaml" in said
+    assert "1 failed (1 unreadable)" in said and "Traceback" not in said
+    assert len(histories_of(out / "runs" / "selection-elitist-s0")) == 4  # the other run went on
+
+
+def histories_of(run: Path) -> list:
+    with open(run / "history.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
