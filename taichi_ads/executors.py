@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import ctypes
 import multiprocessing
 import os
 import signal
@@ -103,6 +104,7 @@ _worker_threads: int | None = None
 
 
 PARENT_POLL_S = 1.0  # how often a local worker checks that its sweep is still alive [s]
+PR_SET_PDEATHSIG = 1  # prctl(2): the signal a process gets when the thread that made it ends
 
 
 _parent_gone = threading.Event()
@@ -124,10 +126,22 @@ def _die_with_parent(parent: int) -> None:
 _worker_arch = "cpu"
 
 
-def _init_local_worker(threads: int, arch: str = "cpu") -> None:
+def _die_with(parent: int) -> None:
+    """End this worker with the sweep process `parent` at any moment: the kernel's parent-death signal
+    (Linux) and the watchdog thread. The PID comes from the parent itself: read here, after a kill -9
+    of the parent in its first seconds, it would be 1 (init) and the watchdog would never fire."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+    if os.getppid() != parent:  # already gone before the signal was asked for
+        os._exit(1)
+    threading.Thread(target=_die_with_parent, args=(parent,), daemon=True).start()
+
+
+def _init_local_worker(threads: int, arch: str = "cpu", parent: int | None = None) -> None:
     global _worker_threads, _worker_arch
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
-    threading.Thread(target=_die_with_parent, args=(os.getppid(),), daemon=True).start()
+    _die_with(parent if parent is not None else os.getppid())
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the sweep, which stops its workers
     from . import runtime
     runtime.init(arch, threads=threads)
@@ -172,7 +186,7 @@ def run_local(batches, workers: int, scheduler: str | None = None, arch: str = "
     # most 512 per process (a batch takes 2 or 3), so a long sweep must not run in one process forever.
     recycle = {"max_tasks_per_child": RUNS_PER_WORKER} if sys.version_info >= (3, 11) else {}
     pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_local_worker,
-                                  initargs=(share, arch), **recycle)
+                                  initargs=(share, arch, os.getpid()), **recycle)
     try:
         futures = {pool.submit(_run_local, b): b for b in batches}
         for fut in cf.as_completed(futures):

@@ -106,3 +106,41 @@ def test_kill_9_of_a_dask_sweep_ends_its_local_cluster(tmp_path):
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     assert gone_within(workers, 10), [p for p in workers if alive(p)]
+
+
+def _spawned_workers(parents=None):
+    """The processes running multiprocessing's spawn_main (whose parent is one of `parents`)."""
+    out = subprocess.run(["pgrep", "-f", "spawn_main"], capture_output=True, text=True).stdout
+    found = set()
+    for p in map(int, out.split()):
+        try:
+            with open(f"/proc/{p}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+        except OSError:
+            continue
+        if parents is None or ppid in parents:
+            found.add(p)
+    return found
+
+
+@pytest.mark.parametrize("attempt", range(3))
+def test_kill_9_as_the_first_worker_appears_leaves_no_orphan(tmp_path, attempt):
+    """Issue 26, item 8: a worker read its parent's PID at start-up, which after an early kill -9 was 1,
+    so the orphans finished the queue into the sweep directory without its lock and then idled."""
+    path = tmp_path / "s.yaml"
+    path.write_text(SWEEP)
+    before = _spawned_workers()
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(path), "--out", str(tmp_path / "out"),
+                             "--workers", "2", "--batch", "off"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, cwd=REPO)
+    t0 = time.time()
+    mine = set()
+    while not mine:
+        assert time.time() - t0 < 120 and proc.poll() is None, "no worker ever appeared"
+        mine = set(workers_of(proc.pid))
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    time.sleep(1.0)  # a second worker may still have been starting
+    orphans = (_spawned_workers({1, proc.pid}) - before) | mine  # reparented to init: ours (other tests' have a parent)
+    assert gone_within(orphans, 15), [p for p in orphans if alive(p)]
