@@ -48,6 +48,13 @@ def _directory(text: str) -> Path:
     return Path(text)
 
 
+def _file(text: str) -> Path:
+    """An --out file: never the empty string (Path('') is the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("is empty; give a file name")
+    return Path(text)
+
+
 def _add_backend(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=_positive_int, default=None, help="cap Taichi's CPU threads")
     p.add_argument("--arch", choices=("cpu", "cuda", "vulkan"), default="cpu", help="Taichi backend")
@@ -81,8 +88,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--drivers", default="best", help="best (best.npz), all or top:K (the checkpoint's population), or follower "
                     "(the reference driver, sim/follower.py)")
     ev.add_argument("--spawns", type=int, default=1, help="start poses spread along each route (1-64)")
-    ev.add_argument("--out", type=Path, help="CSV path (default RUN_DIR/eval.csv)")
-    ev.add_argument("--plot", type=Path, metavar="FILE.png", help="draw route progress per driver and scenario")
+    ev.add_argument("--out", type=_file, help="CSV path (default RUN_DIR/eval.csv)")
+    ev.add_argument("--plot", type=_file, metavar="FILE.png", help="draw route progress per driver and scenario")
     ev.add_argument("--routes", type=_positive_int, default=None, metavar="K",
                     help="drive the first K routes of each scenario (default: all it has)")
     ev.add_argument("--no-follower", dest="follower", action="store_false",
@@ -107,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     analyze = sub.add_parser("analyze", help="tables, figures and tests from the run files of one sweep, or of "
                                              "several pooled (the scenario then a factor)")
     analyze.add_argument("sweep_dir", type=Path, nargs="+", metavar="DIR", help="sweep directories")
-    analyze.add_argument("--out", type=Path, help="analysis folder (default DIR/analysis; required with several DIRs)")
+    analyze.add_argument("--out", type=_directory, help="analysis folder (default DIR/analysis; required with several DIRs)")
     analyze.add_argument("--reference", type=Path, metavar="FILE",
                          help="the thesis's reported numbers (default configs/thesis/reference.yaml)")
 
@@ -120,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay = sub.add_parser("replay", help="draw, animate or export in 3D the recorded drivers of a run")
     replay.add_argument("run_dir", type=Path)
     replay.add_argument("--generation", type=int, action="append", help="recorded generation(s) to show; repeatable")
-    replay.add_argument("--out", type=Path, help="PNG path (default DIR/replay.png); with --animate FILE.gif|FILE.mp4")
+    replay.add_argument("--out", type=_file, help="PNG path (default DIR/replay.png); with --animate FILE.gif|FILE.mp4")
     replay.add_argument("--extent", choices=("route", "full"), default="route",
                         help="frame the route and the paths (default) or the whole map")
     replay.add_argument("--animate", action="store_true", help="the recorded cars driving, as a GIF or MP4 (--out)")
@@ -130,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--fps", type=_positive_int, default=25, help="--animate: frames per second")
     replay.add_argument("--speed", type=float, default=1.0, help="--animate: simulated seconds per second")
     replay.add_argument("--size", default="960x720", help="--animate: WIDTHxHEIGHT in pixels")
-    replay.add_argument("--glb", type=Path, metavar="FILE.glb",
+    replay.add_argument("--glb", type=_file, metavar="FILE.glb",
                         help="export the road surface and the recorded paths in 3D")
 
     scen = sub.add_parser("scenario", help="list, build or draw scenarios")
@@ -143,16 +150,16 @@ def build_parser() -> argparse.ArgumentParser:
     fetch.add_argument("--endpoint", default=None, help="Overpass API URL (default: the public one)")
     export = ssub.add_parser("export", help="the road surface (and buildings) as a 3D file (.glb, .obj, .ply)")
     export.add_argument("name")
-    export.add_argument("--out", type=Path, required=True)
+    export.add_argument("--out", type=_file, required=True)
     show = ssub.add_parser("show", help="draw roads, walls, route and spawn to a PNG")
     show.add_argument("name")
-    show.add_argument("--out", type=Path, required=True)
+    show.add_argument("--out", type=_file, required=True)
     build = ssub.add_parser("build", help="compile a scenario (and cache it); print its size")
     build.add_argument("name")
     check = ssub.add_parser("check", help="is every route drivable? the route checks and the reference "
                                           "driver's drive; exit 0 all drivable, 1 any route not, 2 bad input")
     check.add_argument("name")
-    check.add_argument("--out", type=Path, metavar="FILE.png", help="draw the failures on the map")
+    check.add_argument("--out", type=_file, metavar="FILE.png", help="draw the failures on the map")
     check.add_argument("--config", type=Path, default=None,
                        help="run config whose car the follower drives (default: the default run's)")
     check.add_argument("--threads", type=_positive_int, default=None, help="cap Taichi's CPU threads")

@@ -30,6 +30,7 @@ _DAMAGED = (ValueError, TypeError, KeyError, EOFError, csv.Error, zipfile.BadZip
 FIGURES = ("fitness.png", "diversity.png", "replay.png", "best.gif")  # what plot and replay write by default
 LOCK_FILE = ".lock"  # holds the writer's PID; locked with flock while it writes
 _HELD: dict[str, int] = {}  # run directories this process writes: resolved path -> locked fd
+_MADE: dict[str, tuple] = {}  # resolved path -> (folders its lock created, was the lock file there before)
 
 
 class RunDir:
@@ -223,14 +224,18 @@ class RunDir:
         """A new run directory holding the resolved config and the name, locked for this process;
         never over another run or over files taichi-ads did not write."""
         path = Path(path)
+        lock_was_there = (path / LOCK_FILE).exists()
         lock_directory(path)
         if (path / "checkpoint.npz").exists() or (path / "history.csv").exists():
+            refuse_directory(path)
             raise ConfigError("already holds a run; use --resume DIR to continue it, or another --out",
                               file=str(path))
-        # a start killed before its first complete generation leaves only files of ours, name.txt among them
+        # a start killed before its first complete generation leaves only files of ours, name.txt among
+        # them, beside the lock it took; the same names without that lock are someone else's
         own = {name.rstrip("/") for name in cls.FILES} | set(FIGURES)
         others = sorted(p.name for p in path.iterdir() if p.name != LOCK_FILE)
-        if others and not (set(others) <= own and "name.txt" in others):
+        if others and not (lock_was_there and set(others) <= own and "name.txt" in others):
+            refuse_directory(path)
             shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
             raise ConfigError(f"holds files taichi-ads did not write ({shown}); choose an empty or new --out",
                               file=str(path))
@@ -253,6 +258,8 @@ def lock_directory(path: Path) -> None:
         return
     if path.exists() and not path.is_dir():
         raise ConfigError("is a file, expected a directory", file=str(path))
+    made = [p for p in (path, *path.parents) if not p.exists()][::-1]  # the folders this lock creates
+    lock_was_there = (path / LOCK_FILE).exists()
     try:
         path.mkdir(parents=True, exist_ok=True)
         fd = os.open(path / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o644)
@@ -268,6 +275,7 @@ def lock_directory(path: Path) -> None:
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
     _HELD[key] = fd
+    _MADE[key] = (made, lock_was_there)
     for folder in ("", *WRITTEN_SUBFOLDERS):  # records.write_atomic's temp files, from a killed write
         for stale in (path / folder).glob(".*.tmp"):
             stale.unlink(missing_ok=True)
@@ -275,8 +283,24 @@ def lock_directory(path: Path) -> None:
 
 def unlock_directory(path: Path) -> None:
     fd = _HELD.pop(str(Path(path).resolve()), None)
+    _MADE.pop(str(Path(path).resolve()), None)
     if fd is not None:
         os.close(fd)
+
+
+def refuse_directory(path: Path) -> None:
+    """Unlock a directory this process is refusing to write, leaving no trace: the lock file goes if
+    it was not there before, and the folders the lock made go if they are still empty."""
+    key = str(Path(path).resolve())
+    made, lock_was_there = _MADE.get(key, ([], True))
+    unlock_directory(path)
+    if not lock_was_there:
+        (Path(path) / LOCK_FILE).unlink(missing_ok=True)
+    for folder in reversed(made):
+        try:
+            folder.rmdir()
+        except OSError:
+            break
 
 
 def _ranges(gens: list[int]) -> str:

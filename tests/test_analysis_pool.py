@@ -125,6 +125,23 @@ def test_cli_pooling_without_out_is_one_line_and_exit_2(tmp_path):
     assert (tmp_path / "both" / "report.md").exists()
 
 
+def test_analyze_out_never_writes_over_a_users_folder_or_the_current_one(tmp_path):
+    """Issue 26, item 10: --out "" wrote 11 files into the current directory and --out DIR replaced a
+    user's own report.md."""
+    write_run(tmp_path / "sw", "mine", 1, {}, 10.0, 0.1)
+    a = tmp_path / "sw"
+    mine = tmp_path / "notes"
+    mine.mkdir()
+    (mine / "report.md").write_text("my own report")
+    with pytest.raises(ConfigError, match="did not write"):
+        analyze(a, out=mine)
+    assert (mine / "report.md").read_text() == "my own report" and sorted(p.name for p in mine.iterdir()) == ["report.md"]
+    out = analyze(a, out=tmp_path / "fresh")
+    assert analyze(a, out=out) == out  # an analysis folder is ours to rewrite
+    proc = cli("analyze", str(a), "--out", "")
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--out" in proc.stderr
+
+
 def test_cli_bad_reference_is_one_line_and_exit_2(tmp_path):
     a = thesis_sweep(tmp_path / "a")
     (tmp_path / "ref.yaml").write_text("runs: [1, 2]\n")

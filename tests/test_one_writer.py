@@ -89,6 +89,22 @@ def test_a_start_killed_before_its_first_generation_may_start_again(tmp_path):
     assert not (d / ".config.yaml.abc123.tmp").exists() and (d / LOCK_FILE).exists()
 
 
+def test_a_users_own_name_and_config_are_not_taken_for_a_killed_start(tmp_path):
+    """Issue 26, item 10: a folder holding the user's name.txt and config.yaml was written over, and a
+    refused --out left a .lock behind."""
+    d = tmp_path / "mine"
+    d.mkdir()
+    (d / "name.txt").write_text("my notes\n")
+    (d / "config.yaml").write_text("my: config\n")
+    with pytest.raises(ConfigError, match="did not write"):
+        RunDir.create(d, config.resolve({"population": 4}), "x")
+    assert (d / "name.txt").read_text() == "my notes\n" and (d / "config.yaml").read_text() == "my: config\n"
+    assert sorted(p.name for p in d.iterdir()) == ["config.yaml", "name.txt"]  # no .lock left behind
+    proc = run("run", "--set", "generations=1", "--quiet", "--out", str(d))
+    assert proc.returncode == 2 and "did not write" in proc.stderr
+    assert sorted(p.name for p in d.iterdir()) == ["config.yaml", "name.txt"]
+
+
 def test_temp_files_of_killed_writes_go_from_recordings_and_analysis_too(tmp_path):
     """Issue 26, item 13: only the top level was cleaned."""
     from taichi_ads.rundir import lock_directory, unlock_directory

@@ -24,6 +24,20 @@ from .stats import EXACT_LIMIT, METHOD_WORDS, MIN_ASYMPTOTIC, f3, fmt_p, p4, r_s
 ALPHA = fx.ALPHA
 
 
+ANALYSIS_MARK = ".taichi-ads-analysis"  # written into every analysis folder: its files are ours to rewrite
+
+
+def _check_own_folder(out: Path) -> None:
+    """An --out folder given by the user is written only when empty, new, or an analysis folder already
+    (it holds ANALYSIS_MARK): never over a report.md or figures of the user's own."""
+    if out.exists() and not out.is_dir():
+        raise ConfigError("is a file, expected a folder for the analysis", file=str(out), key="--out")
+    if out.is_dir() and any(out.iterdir()) and not (out / ANALYSIS_MARK).exists():
+        shown = ", ".join(sorted(p.name for p in out.iterdir())[:3])
+        raise ConfigError(f"holds files taichi-ads did not write ({shown}, ...); choose an empty or new --out",
+                          file=str(out), key="--out")
+
+
 def analyze(sweep_dirs, out: Path | None = None, reference_file: Path | None = None) -> Path:
     """Write the analysis of one sweep directory (default DIR/analysis/) or of several pooled (`out`
     required) and return the output folder."""
@@ -33,8 +47,11 @@ def analyze(sweep_dirs, out: Path | None = None, reference_file: Path | None = N
     if len(dirs) > 1 and out is None:
         raise ConfigError("pooling several sweep directories needs --out DIR for the analysis", key="--out")
     sweep = load_sweeps(dirs)
+    if out is not None:
+        _check_own_folder(Path(out))
     out = Path(out) if out is not None else sweep.root / "analysis"
     out.mkdir(parents=True, exist_ok=True)
+    records.write_atomic(out / ANALYSIS_MARK, "taichi-ads analysis: this folder's files are rewritten by `taichi-ads analyze`\n")
     for stale in [*out.glob("*.png"), *out.glob("correlation_*.csv")]:  # figures that may not apply any more
         stale.unlink()
 
