@@ -40,6 +40,24 @@ def generated_ref(block: dict) -> str:
     return GENERATED_PREFIX + json.dumps(spec, sort_keys=True, separators=(",", ":"))
 
 
+OSM_PREFIX = "osm:"  # an extract with a route of its own, given inline (scenario.store)
+OSM_SUFFIXES = (".osm", ".osm.gz", ".osm.bz2", ".osm.xz", ".osm.pbf", ".pbf", ".json")
+
+
+def osm_ref(block: dict) -> str:
+    """An inline `scenario: {kind: osm, source: FILE, route: ...}` block as the reference the records
+    keep: osm:{compact JSON, sorted keys}, a relative source made absolute (it was typed here)."""
+    spec = {k: v for k, v in block.items() if k != "kind"}
+    src = spec.get("source")
+    if isinstance(src, str) and ("/" in src or src.lower().endswith(OSM_SUFFIXES)) and Path(src).expanduser().exists():
+        spec["source"] = str(Path(src).expanduser().resolve())
+    return OSM_PREFIX + json.dumps(spec, sort_keys=True, separators=(",", ":"))
+
+
+def is_bare_extract(ref) -> bool:
+    return isinstance(ref, str) and ref.lower().endswith(OSM_SUFFIXES)
+
+
 def scenario_label(ref: str) -> str:
     """A scenario's name in records: a shipped or fetched name as given, a path's file stem, a generated
     map's `name` or procedural-SEED (a pool: procedural-SEED-poolM)."""
@@ -57,6 +75,14 @@ def scenario_label(ref: str) -> str:
             return str(spec["name"])
         pool = spec.get("pool", 1)
         return f"procedural-{spec.get('seed')}" + (f"-pool{pool}" if pool != 1 else "")
+    if str(ref).startswith(OSM_PREFIX):
+        try:
+            spec = json.loads(str(ref)[len(OSM_PREFIX):])
+        except ValueError:
+            return str(ref)
+        if not isinstance(spec, dict):
+            return str(ref)
+        return str(spec.get("name") or Path(str(spec.get("source", ref))).name.split(".")[0])
     name = Path(str(ref)).name
     return name.split(".")[0] if ("/" in str(ref) or "." in name) else str(ref)
 
@@ -457,10 +483,12 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
         names = value if isinstance(value, list) else [value]
         if not names or len(names) > MAX_SCENARIOS:
             bad(f"expected a name or a list of 1 to {MAX_SCENARIOS} names, got {len(names)} entries")
-        names = [generated_ref(v) if isinstance(v, dict) and v.get("kind") == "procedural" else v for v in names]
+        names = [generated_ref(v) if isinstance(v, dict) and v.get("kind") == "procedural"
+                 else osm_ref(v) if isinstance(v, dict) and v.get("kind") == "osm" else v for v in names]
         for v in names:
             if not isinstance(v, str) or not v:
-                bad(f"expected a non-empty string or a {{kind: procedural, ...}} block, got {_short(v)}")
+                bad(f"expected a non-empty string, a {{kind: procedural, ...}} or a {{kind: osm, source: FILE, "
+                    f"route: ...}} block, got {_short(v)}")
         twice = shared_label(names)
         if twice:
             bad(f"two entries are both named {_short(twice)} in the records (a path counts by its file stem)")
@@ -729,10 +757,42 @@ def resolve(data: dict, overrides: list[str] = (), file: str | None = None) -> R
 
 
 def load(path: str | Path | None = None, overrides: list[str] = ()) -> tuple[RunConfig, str]:
-    """Load a run config file (default: configs/default.yaml); returns (config, config name)."""
+    """Load a run config file (default: configs/default.yaml); returns (config, config name).
+
+    `--set route...=` items (route=MAPPING, route.length_m=M, route.random.count=N, ...) give the
+    scenarios that are bare extract paths a route of their own, as a scenario file's `route:` would:
+    each becomes an inline {kind: osm, source, route} scenario."""
     path = Path(path) if path else DEFAULT_CONFIG
     data = read_yaml_mapping(path)
-    return resolve(data, overrides, file=str(path)), path.stem
+    route_sets = [o for o in overrides if o.split("=", 1)[0].strip().split(".")[0] == "route"]
+    cfg = resolve(data, [o for o in overrides if o not in route_sets], file=str(path))
+    if route_sets:
+        cfg = _with_route(cfg, route_sets, str(path))
+    return cfg, path.stem
+
+
+def _with_route(cfg: RunConfig, route_sets: list[str], file: str) -> RunConfig:
+    route: Any = {}
+    for item in route_sets:
+        key, value = parse_set(item)
+        parts = key.split(".")[1:]
+        if not parts:
+            route = value
+            continue
+        if not isinstance(route, dict):
+            route = {}
+        node = route
+        for part in parts[:-1]:  # route.random.count=20: into route["random"]["count"]
+            if not isinstance(node.get(part), dict):
+                node[part] = {}
+            node = node[part]
+        node[parts[-1]] = value
+    bare = [r for r in cfg.scenarios if is_bare_extract(r)]
+    if not bare:
+        raise ConfigError(f"--set {route_sets[0].split('=', 1)[0].strip()}: gives a route to a scenario that is an "
+                          "extract path (--set scenario=FILE.osm); a scenario file sets its own `route:`", key="route")
+    refs = [osm_ref({"kind": "osm", "source": r, "route": route}) if is_bare_extract(r) else r for r in cfg.scenarios]
+    return resolve({**cfg.to_dict(), "scenario": refs[0] if len(refs) == 1 else refs}, file=file)
 
 
 def dump(cfg: RunConfig) -> str:

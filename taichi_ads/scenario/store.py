@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import json
 import os
 from pathlib import Path
 
+from ..config import OSM_PREFIX
 from ..errors import ScenarioError
 from ..records import write_atomic
 from . import cities
@@ -58,8 +60,37 @@ def check_unshadowed(name: str) -> None:
                                 key="--name")
 
 
+def is_inline_osm(ref) -> bool:
+    """An `osm:{json}` reference: an extract with a route of its own, given on the command line or
+    inline in a config (config.osm_ref)."""
+    return str(ref).startswith(OSM_PREFIX)
+
+
+def inline_osm_spec(ref) -> dict:
+    """The scenario-file spec of an `osm:{json}` reference, checked as a file's would be."""
+    try:
+        spec = json.loads(str(ref)[len(OSM_PREFIX):])
+    except ValueError:
+        spec = None
+    if not isinstance(spec, dict) or not isinstance(spec.get("source"), str):
+        raise ScenarioError(f"expected osm:{{\"source\": FILE, \"route\": ...}}, got {str(ref)[:80]!r}",
+                            key="scenario")
+    return {"kind": "osm", **spec}
+
+
+def _inline_spec_file(spec: dict) -> Path:
+    """Where an inline spec's errors point and its source is looked up from: the extract itself when it
+    is found, else the current folder (its name then looked up as a scenario file's would be)."""
+    found = cities.find_source(spec, Path.cwd() / "command-line")
+    return found if found is not None else Path.cwd() / "command-line"
+
+
 def resolve_scenario_path(ref) -> Path:
-    """A bare name means scenarios/<name>.yaml, else <cache>/<name>.yaml; anything else is a path."""
+    """A bare name means scenarios/<name>.yaml, else <cache>/<name>.yaml; anything else is a path
+    (an `osm:{json}` reference: its extract)."""
+    if is_inline_osm(ref):
+        spec = inline_osm_spec(ref)
+        return cities._need_source(spec, _inline_spec_file(spec))
     ref = str(ref)
     if os.sep not in ref and "/" not in ref and not ref.endswith((".yaml", ".yml")):
         for folder in (SCENARIO_DIR, cache_dir()):
@@ -155,7 +186,21 @@ def load_scenario(ref, use_cache: bool = True, car_length_m: float | None = None
     return scenario
 
 
+def _load_inline_osm(ref, use_cache: bool) -> Scenario:
+    spec = inline_osm_spec(ref)
+    source = resolve_scenario_path(ref)
+    data = hashlib.sha256(source.read_bytes()).digest() + json.dumps(spec, sort_keys=True).encode()
+    entry = cache_dir() / f"scenario-{source.name.split('.')[0]}-inline-{cache_key(data)[:32]}.npz"
+
+    def build() -> Scenario:
+        sc = cities.build_osm_scenario({**spec, "name": spec.get("name") or source.name.split(".")[0]}, source)
+        return dataclasses.replace(sc, metadata={**sc.metadata, "build_version": BUILD_VERSION, "ref": str(ref)})
+    return _through_cache(entry, build, use_cache)
+
+
 def _load_scenario(ref, use_cache: bool) -> Scenario:
+    if is_inline_osm(ref):
+        return _load_inline_osm(ref, use_cache)
     path = resolve_scenario_path(ref)
     try:
         data = path.read_bytes()
