@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_run(args) -> int:
     from . import config as config_mod
-    from .rundir import RunDir
+    from .rundir import RunDir, check_outside_running_sweeps
     if args.resume and args.config:
         raise UserError("give either CONFIG or --resume DIR, not both")
     if args.resume and args.init_from:
@@ -213,6 +213,7 @@ def _cmd_run(args) -> int:
             cfg = dataclasses.replace(cfg, init_from=config_mod.InitFromConfig(run=str(args.init_from)))
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
         run_dir = args.out or Path("results") / f"{name}-{stamp}"
+        check_outside_running_sweeps(run_dir)
         if cfg.init_from.run is not None:
             from .evaluate import initial_population
             init = initial_population(cfg, cfg.init_from.run)

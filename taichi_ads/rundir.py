@@ -281,6 +281,33 @@ def lock_directory(path: Path) -> None:
             stale.unlink(missing_ok=True)
 
 
+def holder_of(path: Path) -> str | None:
+    """The PID of the process that holds DIR's lock now, or None when none does (nothing is changed)."""
+    lock = Path(path) / LOCK_FILE
+    try:
+        fd = os.open(lock, os.O_RDONLY)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+    finally:
+        os.close(fd)
+    return None
+
+
+def check_outside_running_sweeps(path: Path) -> None:
+    """A run started by hand never writes inside a sweep directory that a running sweep holds (its
+    analysis would take the run for one of its own)."""
+    for folder in Path(path).resolve().parents:
+        if (folder / "sweep.yaml").exists() and str(folder) not in _HELD:
+            pid = holder_of(folder)
+            if pid is not None:
+                raise ConfigError(f"is inside the sweep directory {folder}, which a running sweep (PID {pid}) "
+                                  "writes; choose another --out", file=str(path))
+
+
 def unlock_directory(path: Path) -> None:
     fd = _HELD.pop(str(Path(path).resolve()), None)
     _MADE.pop(str(Path(path).resolve()), None)

@@ -71,8 +71,10 @@ def sweep(tmp_path_factory):
             write_run(root, name, seed, overrides, best_fitness(neurons, seed, sel), final_diversity(seed, sel),
                       distinct=distinct_progress(rate, seed))
             listing.append({"name": name, "seed": seed, "overrides": overrides, "dir": f"runs/{name}-s{seed}"})
+    listing.append({"name": "broken", "seed": 1, "overrides": {}, "dir": "runs/broken-s1"})
     (root / "sweep.yaml").write_text(yaml.safe_dump({"runs": listing}, sort_keys=False))
-    write_run(root, "broken", 1, {}, 50.0, 0.2, generations_written=2)  # unlisted and incomplete
+    write_run(root, "broken", 1, {}, 50.0, 0.2, generations_written=2)  # listed and incomplete
+    write_run(root, "stray", 1, {}, 50.0, 0.2)  # complete but not in sweep.yaml: someone else's
     out = analysis.analyze(root)
     return root, out
 
@@ -114,6 +116,8 @@ def test_incomplete_run_is_skipped_and_listed(sweep):
     assert not any(r["name"] == "broken" for r in read_csv(out / "runs.csv"))
     report = (out / "report.md").read_text()
     assert "`runs/broken-s1`: history.csv has 2 of 4 generations" in report
+    assert not any(r["name"] == "stray" for r in read_csv(out / "runs.csv"))
+    assert "`runs/stray-s1`: not in sweep.yaml: present and ignored" in report
 
 
 def test_table_mean_and_bootstrap_ci_match_direct_computation(sweep):

@@ -134,3 +134,34 @@ def test_dask_scheduler_and_worker_started_from_the_command_line(tmp_path):
             except subprocess.TimeoutExpired:
                 p.kill()
     assert histories(remote) == histories(local)
+
+
+def test_analysis_takes_only_the_sweep_files_runs_and_a_running_sweep_refuses_a_run_inside(tmp_path):
+    """Issue 26, item 9: after a grid value was dropped the report analysed the old runs too, and a
+    `run --out SWEEP/runs/x` made meanwhile landed in runs.csv."""
+    sweep = write(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}})
+    out = tmp_path / "out"
+    assert cli("sweep", str(sweep), "--out", str(out), "--workers", "1").returncode == 0
+    narrower = write(tmp_path, {"base": BASE, "grid": {"selection": ["elitist"]}}, "narrower.yaml")
+    again = cli("sweep", str(narrower), "--out", str(out), "--workers", "1")
+    assert again.returncode == 0, again.stderr
+    with open(out / "analysis" / "runs.csv", newline="") as f:
+        names = [r["run_dir"] for r in csv.DictReader(f)]
+    assert names == ["runs/selection-elitist-s0"]
+    report = (out / "analysis" / "report.md").read_text()
+    assert "selection-roulette-s0" in report and "not in sweep.yaml" in report  # said, not analysed
+    # a running sweep holds its directory: a hand-made run inside it is refused
+    slow = write(tmp_path, {"base": {**BASE, "generations": 100000}, "runs": [{"name": "long"}]}, "slow.yaml")
+    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(slow), "--out", str(tmp_path / "busy"),
+                             "--workers", "1"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while not (tmp_path / "busy" / "sweep.yaml").exists():
+            assert time.time() < deadline and proc.poll() is None
+            time.sleep(0.1)
+        inside = cli("run", "--set", "generations=1", "--quiet", "--out", str(tmp_path / "busy" / "runs" / "mine"))
+        assert inside.returncode == 2 and f"(PID {proc.pid})" in inside.stderr, inside.stderr
+        assert not (tmp_path / "busy" / "runs" / "mine").exists()
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.communicate(timeout=120)

@@ -110,7 +110,8 @@ def _listed_run(entry: dict) -> tuple[str, dict]:
         base, suffix_seed = _split_name(name)
         label = base if suffix_seed == seed else name
     rel = Path(str(entry.get("dir") or f"runs/{label}-s{seed}")).as_posix()
-    return rel, {"name": str(label), "seed": seed, "overrides": entry.get("overrides") or {}}
+    return rel, {"name": str(label), "seed": seed, "overrides": entry.get("overrides") or {},
+                 "config_digest": entry.get("config_digest")}
 
 
 def _read_run(d: Path) -> tuple[config.RunConfig, dict[str, np.ndarray]]:
@@ -166,11 +167,17 @@ def load_sweep(sweep_dir: Path) -> Sweep:
     runs, skipped = [], []
     for d in dirs:
         rel = d.relative_to(root).as_posix()
+        if listed and rel not in listed:  # a run of an earlier version of the sweep file, or someone else's
+            skipped.append((rel, "not in sweep.yaml: present and ignored"))
+            continue
         entry = listed.get(rel, {})
         try:
             cfg, history = _read_run(d)
         except ValueError as exc:
             skipped.append((rel, str(exc)))
+            continue
+        if entry.get("config_digest") and cfg.digest() != entry["config_digest"]:
+            skipped.append((rel, "made with another config than sweep.yaml says: present and ignored"))
             continue
         cname, seed = _split_name(d.name)
         seed = int(entry.get("seed", seed if seed is not None else cfg.seed))
