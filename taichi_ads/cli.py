@@ -267,7 +267,7 @@ def _look_at_it(run_dir: Path) -> str:
 def _cmd_eval(args) -> int:
     from . import config as config_mod
     from . import evaluate, records
-    from .rundir import RunDir
+    from .rundir import RunDir, check_not_being_written
     from .scenario.store import load_scenario
     run = RunDir(args.run_dir)
     cfg = run.config()
@@ -283,6 +283,7 @@ def _cmd_eval(args) -> int:
     for ref in refs:
         load_scenario(ref)  # unknown scenario: one line before Taichi starts
     out = records.check_output_file(args.out if args.out is not None else run.file("eval.csv"))
+    check_not_being_written(out.parent)
     if args.plot is not None:
         records.check_output_file(args.plot, key="--plot")
     _start_taichi(args.arch, args.threads)
@@ -313,6 +314,8 @@ def _cmd_keys(args) -> int:
 
 def _cmd_plot(args) -> int:
     from .plots import plot_diversity, plot_fitness
+    from .rundir import check_not_being_written
+    check_not_being_written(args.run_dir)
     a = plot_fitness(args.run_dir)
     b = plot_diversity(args.run_dir)
     print(f"wrote {a} and {b}")
@@ -325,8 +328,10 @@ def _cmd_replay(args) -> int:
     run = RunDir(args.run_dir)
     cfg = run.config()
     from . import records
-    records.check_output_file(args.glb if args.glb is not None else args.out if args.out is not None
-                              else run.file("replay.png"), key="--glb" if args.glb is not None else "--out")
+    from .rundir import check_not_being_written
+    target = records.check_output_file(args.glb if args.glb is not None else args.out if args.out is not None
+                                       else run.file("replay.png"), key="--glb" if args.glb is not None else "--out")
+    check_not_being_written(target.parent)
     if args.glb is not None:
         from .paths3d import export_paths
         out, what = export_paths(run, load_scenario(cfg.scenarios[0]), args.glb, args.generation or [])
@@ -519,6 +524,8 @@ def _cmd_sweep(args) -> int:
 
 def _cmd_analyze(args) -> int:
     from .analysis import analyze
+    from .rundir import check_not_being_written
+    check_not_being_written(args.out if args.out is not None else args.sweep_dir[0] / "analysis")
     out = analyze(args.sweep_dir, out=args.out, reference_file=args.reference)
     print(f"wrote {out}")
     return EXIT_OK

@@ -297,6 +297,18 @@ def holder_of(path: Path) -> str | None:
     return None
 
 
+def check_not_being_written(path: Path) -> None:
+    """A command that writes a file into `path` (or into a folder there) refuses while another
+    taichi-ads process holds that folder's lock (a run or a sweep still writing it): its files would
+    interleave with the writer's."""
+    for folder in (Path(path), *Path(path).parents[:1]):
+        if folder.is_dir() and str(folder.resolve()) not in _HELD:
+            pid = holder_of(folder)
+            if pid is not None:
+                raise ConfigError(f"another taichi-ads process (PID {pid}) is writing this directory; wait for it "
+                                  "to finish, or write elsewhere with --out", file=str(folder))
+
+
 def check_outside_running_sweeps(path: Path) -> None:
     """A run started by hand never writes inside a sweep directory that a running sweep holds (its
     analysis would take the run for one of its own)."""

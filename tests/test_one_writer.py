@@ -231,3 +231,20 @@ def test_an_interrupt_while_the_command_line_imports_is_one_line_and_130(monkeyp
         interrupts.SEEN.clear()
     err = capsys.readouterr().err
     assert err.strip() == "taichi-ads: interrupted"
+
+
+def test_eval_plot_replay_and_analyze_refuse_a_directory_a_run_is_writing(tmp_path):
+    """Issue 26, item 11: they wrote into a directory a running run or sweep holds."""
+    out = tmp_path / "busy"
+    first = start("run", *SLOW, "--out", str(out))
+    try:
+        wait_for(out / "history.csv")
+        for command in (["eval", str(out)], ["plot", str(out)], ["replay", str(out)], ["analyze", str(out)]):
+            proc = run(*command)
+            assert proc.returncode == 2 and f"(PID {first.pid})" in proc.stderr, (command, proc.stderr)
+        elsewhere = run("eval", str(out), "--out", str(tmp_path / "e.csv"))
+        assert elsewhere.returncode == 0, elsewhere.stderr  # reading a running run is fine; writing beside it is not
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=120)
+    assert not (out / "eval.csv").exists() and not (out / "analysis").exists()
