@@ -145,7 +145,8 @@ def summary_table(rows: list[dict]) -> str:
     at 1), the share of the driving time over the speed limit (speed %), and how the episodes ended;
     the reference driver's episodes on a line of their own."""
     out = io.StringIO()
-    out.write(f"{'scenario':16s} {'drivers':>8s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s} "
+    w = max([16] + [len(str(r["scenario"])) for r in rows])  # a long scenario name widens the column
+    out.write(f"{'scenario':{w}s} {'drivers':>8s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s} "
               f"{'done %':>6s} {'crash %':>7s} {'route':>5s} {'speed %':>7s}  ends\n")
     for name in dict.fromkeys(r["scenario"] for r in rows):
         for follower in (False, True):
@@ -160,7 +161,7 @@ def summary_table(rows: list[dict]) -> str:
             crash = 100.0 * np.mean([r["end"] == "collided" for r in part])
             fraction = np.mean([min(r["route_fraction"], 1.0) for r in part])
             speeding = 100.0 * np.mean([r["speeding_share"] for r in part])
-            out.write(f"{name:16s} {who:>8s} {len(part):8d} {p.mean():8.1f} "
+            out.write(f"{name:{w}s} {who:>8s} {len(part):8d} {p.mean():8.1f} "
                       f"{np.median(p):8.1f} {p.max():8.1f} {done:6.0f} {crash:7.0f} {fraction:5.2f} "
                       f"{speeding:7.0f}  {ends}\n")
     return out.getvalue()

@@ -173,3 +173,16 @@ def test_correlation_matrix_codes_booleans_and_two_level_categoricals_and_leaves
     assert pear[0, 0] == pytest.approx(np.corrcoef([1, 0, 1, 0], [4, 1, 3, 2])[0, 1])
     assert spear[1, 0] == pytest.approx(sps.spearmanr([0, 1, 1, 0], [4, 1, 3, 2]).statistic)
     assert "sel3 (3 unordered levels)" in note
+
+
+def test_fits_through_too_few_points_are_not_made_and_say_why():
+    """Issue 26, item 6: a quadratic through 3-4 points (R^2 = 0.975) was printed without a caveat."""
+    from taichi_ads.analysis.stats import polynomial_fits
+    x, y = [16, 32, 48, 64], [10.0, 30.0, 35.0, 33.0]  # four configurations, one run each
+    fits, skipped = polynomial_fits(x, y)
+    assert fits == {} and skipped == [
+        "no linear fit (4 points leave 2 residual degrees of freedom; it needs 3)",
+        "no quadratic fit (4 points leave 1 residual degrees of freedom; it needs 3)"]
+    fits, skipped = polynomial_fits(x * 2, y + [12.0, 29.0, 36.0, 31.0])  # two seeds each: 8 points
+    assert set(fits) == {"linear", "quadratic"} and fits["quadratic"]["df"] == 5 and fits["linear"]["values"] == 4
+    assert polynomial_fits([1, 1, 1, 1, 1], [1, 2, 3, 4, 5])[1][0] == "no linear fit (1 distinct value)"

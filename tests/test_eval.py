@@ -442,3 +442,14 @@ def test_an_atomic_write_that_fails_names_the_file_not_its_temp_file(tmp_path):
     with pytest.raises(OSError) as e:
         records.write_atomic(blocker / "sub" / "eval.csv", "data")
     assert e.value.filename == str(blocker / "sub" / "eval.csv")
+
+
+def test_the_eval_table_keeps_its_columns_under_a_long_scenario_name():
+    """Issue 26, item 6: console tables misaligned on long names."""
+    from taichi_ads.evaluate import summary_table
+    row = {"driver": 0, "route": 0, "spawn": 0, "fitness": 1.0, "progress_m": 10.0, "distance_m": 10.0,
+           "time_s": 1.0, "end": "collided", "collisions": 1, "route_fraction": 0.1, "speeding_share": 0.0}
+    rows = [{**row, "scenario": "a_very_long_scenario_name_from_somewhere"}, {**row, "scenario": "town"}]
+    lines = summary_table(rows).splitlines()
+    at = lines[0].index("drivers")
+    assert all(line[at - 1] == " " and line[at + len("drivers") - 1] != " " for line in lines[1:])

@@ -81,15 +81,27 @@ def table_md(m: Matrix) -> str:
     return "\n".join(lines) + "\n"
 
 
+LABEL_CHARS = 18  # a tick label longer than this wraps onto lines of about this width
+
+
+def _wrapped(name: str) -> str:
+    import textwrap
+    return "\n".join(textwrap.wrap(name, LABEL_CHARS, break_on_hyphens=True, break_long_words=True)) or name
+
+
 def figure(m: Matrix, out: Path, save: Callable) -> Path:
     """A heatmap: configurations down, test scenarios across, mean progress written in each cell."""
     import matplotlib.pyplot as plt
 
     grid = np.array([[m.cell(a, b)[0] for b in m.tested] for a in m.trained])
-    fig, ax = plt.subplots(figsize=(2.5 + 1.5 * len(m.tested), 1.6 + 0.55 * len(m.trained)), dpi=120)
+    lines = max([_wrapped(t).count("\n") + 1 for t in m.trained] + [1])  # a row holds its wrapped label
+    fig, ax = plt.subplots(figsize=(2.5 + 1.5 * len(m.tested), 1.6 + 0.55 * len(m.trained) * max(1.0, 0.6 * lines)),
+                           dpi=120)
     im = ax.imshow(grid, aspect="auto", cmap="viridis")
-    ax.set_xticks(np.arange(len(m.tested)), m.tested)
-    ax.set_yticks(np.arange(len(m.trained)), m.trained)
+    ax.set_xticks(np.arange(len(m.tested)), [_wrapped(t) for t in m.tested])
+    if max((len(t) for t in m.tested), default=0) > LABEL_CHARS // 2:  # long names lean so they never overlap
+        plt.setp(ax.get_xticklabels(), rotation=30, ha="right", rotation_mode="anchor")
+    ax.set_yticks(np.arange(len(m.trained)), [_wrapped(t) for t in m.trained])
     ax.set_xlabel("tested on")
     ax.set_ylabel("trained on")
     ax.set_title("best driver's mean route progress [m], mean over seeds")

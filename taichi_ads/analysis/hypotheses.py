@@ -15,7 +15,7 @@ import numpy as np
 from .. import methods, records
 from . import stats
 from .load import SELECTIONS
-from .stats import METHOD_WORDS, f3 as _f3, fmt_p as _fmt_p, holm, r_squared
+from .stats import METHOD_WORDS, describe_fit, f3 as _f3, fmt_p as _fmt_p, holm, polynomial_fits
 
 ALPHA = 0.05
 MIN_N_CORR = 5  # runs needed for a correlation test
@@ -64,13 +64,12 @@ def h1_network_size(rows: list[dict], size: np.ndarray) -> Finding:
             f"best max fitness of each run; n = {res['n']} runs. rho = {_f3(res['rho'])}, {_fmt_p(res['p'])} "
             f"({METHOD_WORDS[res['method']]}; the smallest p this design can reach is {stats.p4(res['p_min'])}; "
             f"effect size: rho itself). ")
-    if len(np.unique(size)) >= 3:
-        _, r2_lin = r_squared(size, y, 1)
-        _, r2_q = r_squared(size, y, 2)
-        res.update(r2_linear=r2_lin, r2_quadratic=r2_q)
-        text += f"A linear fit explains R^2 = {_f3(r2_lin)} of the variance, a quadratic R^2 = {_f3(r2_q)}. "
-    else:
-        text += "The quadratic fit needs at least 3 distinct network sizes and was not made. "
+    fits, skipped = polynomial_fits(size, y)
+    res.update({f"r2_{name}": f["r2"] for name, f in fits.items()})
+    if fits:
+        text += "Fits: " + "; ".join(describe_fit(name, f) for name, f in fits.items()) + ". "
+    if skipped:
+        text += "; ".join(skipped).capitalize() + ". "
     if res["p"] < ALPHA and res["rho"] > 0:
         text += (f"Verdict: evidence at alpha {ALPHA} that larger networks reach higher max fitness in this "
                  f"sweep (an association; other factors that vary with size are not controlled).")

@@ -19,7 +19,7 @@ from . import figures, generalisation, hypotheses, plateaus, reference, tables
 from .forked import Forked
 from .load import Sweep, load_sweeps
 from .resample import BOOT_SEED, N_BOOT, bootstrap_ci
-from .stats import EXACT_LIMIT, METHOD_WORDS, MIN_ASYMPTOTIC, f3, fmt_p, p4, r_squared
+from .stats import EXACT_LIMIT, METHOD_WORDS, MIN_ASYMPTOTIC, describe_fit, f3, fmt_p, p4, polynomial_fits
 
 ALPHA = fx.ALPHA
 
@@ -357,21 +357,17 @@ def _hypotheses_section(sweep: Sweep, data: list[dict], kinds, out: Path) -> lis
              f"The thesis's hypotheses, tested on this sweep. Runs are the unit of analysis (n = number of runs); "
              f"alpha = {ALPHA}. The factors were set by the sweep design, so an association is evidence about this "
              f"sweep's configurations, not a general law.", ""]
-    fits = {}
+    fits, skipped = {}, {}
     for key in tables.THESIS_PARAMS:
         if key in sweep.varying:
             x = np.array([r[key] for r in data], float)
             y = np.array([r["best_max_fitness"] for r in data], float)
-            fits[key] = {}
-            for deg, name in ((1, "linear"), (2, "quadratic")):
-                if len(np.unique(x)) > deg:
-                    coef, r2 = r_squared(x, y, deg)
-                    fits[key][name] = {"coef": coef.tolist(), "r2": r2}
+            fits[key], skipped[key] = polynomial_fits(x, y)
             p = figures.fig_regression(data, key, hypotheses.PARAM_LABELS[key], kinds, fits[key], out)
             lines += _fig(f"Best max fitness vs {hypotheses.PARAM_LABELS[key].split(' [')[0]}", p)
     for key, f in fits.items():
-        parts = [f"{name} R^2 = {f3(v['r2'])}" for name, v in f.items()]
-        lines += [f"- Max fitness vs `{key}`: {', '.join(parts) or 'no fit (one value)'}."]
+        parts = [describe_fit(name, v) for name, v in f.items()] + skipped[key]
+        lines += [f"- Max fitness vs `{key}`: {'; '.join(parts)}."]
     if fits:
         lines.append("")
     size = np.array([r["network.hidden_layers"] * r["network.neurons_per_layer"] for r in data], float)

@@ -53,6 +53,34 @@ def holm(pvalues) -> np.ndarray:
     return out
 
 
+MIN_RESIDUAL_DF = 3  # a fit is made only with at least this many points more than its coefficients
+FIT_DEGREES = ((1, "linear"), (2, "quadratic"))
+
+
+def polynomial_fits(x, y) -> tuple[dict, list[str]]:
+    """The linear and quadratic fits the points allow ({name: {"coef", "r2", "n", "values", "df"}}) and
+    why the others were not made: a fit needs more distinct x values than its degree and at least
+    MIN_RESIDUAL_DF residual degrees of freedom (through 3 or 4 points a quadratic explains anything)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n, values = len(x), len(np.unique(x))
+    fits, skipped = {}, []
+    for deg, name in FIT_DEGREES:
+        df = n - (deg + 1)
+        if values <= deg:
+            skipped.append(f"no {name} fit ({values} distinct value{'s' if values != 1 else ''})")
+        elif df < MIN_RESIDUAL_DF:
+            skipped.append(f"no {name} fit ({n} points leave {df} residual degrees of freedom; it needs "
+                           f"{MIN_RESIDUAL_DF})")
+        else:
+            coef, r2 = r_squared(x, y, deg)
+            fits[name] = {"coef": coef.tolist(), "r2": r2, "n": n, "values": values, "df": df}
+    return fits, skipped
+
+
+def describe_fit(name: str, fit: dict) -> str:
+    return f"{name} R^2 = {f3(fit['r2'])} ({fit['n']} points at {fit['values']} values, {fit['df']} residual df)"
+
+
 def r_squared(x, y, degree: int) -> tuple[np.ndarray, float]:
     """Least-squares polynomial coefficients (highest power first) and R^2."""
     x, y = np.asarray(x, float), np.asarray(y, float)
