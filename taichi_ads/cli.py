@@ -280,8 +280,11 @@ def _cmd_eval(args) -> int:
     if twice:
         raise UserError(f"--scenario: two scenarios are both named {twice!r} in eval.csv (a path counts by "
                         "its file stem)", key="--scenario")
-    for ref in refs:
-        load_scenario(ref)  # unknown scenario: one line before Taichi starts
+    loaded = [load_scenario(ref) for ref in refs]  # unknown scenario: one line before Taichi starts
+    from .memory import check as check_memory
+    routes = sum(min(sc.n_routes, args.routes or sc.n_routes) for sc in loaded)
+    check_memory(dataclasses.replace(cfg, population=len(genomes) + 1, record_best=False), loaded,
+                 n_episodes=routes * args.spawns, what="the evaluation")  # + 1: the follower's car
     out = records.check_output_file(args.out if args.out is not None else run.file("eval.csv"))
     check_not_being_written(out.parent)
     if args.plot is not None:
@@ -496,6 +499,9 @@ def _cmd_bench(args) -> int:
         raise UserError("--population: each size must be at least 2")
     t0 = time.perf_counter()
     scenarios = [load_scenario(ref) for ref in cfg.scenarios]
+    from .memory import check as check_memory
+    biggest = dataclasses.replace(cfg, population=max(args.population), record_best=False)
+    check_memory(biggest, scenarios, n_episodes=len(scenarios) * args.spawns, what="the benchmark")
     before = {"scenario_s": time.perf_counter() - t0}
     t0 = time.perf_counter()
     _start_taichi(args.arch, args.threads)

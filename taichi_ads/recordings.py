@@ -73,19 +73,29 @@ class Recording:
     # ------------------------------------------------------------ encoding
 
     def encode(self) -> dict[str, np.ndarray]:
-        q = np.rint(np.asarray(self.poses, np.float64) * _SCALE).astype(np.int64)  # (R, T+1, 5)
-        delta = np.diff(q, axis=1)
+        """Car by car, so the 64-bit working arrays hold one car's steps, not every recorded car's (a
+        recording of all cars of a long episode took seven times its own size at once)."""
+        poses = np.asarray(self.poses)
+        n, t1 = poses.shape[0], poses.shape[1]
+        start = np.zeros((n, 5), np.int32)
+        wide = np.zeros((n, 5, max(t1 - 1, 0)), np.int16)  # (R, 5, T) the steps' changes, then narrowed
         half = HEADING_TURN // 2
-        delta[..., 3] = (delta[..., 3] + half) % HEADING_TURN - half  # a turn through +-pi is a small change
-        biggest = int(np.abs(delta).max()) if delta.size else 0
-        if biggest > 32767:
-            raise ValueError("a car moved more than 327 m (or changed speed by 327 m/s) in one step")
+        biggest = 0
+        for r in range(n):
+            q = np.rint(poses[r].astype(np.float64) * _SCALE).astype(np.int64)  # (T+1, 5)
+            delta = np.diff(q, axis=0)
+            delta[:, 3] = (delta[:, 3] + half) % HEADING_TURN - half  # a turn through +-pi is a small change
+            biggest = max(biggest, int(np.abs(delta).max()) if delta.size else 0)
+            if biggest > 32767:
+                raise ValueError("a car moved more than 327 m (or changed speed by 327 m/s) in one step")
+            start[r] = q[0]
+            wide[r] = delta.T
         small = np.int8 if biggest <= 127 else np.int16
         return {"generation": np.int64(self.generation), "dt_s": np.float64(self.dt_s),
                 "genome": np.asarray(self.genome, np.int32), "rank": np.asarray(self.rank, np.int32),
                 "fitness": np.asarray(self.fitness, np.float32), "end": np.asarray(self.end, np.int8),
                 "end_names": np.array(END_NAMES), "steps": np.asarray(self.steps, np.int32),
-                "start": q[:, 0].astype(np.int32), "delta": np.ascontiguousarray(delta.transpose(0, 2, 1), small),
+                "start": start, "delta": wide.astype(small, copy=False),
                 "route": np.int64(self.route)}
 
     @classmethod
