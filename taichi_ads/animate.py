@@ -26,6 +26,10 @@ from .video import MAX_FPS, Mp4Writer, writer_for
 
 TITLE_S = 1.5  # a title card before each recording [s]
 HOLD_S = 1.0  # the last frame held after the last car stopped [s]
+DEFAULT_FPS = 25.0  # frames per second unless asked (a GIF of a long drive gets fewer, below)
+GIF_FRAME_BUDGET = 2000  # a GIF at the default rate holds about this many frames at most: a 160 s city
+# drive at 25 fps took 4,064 frames (9.3 MB at 960x720 before its panel changed only once a second, 1.1 MB after)
+MIN_AUTO_FPS = 5.0  # ... but never fewer frames per second than this
 SIZE_PX = (64, 4096)  # allowed frame width and height [px]
 # ---------------------------------------------------------------- route progress
 
@@ -124,14 +128,25 @@ def _clip(rec: Recording, rows: np.ndarray, scenario: Scenario, fps: float, spee
     return _Clip(rec, rows, route_progress(scenario, rec.poses[rows]), steps)
 
 
+def default_fps(recordings: list[Recording], rows: list[np.ndarray], speed: float, suffix: str) -> float:
+    """DEFAULT_FPS, or for a GIF whose clips would exceed GIF_FRAME_BUDGET frames the rate that keeps it
+    to that many (frame skipping: each frame still shows the recorded step of its moment)."""
+    if suffix != ".gif":
+        return DEFAULT_FPS
+    seconds = sum(float(np.max(rec.steps[rs])) * rec.dt_s / speed + TITLE_S + HOLD_S
+                  for rec, rs in zip(recordings, rows))
+    return float(min(DEFAULT_FPS, max(MIN_AUTO_FPS, math.floor(GIF_FRAME_BUDGET / max(seconds, 1e-9)))))
+
+
 def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars: str = "best",
-            follow: str | None = None, fps: float = 25, speed: float = 1.0, size: tuple[int, int] = (960, 720),
+            follow: str | None = None, fps: float | None = None, speed: float = 1.0, size: tuple[int, int] = (960, 720),
             extent: str = "route", rays: RaySpec | None = None, title: str = "",
             progress: Callable[[int, int], None] | None = None,
             car_size_m: tuple[float, float] = CAR_SIZE_M) -> dict:
     """Write recordings, one after another, as one GIF or MP4 (by `out`'s suffix), atomically.
 
-    Each recording gets a title card (TITLE_S), then frame k shows simulated time k * speed / fps
+    fps None: DEFAULT_FPS, fewer for a long GIF (`default_fps`). Each recording gets a title card
+    (TITLE_S), then frame k shows simulated time k * speed / fps
     (the nearest recorded step) until its last car stopped, held HOLD_S. `cars`: best, top:K, all;
     `follow`: None (a fixed frame of the route and every shown path, `extent` route|full) or "best"
     (the camera follows the best shown car). MP4 sizes are rounded down to even. Returns frames
@@ -145,7 +160,7 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
     if extent not in ("route", "full"):
         raise ConfigError(f"expected route or full, got {extent!r}", key="--extent")
     max_fps = MAX_FPS[out.suffix.lower()]
-    if not 1 <= fps <= max_fps:
+    if fps is not None and not 1 <= fps <= max_fps:
         raise ConfigError(f"{out.suffix.lower()} plays 1 to {max_fps} frames per second, got {fps}", key="--fps")
     if not 0.01 <= speed <= 1000:
         raise ConfigError(f"expected 0.01 to 1000 (times real time), got {speed}", key="--speed")
@@ -156,6 +171,7 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
         size = (size[0] - size[0] % 2, size[1] - size[1] % 2)  # yuv420p halves the chroma planes
 
     rows = [chosen_rows(rec, k) for rec in recordings]
+    fps = default_fps(recordings, rows, speed, out.suffix.lower()) if fps is None else float(fps)
     from . import plots  # matplotlib.pyplot: only when animating, never for the live window
     paths = [rec.path(int(i)) for rec, rs in zip(recordings, rows) for i in rs]
     frame = plots.replay_frame(scenario, paths, extent)
@@ -170,6 +186,8 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
         return renderers[rec.route]
     clips = [_clip(rec, rs, on_route(rec), fps, speed) for rec, rs in zip(recordings, rows)]
     n_title = max(1, round(TITLE_S * fps))
+    gif = out.suffix.lower() == ".gif"
+    hud_every = max(1, round(fps))  # frames between updates of a GIF's panel
     total = sum(n_title + len(c.steps) for c in clips)
 
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -195,11 +213,15 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
             for _ in range(n_title):
                 writer.add(card)
             done += n_title
-            for t in clip.steps:
+            hud = None
+            for f, t in enumerate(clip.steps):
                 end_now = np.where(t >= stop, end, 0)
-                hud = {"generation": str(rec.generation), "time": f"{t * rec.dt_s:.1f} s",
-                       "driving": f"{int((end_now == 0).sum())}/{n}",
-                       "best progress": f"{float(clip.progress[:, t].max()):.0f} m"}
+                if hud is None or not gif or f % hud_every == 0 or t == clip.steps[-1]:  # the end is exact
+                    # a GIF stores only the rectangle that changed: its panel changes once a second, so
+                    # most frames hold just the cars (a third of the bytes of a long city drive)
+                    hud = {"generation": str(rec.generation), "time": f"{t * rec.dt_s:.1f} s",
+                           "driving": f"{int((end_now == 0).sum())}/{n}",
+                           "best progress": f"{float(clip.progress[:, t].max()):.0f} m"}
                 writer.add(renderer.render(poses[:, t], rank, end_now, follow_car=tracked, hud=hud))
                 done += 1
                 if progress is not None:
@@ -213,5 +235,5 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
         tmp.unlink(missing_ok=True)
         raise
     return {"frames": writer.frames, "stored": writer.stored, "seconds": time.perf_counter() - t0,
-            "path": out, "bytes": out.stat().st_size}
+            "path": out, "bytes": out.stat().st_size, "fps": fps}
 

@@ -134,7 +134,8 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("--cars", default="best", help="--animate: best, top:K or all of the recorded cars")
     replay.add_argument("--follow", choices=("best",), default=None,
                         help="--animate: the camera follows the best car (with a whole-map inset)")
-    replay.add_argument("--fps", type=_positive_int, default=25, help="--animate: frames per second")
+    replay.add_argument("--fps", type=_positive_int, default=None,
+                        help="--animate: frames per second (default 25; a GIF of a long drive gets fewer, to stay small)")
     replay.add_argument("--speed", type=float, default=1.0, help="--animate: simulated seconds per second")
     replay.add_argument("--size", default="960x720", help="--animate: WIDTHxHEIGHT in pixels")
     replay.add_argument("--glb", type=_file, metavar="FILE.glb",
@@ -373,7 +374,9 @@ def _animate(args, run, cfg) -> int:
                            fps=args.fps, speed=args.speed, size=size, extent=args.extent,
                            rays=RaySpec.of(cfg.sensors), title=run.name(), progress=progress,
                            car_size_m=(cfg.vehicle.length_m, cfg.vehicle.width_m))
-    print(f"wrote {info['path']}: {info['frames']} frames, {len(recs)} generation(s), "
+    fewer = " (a long GIF: fewer frames per second to keep it small; --fps sets them)" \
+        if args.fps is None and info["fps"] < animate.DEFAULT_FPS else ""
+    print(f"wrote {info['path']}: {info['frames']} frames at {info['fps']:g} fps{fewer}, {len(recs)} generation(s), "
           f"{info['bytes'] / 1e6:.2f} MB in {time.perf_counter() - t0:.1f} s")
     return EXIT_OK
 

@@ -2,6 +2,7 @@
 against shapely, route progress against project_on_route, GIF/MP4 files read back."""
 
 import dataclasses
+import os
 import subprocess
 import sys
 
@@ -323,3 +324,24 @@ def test_animate_never_imports_taichi():
             "R.FrameRenderer(load_scenario('town'), (64, 64), follow=True).render([[0, 0, 0, 0, 0]], [0], [0], 0); "
             "assert 'taichi' not in sys.modules, 'taichi imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_a_long_city_replay_at_the_default_size_stays_under_3_mb(tmp_path):
+    """Issue 26, item 5: replays of 160 s city episodes were 6-10 MB GIFs. The reference driver drives a
+    full 160 s Tampa episode; its GIF at the default size and rate is under 3 MB and says its size."""
+    from .conftest import REPO, osm_dir
+    run_dir = tmp_path / "city"
+    env = {**os.environ, "TAICHI_ADS_OSM_DIR": str(osm_dir())}
+    made = subprocess.run([sys.executable, "-m", "taichi_ads", "run", "configs/city.yaml", "--set", "policy=follower",
+                           "--set", "population=10", "--set", "generations=1", "--set", "episode.spawns=1",
+                           "--quiet", "--out", str(run_dir)], capture_output=True, text=True, cwd=REPO, env=env,
+                          timeout=600)
+    assert made.returncode == 0, made.stderr[-2000:]
+    gif = tmp_path / "city.gif"
+    shown = subprocess.run([sys.executable, "-m", "taichi_ads", "replay", str(run_dir), "--animate", "--out", str(gif)],
+                           capture_output=True, text=True, cwd=REPO, env=env, timeout=600)
+    assert shown.returncode == 0, shown.stderr[-2000:]
+    size = gif.stat().st_size
+    assert size < 3e6 and f"{size / 1e6:.2f} MB" in shown.stdout
+    with Image.open(gif) as im:
+        assert im.size == (960, 720) and im.n_frames > 160 * 5  # 160 s at no fewer than 5 frames a second
