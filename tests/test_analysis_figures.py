@@ -93,3 +93,31 @@ def test_plateau_labels_too_close_go_on_separate_levels():
         for b in range(a):
             if levels[a] == levels[b]:
                 assert abs(xs[a] - xs[b]) >= 45.0
+
+
+def test_generalisation_tick_labels_never_overlap_under_long_names(tmp_path):
+    """Issue 26, item 6: generalisation.png's x labels collided for long scenario names."""
+    from taichi_ads.analysis import generalisation
+
+    class Matrix:
+        trained = ["procedural-1000-pool40 + tampa_routes + san_diego_routes", "maps-1"]
+        tested = ["austin_downtown_test_routes", "greenville_downtown_routes", "procedural-1000-pool40", "tampa"]
+
+        def cell(self, a, b):
+            return 100.0, 90.0, 110.0, 2
+
+    seen = {}
+
+    def save(fig, out):
+        fig.canvas.draw()
+        renderer = fig.canvas.get_renderer()
+        ax = fig.axes[0]
+        for axis, labels in (("x", ax.get_xticklabels()), ("y", ax.get_yticklabels())):
+            boxes = [t.get_window_extent(renderer) for t in labels]
+            seen[axis] = [t.get_text().replace("\n", "") for t in labels]
+            assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:]), axis
+        return figures.save(fig, out)
+
+    generalisation.figure(Matrix(), tmp_path / "g.png", save)
+    assert seen["x"] == Matrix.tested  # whole names, only wrapped
+    assert [s.replace(" +", " + ").replace("  ", " ") for s in seen["y"]] == Matrix.trained

@@ -248,3 +248,15 @@ def test_eval_plot_replay_and_analyze_refuse_a_directory_a_run_is_writing(tmp_pa
         first.send_signal(signal.SIGINT)
         first.communicate(timeout=120)
     assert not (out / "eval.csv").exists() and not (out / "analysis").exists()
+
+
+def test_no_command_takes_an_empty_out_for_the_current_directory(tmp_path, monkeypatch, capsys):
+    """Issue 26, item 10: `scenario show --out ""` wrote a hidden .png into the current directory."""
+    from taichi_ads import cli
+    monkeypatch.chdir(tmp_path)
+    for command in (["scenario", "show", "town", "--out", ""], ["scenario", "check", "town", "--out", ""],
+                    ["analyze", str(tmp_path), "--out", ""], ["run", "--out", ""]):
+        assert cli.main(command) == 2, command
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "--out" in err, (command, err)
+    assert list(tmp_path.iterdir()) == []

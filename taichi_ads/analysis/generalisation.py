@@ -85,8 +85,9 @@ LABEL_CHARS = 18  # a tick label longer than this wraps onto lines of about this
 
 
 def _wrapped(name: str) -> str:
-    import textwrap
-    return "\n".join(textwrap.wrap(name, LABEL_CHARS, break_on_hyphens=True, break_long_words=True)) or name
+    """Broken after underscores and spaces, never inside a word, so the whole name stays readable."""
+    from .figures import wrap_label
+    return "\n".join(wrap_label(part, LABEL_CHARS) for part in name.replace(" + ", " +\n").split("\n"))
 
 
 def figure(m: Matrix, out: Path, save: Callable) -> Path:
@@ -95,12 +96,12 @@ def figure(m: Matrix, out: Path, save: Callable) -> Path:
 
     grid = np.array([[m.cell(a, b)[0] for b in m.tested] for a in m.trained])
     lines = max([_wrapped(t).count("\n") + 1 for t in m.trained] + [1])  # a row holds its wrapped label
-    fig, ax = plt.subplots(figsize=(2.5 + 1.5 * len(m.tested), 1.6 + 0.55 * len(m.trained) * max(1.0, 0.6 * lines)),
-                           dpi=120)
+    chars = max([len(line) for t in m.tested for line in _wrapped(t).split("\n")] + [1])
+    column_in = max(1.5, 0.09 * chars + 0.2)  # a column as wide as its widest label line (10 pt: ~0.09 in a character)
+    fig, ax = plt.subplots(figsize=(2.5 + column_in * len(m.tested),
+                                    1.6 + 0.55 * len(m.trained) * max(1.0, 0.6 * lines)), dpi=120)
     im = ax.imshow(grid, aspect="auto", cmap="viridis")
     ax.set_xticks(np.arange(len(m.tested)), [_wrapped(t) for t in m.tested])
-    if max((len(t) for t in m.tested), default=0) > LABEL_CHARS // 2:  # long names lean so they never overlap
-        plt.setp(ax.get_xticklabels(), rotation=30, ha="right", rotation_mode="anchor")
     ax.set_yticks(np.arange(len(m.trained)), [_wrapped(t) for t in m.trained])
     ax.set_xlabel("tested on")
     ax.set_ylabel("trained on")
