@@ -13,10 +13,10 @@ from __future__ import annotations
 from .config import RunConfig
 from .errors import ConfigError
 
-TAICHI_BASE_BYTES = 260e6  # the process with Taichi started and a town run's kernels compiled, measured [B]
+TAICHI_BASE_BYTES = 240e6  # the process with Taichi started and a town run's kernels compiled, measured (VmHWM) [B]
 VIRTUAL_EXTRA_BYTES = 2.0e9  # address space Taichi, LLVM and the thread stacks reserve beyond what is used [B]
 CAR_SCALARS = 64  # f32/i32 fields per car slot: vehicle state, fitness and stall window, counters
-CAR_OVERHEAD = 2.3  # measured bytes per counted car byte: results read back, NumPy copies [-]
+CAR_OVERHEAD = 2.0  # measured bytes per counted car byte: results read back, NumPy copies [-]
 POSE_BYTES = 5 * 4  # x, y, z, heading, speed as f32 per logged step
 RECORDED_POSE_BYTES = 5 * (4 + 2 + 1)  # per recorded car and step: its f32 poses, 16- and 8-bit deltas
 SCENARIO_BYTES_PER_WALL = 2 * (6 * 8 + 4 * 4 + 8)  # NumPy and field copies plus grid entries, roughly

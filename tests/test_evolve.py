@@ -47,13 +47,15 @@ def test_history_has_the_documented_columns(tmp_path):
     with open(out / "history.csv") as f:
         header = f.readline().strip()
     assert header == ("generation,max_fitness,median_fitness,mean_fitness,min_fitness,std_fitness,"
-                      "alive_at_end,diversity,sim_steps,car_steps,wall_s,distinct_progress")
+                      "alive_at_end,diversity,sim_steps,car_steps,wall_s,distinct_progress,speeding_share,"
+                      "max_route_fraction")
     rows = records.read_history(out / "history.csv")
     assert [r["generation"] for r in rows] == [0, 1, 2, 3]
     for r in rows:
         assert r["min_fitness"] <= r["median_fitness"] <= r["max_fitness"]
         assert 0 < r["car_steps"] <= 20 * r["sim_steps"]
         assert 1 <= r["distinct_progress"] <= 20
+        assert 0.0 <= r["speeding_share"] <= 1.0 and 0.0 <= r["max_route_fraction"]
     assert len({r["distinct_progress"] for r in rows}) > 1 or rows[0]["distinct_progress"] > 1
     assert summary["generations_done"] == 4
     for name in ("config.yaml", "checkpoint.npz", "best.npz", "summary.json"):

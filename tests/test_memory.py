@@ -46,8 +46,10 @@ def test_the_cli_refuses_it_in_one_line_and_writes_nothing(tmp_path):
     assert not out.exists()
 
 
-PEAK = ("import resource, sys; from taichi_ads.entry import main; sys.argv = ['taichi-ads'] + sys.argv[1:]; "
-        "rc = main(); print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024); sys.exit(rc)")
+# the process's own peak resident memory: VmHWM (ru_maxrss would carry the forking test worker's peak over exec)
+PEAK = ("import sys; from taichi_ads.entry import main; sys.argv = ['taichi-ads'] + sys.argv[1:]; rc = main(); "
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM:')][0].split()[1]; "
+        "print('PEAK', int(hwm) * 1024); sys.exit(rc)")
 
 
 @pytest.mark.parametrize("shape", ["many cars", "every car of a long episode recorded", "a city"])
