@@ -13,7 +13,6 @@ import os
 import platform
 import time
 
-import numpy as np
 import taichi as ti
 
 from . import runtime

@@ -125,7 +125,8 @@ def test_hud_lines_are_drawn_as_text(town):
     bare = np.asarray(r.render(pose(50.0, 0.0), [0], [0]))
     hud = np.asarray(r.render(pose(50.0, 0.0), [0], [0], hud={"generation": "4", "time": "1.0 s"}))
     box = (slice(0, 60), slice(0, 150))
-    dark = lambda a: (a.astype(int).sum(axis=2) < 200).sum()  # antialiased glyphs
+    def dark(a):
+        return (a.astype(int).sum(axis=2) < 200).sum()  # antialiased glyphs
     assert dark(hud[box]) > 15 and dark(bare[box]) == 0
 
 

@@ -205,11 +205,20 @@ def test_int_given_for_float_is_accepted_but_bool_is_not():
 
 
 def test_all_shipped_configs_are_valid():
-    for p in (REPO / "configs").glob("*.yaml"):
+    """Every run config loads, and every sweep file (configs/ and configs/thesis/) resolves all its runs."""
+    from taichi_ads.sweep import load_sweep
+    sweeps = 0
+    for p in sorted([*(REPO / "configs").glob("*.yaml"), *(REPO / "configs" / "thesis").glob("*.yaml")]):
         data = yaml.safe_load(p.read_text())
-        if "base" in data:  # sweep files (a later issue)
+        if p.name == "reference.yaml":  # the thesis's published results, read by `analyze --reference`
             continue
-        config.load(p)
+        if "base" in data:
+            sweep = load_sweep(p)
+            assert sweep.runs and all(r.config.digest() for r in sweep.runs), p
+            sweeps += 1
+        else:
+            config.load(p)
+    assert sweeps >= 5  # the generalisation, hypotheses, ablation, targets and thesis sweeps at least
 
 
 def test_run_dry_run_prints_the_resolved_preset_and_creates_nothing(tmp_path):

@@ -155,7 +155,9 @@ def test_every_selection_and_mutation_runs(tmp_path, selection, mutation):
                                      TINY + [f"selection={selection}", f"mutation={mutation}"])
     rows = records.read_history(out / "history.csv")
     assert len(rows) == 4 and all(np.isfinite(r["max_fitness"]) for r in rows)
-    assert summary["best_fitness"] >= rows[0]["max_fitness"]
+    # the best kept is the best any generation drove, and breeding changed the population each time
+    assert summary["best_fitness"] == max(r["max_fitness"] for r in rows)
+    assert len({r["diversity"] for r in rows}) == 4
 
 
 def test_best_genome_replays_to_its_recorded_fitness(tmp_path):

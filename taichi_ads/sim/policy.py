@@ -38,10 +38,10 @@ def np_forward(genome: np.ndarray, inputs: np.ndarray, layer_sizes: Sequence[int
     x = np.asarray(inputs, np.float64)
     g = np.asarray(genome, np.float64)
     n_layers = len(layer_sizes) - 1
-    for l, (o, (a, b)) in enumerate(zip(layer_offsets(layer_sizes), zip(layer_sizes[:-1], layer_sizes[1:]))):
+    for layer, (o, (a, b)) in enumerate(zip(layer_offsets(layer_sizes), zip(layer_sizes[:-1], layer_sizes[1:]))):
         w = g[o: o + (a + 1) * b].reshape(b, a + 1)
         s = w[:, :a] @ x + bias * w[:, a]
-        x = np.tanh(s) if (l == n_layers - 1 or activation == "tanh") else np.maximum(s, 0.0)
+        x = np.tanh(s) if (layer == n_layers - 1 or activation == "tanh") else np.maximum(s, 0.0)
     return x
 
 
@@ -88,18 +88,18 @@ class PolicyFields:
         """(steer, accelerate) in [-1, 1] of car i driven by genome row i; inputs via set_input."""
         bufs = ti.static([self.act_a, self.act_b])
         n_layers = ti.static(len(self.layer_sizes) - 1)
-        for l in ti.static(range(n_layers)):
-            src = ti.static(bufs[l % 2])
-            dst = ti.static(bufs[(l + 1) % 2])
-            n_in = ti.static(self.layer_sizes[l])
-            n_out = ti.static(self.layer_sizes[l + 1])
-            off = ti.static(self.offsets[l])
+        for layer in ti.static(range(n_layers)):
+            src = ti.static(bufs[layer % 2])
+            dst = ti.static(bufs[(layer + 1) % 2])
+            n_in = ti.static(self.layer_sizes[layer])
+            n_out = ti.static(self.layer_sizes[layer + 1])
+            off = ti.static(self.offsets[layer])
             # loops, not unrolled: unrolling a 3 x 6 net ran ~10 % faster but compiled ~3 s longer
             for o in range(n_out):
                 base = off + o * (n_in + 1)
                 s = self.bias * genomes[i, base + n_in]
                 for j in range(n_in):
                     s += src[i, j] * genomes[i, base + j]
-                dst[i, o] = self._activate(s, l == n_layers - 1)
+                dst[i, o] = self._activate(s, layer == n_layers - 1)
         out = ti.static(bufs[n_layers % 2])
         return out[i, 0], out[i, 1]
