@@ -276,6 +276,7 @@ def test_figures_are_nontrivial_pngs_linked_from_report(sweep):
     assert "`network.hidden_layers`" in report.split("Not varied in this sweep")[1].splitlines()[0]
 
 
+@pytest.mark.slow
 def test_analysis_repeats_byte_for_byte(sweep):
     root, out = sweep
     before = {p.name: p.read_bytes() for p in out.iterdir()}

@@ -115,6 +115,7 @@ def cli(*args):
                           timeout=300)
 
 
+@pytest.mark.slow
 def test_cli_pooling_without_out_is_one_line_and_exit_2(tmp_path):
     a = thesis_sweep(tmp_path / "a")
     b = thesis_sweep(tmp_path / "b", names={"TSim1": None})

@@ -327,6 +327,7 @@ def test_animate_never_imports_taichi():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
+@pytest.mark.slow
 def test_a_long_city_replay_at_the_default_size_stays_under_3_mb(tmp_path):
     """Issue 26, item 5: replays of 160 s city episodes were 6-10 MB GIFs. The reference driver drives a
     full 160 s Tampa episode; its GIF at the default size and rate is under 3 MB and says its size."""

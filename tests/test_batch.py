@@ -44,6 +44,7 @@ def _same_files(a, b):
 
 
 @pytest.mark.parametrize("layers", [1, 2])
+@pytest.mark.slow
 def test_runs_in_one_batch_equal_the_same_runs_made_alone(tmp_path, layers):
     runs = [(o, n) for o, n in RUNS if n == layers]
     jobs = []
@@ -67,6 +68,7 @@ def test_a_batch_refuses_runs_that_cannot_share_a_simulation(tmp_path):
         evolve_batch(jobs)
 
 
+@pytest.mark.slow
 def test_one_runs_bad_start_leaves_the_others_running(tmp_path):
     good, bad = _cfg({"generations": 2}, 1), _cfg({"generations": 2, "seed": 9}, 1)
     RunDir.create(tmp_path / "good", good, "good")

@@ -46,6 +46,7 @@ def buffered_union(roadmap):
 
 
 @pytest.mark.parametrize("name", EXTRACTS)
+@pytest.mark.slow
 def test_every_wall_lies_on_the_union_of_the_buffered_ways(built, name):
     """On the boundary of the union of the buffered ways of one level (a bridge's kerbs lie inside
     the plan-view union of everything, but on the boundary of its own level's union)."""
@@ -85,6 +86,7 @@ def test_route_waypoints_lie_on_the_drivable_area(built, name):
     assert not outside
 
 
+@pytest.mark.slow
 def test_shipped_cities_build_with_their_via_routes():
     for name, lo, hi in (("tampa", 1800, 2500), ("san_diego", 1700, 2600)):
         scenario = store.load_scenario(name)
@@ -97,6 +99,7 @@ def test_shipped_cities_build_with_their_via_routes():
         assert abs(np.angle(np.exp(1j * (heading - np.arctan2(d[1], d[0]))))) < np.radians(20)
 
 
+@pytest.mark.slow
 def test_second_build_comes_from_the_cache_and_a_new_extract_rebuilds(tmp_path, shared_osm_dir, monkeypatch):
     spec = tmp_path / "utc.yaml"
     shutil.copy(shared_osm_dir / "san_diego_utc.osm", tmp_path / "utc.osm")
@@ -114,6 +117,7 @@ def test_second_build_comes_from_the_cache_and_a_new_extract_rebuilds(tmp_path, 
 
 
 @pytest.mark.parametrize("name", EXTRACTS)
+@pytest.mark.slow
 def test_a_20_car_5_generation_run_completes(tmp_path, shared_osm_dir, name):
     cfg = config.resolve({"scenario": str(shared_osm_dir / name), "population": 20, "generations": 5,
                           "record_best": False})
@@ -189,6 +193,7 @@ def test_rays_on_a_bridge_never_see_the_road_below_and_vice_versa(built, name):
 # ---------------------------------------------------------------- commands and bad input
 
 
+@pytest.mark.slow
 def test_scenario_show_draws_the_cities_with_roads_coloured_by_class(tmp_path, capsys):
     import matplotlib.colors as mcolors
     import matplotlib.image as mimage
@@ -287,6 +292,7 @@ def test_default_config_learns_on_tampa(tmp_path):
     assert rows[-1]["max_fitness"] >= 2 * rows[0]["max_fitness"], (rows[0]["max_fitness"], rows[-1]["max_fitness"])
 
 
+@pytest.mark.slow
 def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, serve, direct_http, monkeypatch,
                                                                      capsys):
     monkeypatch.delenv("TAICHI_ADS_OSM_DIR")  # the build must use the download
@@ -307,6 +313,7 @@ def test_spawn_far_from_any_road_is_one_line(tmp_path, shared_osm_dir, capsys):
     assert "spawn" in err
 
 
+@pytest.mark.slow
 def test_export_writes_the_road_surface_and_extruded_buildings(tmp_path, capsys):
     import trimesh
 

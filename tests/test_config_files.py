@@ -48,6 +48,7 @@ def test_hostile_config_files_are_one_line_and_exit_2(tmp_path, name, content, s
     assert says in proc.stderr and name in proc.stderr and proc.stderr.count("\n") == 1, proc.stderr[-2000:]
 
 
+@pytest.mark.slow
 def test_an_alias_bomb_in_a_set_value_is_refused_too():
     bomb = "[" + ",".join(["[" + ",".join(["x"] * 400) + "]"] * 400) + "]"  # 160,000 values, no aliases
     with pytest.raises(ConfigError, match="more than 100,000 values"):

@@ -95,6 +95,7 @@ def test_every_episode_of_one_launch_equals_that_episode_driven_alone():
             assert np.array_equal(ep[key][:, k], single[key][:, 0]), key
 
 
+@pytest.mark.slow
 def test_aggregate_fitness_is_the_mean_or_min_of_the_separate_episodes():
     cfg = H.cfg(episode={"max_s": 6.0})
     scenarios = [("ring", H.ring()), ("corridor", H.corridor(200.0))]
@@ -328,6 +329,7 @@ def test_init_from_refuses_another_network_shape_and_a_changed_source(saved_run,
 
 # ---------------------------------------------------------------- a generalisation sweep
 
+@pytest.mark.slow
 def test_a_sweep_with_an_eval_block_writes_each_runs_eval_and_the_train_test_matrix(tmp_path):
     import yaml
     from taichi_ads.sweep import run_sweep_command
@@ -393,6 +395,7 @@ def test_the_city_setup_learns_the_first_junction_turn_of_the_town_junctions_rou
     assert max(spawn0) > 110.0  # through the left turn and up Church Street
 
 
+@pytest.mark.slow
 def test_eval_without_the_follower_and_of_the_follower_alone(saved_run, tmp_path, capsys):
     out = tmp_path / "e.csv"
     rc, _, err = main_rc(capsys, "eval", saved_run, "--no-follower", "--out", out)
@@ -404,6 +407,7 @@ def test_eval_without_the_follower_and_of_the_follower_alone(saved_run, tmp_path
     assert [(r["driver"], r["spawn"]) for r in rows] == [("follower", 0), ("follower", 1)]
 
 
+@pytest.mark.slow
 def test_eval_of_a_map_with_several_routes_has_a_row_per_route(saved_run, tmp_path, capsys):
     from .test_explored_routes import grid, write_osm
     write_osm(tmp_path / "grid.osm", grid(3, 200.0))

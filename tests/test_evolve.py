@@ -42,6 +42,7 @@ def run_in_process(tmp_path, name, overrides, config_file=None):
     return cfg, out, summary
 
 
+@pytest.mark.slow
 def test_history_has_the_documented_columns(tmp_path):
     _, out, summary = run_in_process(tmp_path, "cols", TINY)
     with open(out / "history.csv") as f:
@@ -62,6 +63,7 @@ def test_history_has_the_documented_columns(tmp_path):
         assert (out / name).exists(), name
 
 
+@pytest.mark.slow
 def test_recording_changes_no_result(tmp_path):
     # poses are logged in the scored launch itself: recording every car or none gives the same history
     _, plain, _ = run_in_process(tmp_path, "plain", TINY)
@@ -71,6 +73,7 @@ def test_recording_changes_no_result(tmp_path):
     assert history_without_timing(recorded) == history_without_timing(plain)
 
 
+@pytest.mark.slow
 def test_recordings_hold_the_chosen_cars_of_the_chosen_generations(tmp_path):
     cfg, out, _ = run_in_process(tmp_path, "rec", ["population=12", "generations=6", "episode.max_s=8",
                                                    "record.every=4", "record.generations=[1]", "record.cars=top:3"])
@@ -92,6 +95,7 @@ def test_recordings_hold_the_chosen_cars_of_the_chosen_generations(tmp_path):
         RunDir(out).recording(3)
 
 
+@pytest.mark.slow
 def test_same_seed_same_history_with_one_and_two_threads(tmp_path):
     sets = [a for s in TINY + ["selection=roulette"] for a in ("--set", s)]
     for threads in ("1", "2"):
@@ -128,6 +132,7 @@ def test_resume_refuses_other_settings(tmp_path, capsys):
     assert code == 2 and "generations" in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_ctrl_c_writes_checkpoint_exits_130_and_resume_finishes(tmp_path):
     out = tmp_path / "int"
     proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "run", "--set", "population=50",
@@ -160,6 +165,7 @@ def test_every_selection_and_mutation_runs(tmp_path, selection, mutation):
     assert len({r["diversity"] for r in rows}) == 4
 
 
+@pytest.mark.slow
 def test_best_genome_replays_to_its_recorded_fitness(tmp_path):
     cfg, out, summary = run_in_process(tmp_path, "best", ["population=20", "generations=3", "episode.max_s=10"])
     best = np.load(out / "best.npz")
@@ -181,6 +187,7 @@ def test_default_config_learns_on_the_town(tmp_path, seed):
     assert first > 0
 
 
+@pytest.mark.slow
 def test_rerunning_the_saved_config_reproduces_the_run(tmp_path):
     _, first, _ = run_in_process(tmp_path, "first", TINY + ["selection=tournament_random", "seed=5"])
     again = cli("run", str(first / "config.yaml"), "--quiet", "--out", str(tmp_path / "again"))
@@ -188,6 +195,7 @@ def test_rerunning_the_saved_config_reproduces_the_run(tmp_path):
     assert history_without_timing(first) == history_without_timing(tmp_path / "again")
 
 
+@pytest.mark.slow
 def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_path, monkeypatch):
     """With a long RECORDS_EVERY_S only generation 0's records and the last ones are written while the
     run goes; an interrupt writes everything done so far, so a resume still repeats the whole run."""

@@ -89,6 +89,7 @@ def test_follower_law_by_hand():
 
 
 @pytest.mark.parametrize("name", ["town", "town_junctions"])
+@pytest.mark.slow
 def test_follower_laps_the_built_in_routes_without_a_collision(name):
     from taichi_ads.evaluate import evaluate
     from taichi_ads.sim.policy import genome_size
@@ -118,6 +119,7 @@ spawn: auto
 """
 
 
+@pytest.mark.slow
 def test_scenario_check_command_exits_by_what_it_finds(tmp_path, capsys):
     from taichi_ads import cli
     out = tmp_path / "town-check.png"

@@ -5,6 +5,8 @@ import csv
 import errno
 import os
 
+import pytest
+
 from taichi_ads import cli, records
 
 SMALL = ["--set", "population=20", "--set", "episode.max_s=6", "--set", "checkpoint_every=1", "--quiet"]
@@ -15,6 +17,7 @@ def history(run_dir):
         return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
 
 
+@pytest.mark.slow
 def test_a_full_disk_is_one_line_and_the_resume_is_the_uninterrupted_run(tmp_path, monkeypatch, capsys):
     whole = tmp_path / "whole"
     assert cli.main(["run", "--out", str(whole), "--set", "generations=6", *SMALL]) == 0

@@ -76,6 +76,7 @@ def test_a_procedural_scenario_file(tmp_path):
     assert parse_ref("procedural:4") == {"seed": 4}
 
 
+@pytest.mark.slow
 def test_scenario_commands_take_a_generated_map(tmp_path, capsys):
     from taichi_ads import cli
     assert cli.main(["scenario", "show", "procedural:5", "--out", str(tmp_path / "p.png")]) == 0

@@ -22,6 +22,7 @@ def test_route_summary_by_hand():
                                                           "first_lap_generation": None}
 
 
+@pytest.mark.slow
 def test_a_run_that_laps_says_so_in_history_summary_and_console(tmp_path, capsys):
     out = tmp_path / "laps"
     # the reference driver laps the town's 992 m loop at up to 95 % of its 50 km/h limit
@@ -42,6 +43,7 @@ def test_a_run_that_laps_says_so_in_history_summary_and_console(tmp_path, capsys
     assert row.split()[2] == "0"  # first lap in generation 0
 
 
+@pytest.mark.slow
 def test_an_open_route_driven_to_its_end_is_a_whole_route(tmp_path, capsys):
     out = tmp_path / "open"
     assert cli.main(["run", "--out", str(out), "--set", "policy=follower", "--set", "population=10",

@@ -53,6 +53,7 @@ PEAK = ("import sys; from taichi_ads.entry import main; sys.argv = ['taichi-ads'
 
 
 @pytest.mark.parametrize("shape", ["many cars", "every car of a long episode recorded", "a city"])
+@pytest.mark.slow
 def test_the_estimate_is_within_a_quarter_of_the_measured_peak(tmp_path, shape):
     """Issue 26, item 12: it estimated 2.96 GB where 4.64 GB was measured."""
     from taichi_ads.scenario.store import load_scenario
@@ -79,6 +80,7 @@ def _address_space(limit_bytes):
     return lambda: resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
 
 
+@pytest.mark.slow
 def test_the_address_space_limit_is_a_bound(tmp_path):
     """`ulimit -v 3.5 GB`: a run that fits runs; one that does not is one line, not Taichi's traceback."""
     def run(population, spawns, out):
@@ -113,6 +115,7 @@ def test_the_cgroup_limit_is_read_for_v2_and_v1(tmp_path, monkeypatch):
         memory.check(config.resolve({"population": 100_000}))
 
 
+@pytest.mark.slow
 def test_eval_and_bench_are_checked_too(tmp_path):
     bench = subprocess.run([sys.executable, "-m", "taichi_ads", "bench", "--population", "100000", "--spawns", "64"],
                            capture_output=True, text=True, cwd=REPO, timeout=120, preexec_fn=_address_space(int(3.5e9)))

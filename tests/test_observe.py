@@ -67,6 +67,7 @@ def _poses(sc, rng, n):
 
 
 @pytest.mark.parametrize("route", ["ring", "left", "right"])
+@pytest.mark.slow
 def test_route_inputs_match_the_numpy_reading(route):
     sc = {"ring": H.ring, "left": lambda: _l_route(True), "right": lambda: _l_route(False)}[route]()
     nav = {"kind": "route", "lookahead_m": [5.0, 20.0, 45.0], "offset_scale_m": 4.0}
@@ -84,6 +85,7 @@ def test_route_inputs_match_the_numpy_reading(route):
     assert np.all(np.abs(nav_in) <= 1.0)
 
 
+@pytest.mark.slow
 def test_a_junction_turn_shows_in_the_far_bearing_first_and_with_its_sign():
     cfg = H.cfg(navigator={"kind": "route", "lookahead_m": [10.0, 70.0], "offset_scale_m": 0.0})
     assert cfg.n_inputs == cfg.sensors.count + 1 + 2

@@ -34,6 +34,7 @@ def wait_for(path, timeout=120):
         time.sleep(0.2)
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_naming_the_first_and_a_killed_one_releases(tmp_path):
     out = tmp_path / "run"
     first = start("run", *SLOW, "--out", str(out))
@@ -53,6 +54,7 @@ def test_a_second_writer_is_refused_naming_the_first_and_a_killed_one_releases(t
     assert RunDir(out).checkpoint().generation == done + 1
 
 
+@pytest.mark.slow
 def test_a_second_sweep_into_the_same_directory_is_refused(tmp_path):
     sweep = tmp_path / "s.yaml"
     sweep.write_text("name: lock\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\n"
@@ -159,6 +161,7 @@ def test_an_interrupt_at_any_moment_of_the_start_exits_130(tmp_path, sig, after_
     assert "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_resume_before_the_first_checkpoint_says_start_again(tmp_path):
     d = tmp_path / "early"
     RunDir.create(d, config.resolve({"population": 4}), "x")
@@ -169,6 +172,7 @@ def test_resume_before_the_first_checkpoint_says_start_again(tmp_path):
     assert again.returncode == 0, again.stderr
 
 
+@pytest.mark.slow
 def test_paths_that_cannot_be_written_are_one_line_and_exit_2(tmp_path):
     blocker = tmp_path / "afile"
     blocker.write_text("x")
@@ -233,6 +237,7 @@ def test_an_interrupt_while_the_command_line_imports_is_one_line_and_130(monkeyp
     assert err.strip() == "taichi-ads: interrupted"
 
 
+@pytest.mark.slow
 def test_eval_plot_replay_and_analyze_refuse_a_directory_a_run_is_writing(tmp_path):
     """Issue 26, item 11: they wrote into a directory a running run or sweep holds."""
     out = tmp_path / "busy"

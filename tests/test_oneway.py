@@ -205,6 +205,7 @@ def test_kernel_agrees_with_the_numpy_rule_on_random_poses(tmp_path):
     assert np.array_equal(got[clear], want[clear])
 
 
+@pytest.mark.slow
 def test_wrong_way_freezes_and_the_right_way_does_not(tmp_path):
     sc = one_way_street(tmp_path, {"oneway": "yes"})
     end, steps = drive(sc, [(60, 0, EAST), (60, 0, WEST), (340, 0, WEST)])
@@ -214,12 +215,14 @@ def test_wrong_way_freezes_and_the_right_way_does_not(tmp_path):
     assert not np.any(end == WRONG_WAY)
 
 
+@pytest.mark.slow
 def test_a_minus_one_way_runs_backwards(tmp_path):
     sc = one_way_street(tmp_path, {"oneway": "-1"})  # nodes drawn west to east, traffic westward
     end, _ = drive(sc, [(300, 0, WEST), (300, 0, EAST)])
     assert end[0] != WRONG_WAY and end[1] == WRONG_WAY
 
 
+@pytest.mark.slow
 def test_a_roundabout_without_a_oneway_tag_is_one_way(tmp_path):
     sc = build(tmp_path, roundabout_map(), [(140, 0), (0, 140)])
     a = math.radians(52.5)  # between the east and north arms
@@ -229,12 +232,14 @@ def test_a_roundabout_without_a_oneway_tag_is_one_way(tmp_path):
 
 
 @pytest.mark.parametrize("tags", [{"oneway": "no"}, {"oneway:bus": "yes"}, {}])
+@pytest.mark.slow
 def test_two_way_streets_never_freeze(tmp_path, tags):
     sc = one_way_street(tmp_path, tags)
     end, _ = drive(sc, [(60, 0, EAST), (60, 0, WEST)])
     assert not np.any(end == WRONG_WAY)
 
 
+@pytest.mark.slow
 def test_a_car_crossing_the_junction_area_or_under_a_bridge_does_not_freeze(tmp_path):
     sc = one_way_street(tmp_path, {"oneway": "yes"})
     end, _ = drive(sc, [(200, -60, NORTH), (200, 60, SOUTH), (204, 0, WEST)], steps=100)
@@ -347,6 +352,7 @@ def test_tampa_has_one_way_streets_and_its_route_keeps_to_them(shared_osm_dir):
 
 
 @pytest.mark.shared
+@pytest.mark.slow
 def test_tampa_car_against_a_one_way_street_freezes(shared_osm_dir):
     sc = store.load_scenario("tampa")
     assert sc.spawns[0, 3] == pytest.approx(SOUTH, abs=0.1)  # the route starts south on North Tampa Street

@@ -69,6 +69,7 @@ def test_ids_are_positive_unique_and_ways_carry_lane_widths():
             assert (w.layer == 1) == w.bridge and not w.tunnel
 
 
+@pytest.mark.slow
 def test_directed_road_graph_is_strongly_connected_without_dead_ends():
     for seed in SEEDS:
         rm = roadmap(seed)

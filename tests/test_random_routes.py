@@ -85,6 +85,7 @@ def test_defaults_of_the_random_block():
 
 
 @pytest.mark.shared
+@pytest.mark.slow
 def test_twenty_routes_of_500_m_on_an_unseen_city(shared_osm_dir, tmp_path):
     spec = tmp_path / "austin_routes.yaml"
     spec.write_text(f"name: austin_routes\nkind: osm\nsource: {shared_osm_dir / 'austin_downtown.osm'}\n"
@@ -108,6 +109,7 @@ def _drive(cfg, sc, routes, spawns, genomes):
     return ro.episodes()
 
 
+@pytest.mark.slow
 def test_every_route_of_a_map_drives_in_one_rollout_as_it_does_alone():
     from taichi_ads.sim.policy import genome_size
 
@@ -151,6 +153,7 @@ def routes_spec(tmp_path_factory):
     return spec
 
 
+@pytest.mark.slow
 def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_spec, tmp_path):
     import csv
 
@@ -211,6 +214,7 @@ def _left_turns_at_centre(sc) -> int:
 
 
 @pytest.mark.parametrize("kind", ["no_left_turn", "only_straight_on"])
+@pytest.mark.slow
 def test_random_routes_keep_to_the_extracts_turn_restrictions(tmp_path, kind):
     from taichi_ads.scenario.osm import read_osm
 

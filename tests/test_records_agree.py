@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from taichi_ads import config, records
 from taichi_ads.sweep import SweepRun, run_status
 
@@ -22,6 +24,7 @@ def truncate_history(run_dir, keep_rows):
     (run_dir / "history.csv").write_text("".join(lines[: 1 + keep_rows]))
 
 
+@pytest.mark.slow
 def test_plot_refuses_a_history_that_disagrees_with_the_checkpoint(tmp_path):
     _, out, _ = run_in_process(tmp_path, "short", SMALL)
     truncate_history(out, 2)
@@ -30,6 +33,7 @@ def test_plot_refuses_a_history_that_disagrees_with_the_checkpoint(tmp_path):
     assert proc.stderr.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_resume_rebuilds_the_history_from_the_checkpoint(tmp_path):
     _, full, _ = run_in_process(tmp_path, "full", SMALL[:1] + ["generations=5"] + SMALL[2:])
     _, part, _ = run_in_process(tmp_path, "part", SMALL)

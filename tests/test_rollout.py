@@ -61,6 +61,7 @@ def _corridor_route_past_wall(length_m):
     return dataclasses.replace(sc, route=route)
 
 
+@pytest.mark.slow
 def test_driving_straight_into_a_wall_freezes_by_collision():
     cfg = H.cfg()
     ro = Rollout(cfg, _corridor_route_past_wall(60.0), 2)
@@ -72,6 +73,7 @@ def test_driving_straight_into_a_wall_freezes_by_collision():
     assert ro.fitness() == pytest.approx(x, abs=1e-3)  # progress is the distance along +x
 
 
+@pytest.mark.slow
 def test_reaching_an_open_routes_end_freezes_with_route_end():
     cfg = H.cfg()
     sc = H.corridor(60.0)  # the route ends at x = 55 m, 5 m before the end wall
@@ -84,6 +86,7 @@ def test_reaching_an_open_routes_end_freezes_with_route_end():
     assert ep["distance_m"] == pytest.approx(ro.vehicles.x.to_numpy().reshape(2, 1), abs=1e-3)
 
 
+@pytest.mark.slow
 def test_episodes_reads_exactly_what_the_fields_hold(ring_run):
     """The one-kernel bulk read equals each field's own to_numpy, bit for bit, on a run whose cars
     end in several ways (collided, stalled, timed out) and drive different distances."""
@@ -214,6 +217,7 @@ def test_seed_fitness_goes_negative_nearer_the_waypoint_behind_than_ahead():
     np.testing.assert_allclose(out[:, 0], [1.0, 5.0, 60.0], atol=1e-4)
 
 
+@pytest.mark.slow
 def test_a_car_that_does_not_move_stalls_after_stall_s():
     cfg = H.cfg(episode={"stall_s": 1.0, "stall_progress_m": 1.0, "dt_s": 0.02})
     ro = Rollout(cfg, H.corridor(), 3)
@@ -224,6 +228,7 @@ def test_a_car_that_does_not_move_stalls_after_stall_s():
     assert info == {"sim_steps": 50, "car_steps": 150, "alive_at_end": 0, "collisions": 0}
 
 
+@pytest.mark.slow
 def test_cars_still_driving_at_max_s_count_as_alive():
     cfg = H.cfg(episode={"max_s": 2.0, "chunk_steps": 7})
     ro = Rollout(cfg, H.corridor(500.0), 2)
@@ -252,6 +257,7 @@ def test_two_runs_are_bit_identical(ring_run):
         assert np.array_equal(v, a_state[k]), k
 
 
+@pytest.mark.slow
 def test_rollouts_of_one_map_share_its_track_and_drive_as_on_their_own_copy(ring_run):
     """A process uploads a map once (`shared_track`): a Rollout of another size or network on an equal
     scenario (another object, the same arrays) reads the same fields, and drives exactly as one given a
@@ -272,6 +278,7 @@ def test_rollouts_of_one_map_share_its_track_and_drive_as_on_their_own_copy(ring
             assert np.array_equal(v, own.vehicles.state_dict()[k]), k
 
 
+@pytest.mark.slow
 def test_recording_logs_what_the_population_drove_and_changes_nothing(ring_run):
     """Each genome's first-spawn car logs its poses in the population's own launch: pose 0 is the
     spawn, the last logged pose is the car's final state, later rows repeat it; fitness is unchanged."""
@@ -303,6 +310,7 @@ def test_on_chunk_sees_every_launch(ring_run):
     assert seen[-1][1] == 0 or seen[-1][0] == cfg.max_steps
 
 
+@pytest.mark.slow
 def test_keep_driving_runs_exactly_max_steps_and_counts_collisions():
     cfg = H.cfg(episode={"chunk_steps": 64})
     ro = Rollout(cfg, H.corridor(40.0), 3)
@@ -329,6 +337,7 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_results_do_not_depend_on_the_thread_count():
     outs = []
     for threads in (1, 2):
@@ -339,6 +348,7 @@ def test_results_do_not_depend_on_the_thread_count():
     assert outs[0] == outs[1]
 
 
+@pytest.mark.slow
 def test_a_rollout_and_its_run_take_one_snode_tree():
     """Taichi's LLVM backends hold at most 512 SNode trees per process and never free one; fields
     allocated between uploads each start a new tree, so a Rollout allocates everything first. A map's
@@ -356,6 +366,7 @@ def test_a_rollout_and_its_run_take_one_snode_tree():
     assert len(FieldsBuilder._finalized_roots()) - before == 3
 
 
+@pytest.mark.slow
 def test_stall_measure_fitness_keeps_a_car_that_leaves_the_route_driving():
     """The thesis's tool freezes on too little fitness gain: a car driving straight off the route gains
     no route progress but keeps gaining the waypoint formula's distance term, so it keeps driving."""

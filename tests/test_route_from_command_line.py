@@ -3,6 +3,8 @@ random routes of issue 21, without writing a scenario file."""
 
 import json
 
+import pytest
+
 from taichi_ads import cli, config
 from taichi_ads.rundir import RunDir
 from taichi_ads.scenario.store import load_scenario
@@ -12,6 +14,7 @@ from .conftest import osm_dir
 SMALL = ["--set", "population=10", "--set", "generations=1", "--set", "episode.max_s=4", "--quiet"]
 
 
+@pytest.mark.slow
 def test_random_routes_on_a_bare_extract(tmp_path, capsys):
     extract = osm_dir() / "tampa_heights.osm"
     out = tmp_path / "r"

@@ -185,6 +185,7 @@ def _surface_reference(tri: np.ndarray, x: float, y: float, z_last: float) -> tu
     return out
 
 
+@pytest.mark.slow
 def test_level_cells_skip_the_triangles_and_answer_as_the_full_search():
     """A level square (z = 2), a ramp beside it and a level deck at z = 6 over part of the square: the
     cells of the square alone are level (the deck's, the ramp's and those they share are not), and on

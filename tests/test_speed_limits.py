@@ -136,6 +136,7 @@ class SpeedProbe:
 
 
 @pytest.mark.parametrize("speeding", ["ignore", "penalty"])
+@pytest.mark.slow
 def test_time_over_the_limit_penalty_and_inputs_by_hand(speeding):
     sc = H.ring()
     limits = np.array([8.0, 12.0, 16.0, 20.0])  # one per side of the ring
@@ -163,6 +164,7 @@ def test_time_over_the_limit_penalty_and_inputs_by_hand(speeding):
     np.testing.assert_allclose(inputs[:, at + 1], (speeds - limit) / 30.0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_drive_counts_its_time_over_the_limit_as_its_logged_speeds_say():
     """A car flooring it down a straight 5 m/s road: the steps over the limit and the penalty equal a
     reading of the speeds it logged, step by step; the rule changes the fitness, not the drive."""

@@ -169,6 +169,7 @@ def test_dry_run_lists_runs_and_starts_nothing(tmp_path, monkeypatch):
 # ---------------------------------------------------------------- running, resuming, failing
 
 
+@pytest.mark.slow
 def test_local_pool_of_two_workers_gives_the_histories_of_plain_runs(tmp_path):
     path = write_sweep(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}})
     lines = []
@@ -185,6 +186,7 @@ def test_local_pool_of_two_workers_gives_the_histories_of_plain_runs(tmp_path):
                                                       {"selection": "roulette", "seed": 0}]
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_runs_and_resumes_unfinished_ones(tmp_path, monkeypatch):
     path = write_sweep(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}})
     out = tmp_path / "out"
@@ -240,6 +242,7 @@ def test_failing_run_is_reported_and_the_others_complete(tmp_path):
 # ---------------------------------------------------------------- dask
 
 
+@pytest.mark.slow
 def test_dask_local_cluster_runs_and_resumes_a_sweep_written_by_the_client(tmp_path):
     pytest.importorskip("dask.distributed")
     path = write_sweep(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}})
@@ -265,6 +268,7 @@ def test_dask_executor_without_dask_says_how_to_install(tmp_path, monkeypatch):
 # ---------------------------------------------------------------- batched runs
 
 
+@pytest.mark.slow
 def test_a_batched_sweep_gives_the_histories_of_one_run_at_a_time(tmp_path):
     """Two selection methods x two network shapes x two seeds: auto batches them by shape (two
     batches of four), and every run's history equals the same run swept with --batch off."""

@@ -39,6 +39,7 @@ def write(tmp_path, data, name="sweep.yaml") -> Path:
     return p
 
 
+@pytest.mark.slow
 def test_two_configurations_times_two_seeds_end_to_end(tmp_path):
     sweep = write(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}, "replicates": 2})
     out = tmp_path / "out"
@@ -55,6 +56,7 @@ def test_two_configurations_times_two_seeds_end_to_end(tmp_path):
     assert "Elitist" in table and "Roulette" in table
 
 
+@pytest.mark.slow
 def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
     # 30 generations: the second batch must still run when the interrupt lands (6 took about 0.3 s)
     sweep = write(tmp_path, {"base": {**BASE, "generations": 30},
@@ -78,6 +80,7 @@ def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
     assert all(after[name] == mtime for name, mtime in finished.items())  # finished runs were not redone
 
 
+@pytest.mark.slow
 def test_a_run_with_a_corrupt_config_is_reported_and_the_others_go_on(tmp_path):
     """Issue 26, item 16: one damaged runs/X/config.yaml stopped the whole sweep."""
     sweep = write(tmp_path, {"base": BASE, "grid": {"selection": ["elitist", "roulette"]}})
@@ -136,6 +139,7 @@ def test_dask_scheduler_and_worker_started_from_the_command_line(tmp_path):
     assert histories(remote) == histories(local)
 
 
+@pytest.mark.slow
 def test_analysis_takes_only_the_sweep_files_runs_and_a_running_sweep_refuses_a_run_inside(tmp_path):
     """Issue 26, item 9: after a grid value was dropped the report analysed the old runs too, and a
     `run --out SWEEP/runs/x` made meanwhile landed in runs.csv."""

@@ -53,6 +53,7 @@ def gone_within(pids, seconds):
     return True
 
 
+@pytest.mark.slow
 def test_kill_9_of_a_sweep_ends_its_workers(tmp_path):
     proc, out, workers = start_sweep(tmp_path)
     proc.send_signal(signal.SIGKILL)
@@ -60,6 +61,7 @@ def test_kill_9_of_a_sweep_ends_its_workers(tmp_path):
     assert gone_within(workers, 10), [p for p in workers if alive(p)]
 
 
+@pytest.mark.slow
 def test_sigterm_of_a_sweep_checkpoints_and_exits_130(tmp_path):
     proc, out, workers = start_sweep(tmp_path)
     before = {p: p.stat().st_mtime for p in out.glob("runs/*/checkpoint.npz")}
@@ -92,6 +94,7 @@ def _cpu_s(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+@pytest.mark.slow
 def test_kill_9_of_a_dask_sweep_ends_its_local_cluster(tmp_path):
     """The dask executor's LocalCluster workers are the sweep's children too: they exit with it."""
     pytest.importorskip("dask.distributed")

@@ -125,6 +125,7 @@ def xvfb_run() -> str:
     return path
 
 
+@pytest.mark.slow
 def test_live_view_draws_cars_and_hud_and_changes_no_result(recorded_run, tmp_path):
     frames = tmp_path / "frames"
     proc = subprocess.run([xvfb_run(), "-a", sys.executable, "-m", "taichi_ads", "run", *RUN, "--view",

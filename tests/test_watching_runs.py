@@ -3,6 +3,8 @@ only commands that work on the run, and a resume may switch recording on."""
 
 from pathlib import Path
 
+import pytest
+
 from taichi_ads import cli, config
 from taichi_ads.rundir import RunDir
 
@@ -16,6 +18,7 @@ def test_the_recommended_configs_record():
         assert cfg.record_best and (cfg.record.every > 0 or cfg.record.generations), name
 
 
+@pytest.mark.slow
 def test_a_run_that_recorded_nothing_says_so_and_a_resume_can_switch_recording_on(tmp_path, capsys):
     out = tmp_path / "quiet"
     assert cli.main(["run", "--out", str(out), "--set", "generations=2", "--set", "record_best=false", *SMALL]) == 0
@@ -37,6 +40,7 @@ def test_a_run_that_recorded_nothing_says_so_and_a_resume_can_switch_recording_o
     assert len(RunDir(out).history()) == 5
 
 
+@pytest.mark.slow
 def test_a_resume_still_refuses_a_change_of_results(tmp_path, capsys):
     out = tmp_path / "r"
     assert cli.main(["run", "--out", str(out), "--set", "generations=1", *SMALL]) == 0
