@@ -58,6 +58,15 @@ def is_bare_extract(ref) -> bool:
     return isinstance(ref, str) and ref.lower().endswith(OSM_SUFFIXES)
 
 
+def inline_spec(ref, prefix: str) -> dict | None:
+    """The JSON mapping after `prefix` in a procedural: or osm: reference, or None when there is none."""
+    try:
+        spec = json.loads(str(ref)[len(prefix):])
+    except ValueError:
+        return None
+    return spec if isinstance(spec, dict) else None
+
+
 def scenario_label(ref: str) -> str:
     """A scenario's name in records: a shipped or fetched name as given, a path's file stem, a generated
     map's `name` or procedural-SEED (a pool: procedural-SEED-poolM)."""
@@ -65,22 +74,16 @@ def scenario_label(ref: str) -> str:
         body = str(ref)[len(GENERATED_PREFIX):]
         if body.isdigit():
             return f"procedural-{body}"
-        try:
-            spec = json.loads(body)
-        except ValueError:
-            return str(ref)
-        if not isinstance(spec, dict):
+        spec = inline_spec(ref, GENERATED_PREFIX)
+        if spec is None:
             return str(ref)
         if spec.get("name"):
             return str(spec["name"])
         pool = spec.get("pool", 1)
         return f"procedural-{spec.get('seed')}" + (f"-pool{pool}" if pool != 1 else "")
     if str(ref).startswith(OSM_PREFIX):
-        try:
-            spec = json.loads(str(ref)[len(OSM_PREFIX):])
-        except ValueError:
-            return str(ref)
-        if not isinstance(spec, dict):
+        spec = inline_spec(ref, OSM_PREFIX)
+        if spec is None:
             return str(ref)
         return str(spec.get("name") or Path(str(spec.get("source", ref))).name.split(".")[0])
     name = Path(str(ref)).name

@@ -19,7 +19,7 @@ from . import records
 from .config import InitFromConfig, RunConfig
 from .errors import ConfigError, UserError
 from .rundir import RunDir
-from .scenario.spawns import MAX_SPAWNS, route_ahead_m
+from .scenario.spawns import MAX_SPAWNS
 
 END_ORDER = ("route_end", "timed_out", "stalled", "collided", "wrong_way")
 
@@ -121,7 +121,7 @@ def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns
     field.from_numpy(genomes)
     sim.run(field)
     res = sim.results()
-    ahead = np.concatenate([route_ahead_m(sc, sp) for (_, sc), sp in zip(scenarios, sim.spawn_sets)])
+    ahead = sim.route_ahead()
     rows = []
     for d in range(n):
         for e, (name, r, k) in enumerate(sim.labels):

@@ -224,7 +224,6 @@ class RunDir:
         """A new run directory holding the resolved config and the name, locked for this process;
         never over another run or over files taichi-ads did not write."""
         path = Path(path)
-        lock_was_there = (path / LOCK_FILE).exists()
         lock_directory(path)
         if (path / "checkpoint.npz").exists() or (path / "history.csv").exists():
             refuse_directory(path)
@@ -234,7 +233,7 @@ class RunDir:
         # them, beside the lock it took; the same names without that lock are someone else's
         own = {name.rstrip("/") for name in cls.FILES} | set(FIGURES)
         others = sorted(p.name for p in path.iterdir() if p.name != LOCK_FILE)
-        if others and not (lock_was_there and set(others) <= own and "name.txt" in others):
+        if others and not (_had_lock(path) and set(others) <= own and "name.txt" in others):
             refuse_directory(path)
             shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
             raise ConfigError(f"holds files taichi-ads did not write ({shown}); choose an empty or new --out",
@@ -268,7 +267,7 @@ def lock_directory(path: Path) -> None:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
-        holder = os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        holder = _pid_in(fd)
         os.close(fd)
         raise ConfigError(f"another taichi-ads process (PID {holder}) is writing this directory; wait for it "
                           "to finish or choose another --out", file=str(path)) from None
@@ -281,6 +280,16 @@ def lock_directory(path: Path) -> None:
             stale.unlink(missing_ok=True)
 
 
+def _pid_in(fd: int) -> str:
+    """The PID a lock file holds (its holder wrote it there)."""
+    return os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+
+
+def _had_lock(path: Path) -> bool:
+    """Was DIR's lock file there before this process locked it (a start of ours, killed, left it)?"""
+    return _MADE.get(str(Path(path).resolve()), ([], True))[1]
+
+
 def holder_of(path: Path) -> str | None:
     """The PID of the process that holds DIR's lock now, or None when none does (nothing is changed)."""
     lock = Path(path) / LOCK_FILE
@@ -291,7 +300,7 @@ def holder_of(path: Path) -> str | None:
     try:
         fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
     except BlockingIOError:
-        return os.pread(fd, 32, 0).decode(errors="replace").strip() or "unknown"
+        return _pid_in(fd)
     finally:
         os.close(fd)
     return None

@@ -95,21 +95,21 @@ def test_the_address_space_limit_is_a_bound(tmp_path):
     assert fits.returncode == 0, fits.stderr[-2000:]
 
 
+def _fake_cgroup(root, membership: str, files: dict):
+    """A /proc/self/cgroup and the limit files it points to, under root: (proc path, cgroup root)."""
+    for rel, text in files.items():
+        (root / "sys/fs/cgroup" / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / "sys/fs/cgroup" / rel).write_text(text + "\n")
+    (root / "cgroup").write_text(membership)
+    return root / "cgroup", root / "sys/fs/cgroup"
+
+
 def test_the_cgroup_limit_is_read_for_v2_and_v1(tmp_path, monkeypatch):
-    v2 = tmp_path / "v2"
-    (v2 / "sys/fs/cgroup/job").mkdir(parents=True)
-    (v2 / "sys/fs/cgroup/job/memory.max").write_text("4000000000\n")
-    (v2 / "sys/fs/cgroup/job/memory.current").write_text("1000000000\n")
-    (v2 / "cgroup").write_text("0::/job\n")
-    assert memory.cgroup_bytes(proc=v2 / "cgroup", root=v2 / "sys/fs/cgroup") == 3e9
-    (v2 / "sys/fs/cgroup/job/memory.max").write_text("max\n")
-    assert memory.cgroup_bytes(proc=v2 / "cgroup", root=v2 / "sys/fs/cgroup") is None
-    v1 = tmp_path / "v1"
-    (v1 / "sys/fs/cgroup/memory/job").mkdir(parents=True)
-    (v1 / "sys/fs/cgroup/memory/job/memory.limit_in_bytes").write_text("2000000000\n")
-    (v1 / "sys/fs/cgroup/memory/job/memory.usage_in_bytes").write_text("500000000\n")
-    (v1 / "cgroup").write_text("4:cpu,cpuacct:/job\n3:memory:/job\n")
-    assert memory.cgroup_bytes(proc=v1 / "cgroup", root=v1 / "sys/fs/cgroup") == 1.5e9
+    v2 = {"job/memory.max": "4000000000", "job/memory.current": "1000000000"}
+    assert memory.cgroup_bytes(*_fake_cgroup(tmp_path / "v2", "0::/job\n", v2)) == 3e9
+    assert memory.cgroup_bytes(*_fake_cgroup(tmp_path / "v2", "0::/job\n", {"job/memory.max": "max"})) is None
+    v1 = {"memory/job/memory.limit_in_bytes": "2000000000", "memory/job/memory.usage_in_bytes": "500000000"}
+    assert memory.cgroup_bytes(*_fake_cgroup(tmp_path / "v1", "4:cpu,cpuacct:/job\n3:memory:/job\n", v1)) == 1.5e9
     monkeypatch.setattr(memory, "cgroup_bytes", lambda: 1e8)
     with pytest.raises(ConfigError, match="is left under the cgroup's memory limit"):
         memory.check(config.resolve({"population": 100_000}))

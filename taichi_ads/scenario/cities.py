@@ -13,11 +13,11 @@ import math
 import os
 from pathlib import Path
 
+from ..config import OSM_SUFFIXES
 from ..errors import ScenarioError
 from .core import Scenario
 from .paths import cache_dir
 
-OSM_SUFFIXES = (".osm", ".osm.gz", ".osm.bz2", ".osm.xz", ".osm.pbf", ".pbf", ".json")
 SPEC_KEYS = ("name", "kind", "source", "bbox", "spawn", "route", "waypoint_spacing_m", "credits",
              "description", "layer_height_m", "highway_classes")
 ROUTE_KEYS = ("via", "length_m", "random")  # keys of a `route:` mapping

@@ -17,10 +17,11 @@ import json
 
 import numpy as np
 
+from ..config import GENERATED_PREFIX, inline_spec
 from ..errors import ScenarioError
 from .core import Scenario
 
-PREFIX = "procedural:"
+PREFIX = GENERATED_PREFIX
 POOL_RANGE = (1, 1000)  # maps in a pool
 DEFAULT_ROUTES = {"random": {"count": 8, "length_m": 300}}  # a generated map's routes unless `route` says
 TILE_GAP_M = 200.0  # between the tiles of a pool: far beyond any ray, so maps never see each other [m]
@@ -31,11 +32,8 @@ def parse_ref(ref: str, file=None) -> dict:
     body = str(ref)[len(PREFIX):]
     if body.isdigit():
         return {"seed": int(body)}
-    try:
-        spec = json.loads(body)
-    except ValueError:
-        spec = None
-    if not isinstance(spec, dict):
+    spec = inline_spec(ref, PREFIX)
+    if spec is None:
         raise ScenarioError(f"expected procedural:SEED or procedural:{{...}} (a JSON mapping), got {ref!r}",
                             file=file, key="scenario")
     return spec

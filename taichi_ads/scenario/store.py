@@ -13,7 +13,7 @@ import json
 import os
 from pathlib import Path
 
-from ..config import OSM_PREFIX
+from ..config import GENERATED_PREFIX, OSM_PREFIX, inline_spec
 from ..errors import ScenarioError
 from ..records import write_atomic
 from . import cities
@@ -68,11 +68,8 @@ def is_inline_osm(ref) -> bool:
 
 def inline_osm_spec(ref) -> dict:
     """The scenario-file spec of an `osm:{json}` reference, checked as a file's would be."""
-    try:
-        spec = json.loads(str(ref)[len(OSM_PREFIX):])
-    except ValueError:
-        spec = None
-    if not isinstance(spec, dict) or not isinstance(spec.get("source"), str):
+    spec = inline_spec(ref, OSM_PREFIX)
+    if spec is None or not isinstance(spec.get("source"), str):
         raise ScenarioError(f"expected osm:{{\"source\": FILE, \"route\": ...}}, got {str(ref)[:80]!r}",
                             key="scenario")
     return {"kind": "osm", **spec}
@@ -161,7 +158,7 @@ def build_procedural_file(spec: dict, file) -> Scenario:
 
 
 def is_generated(ref) -> bool:
-    return str(ref).startswith("procedural:")
+    return str(ref).startswith(GENERATED_PREFIX)
 
 
 def check_scenario_ref(ref) -> None:
