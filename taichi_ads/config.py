@@ -173,6 +173,9 @@ class RulesConfig:
     speeding_penalty: float = option(
         2.0, "speeding: penalty: fitness metres lost per metre driven faster than the limit (0-100)",
         lo=0.0, hi=100.0)
+    crash_penalty: float = option(
+        0.0, "fitness metres lost by a car whose drive ends against a wall (end reason collided; 0-10000)",
+        lo=0.0, hi=10000.0)
 
 
 @dataclass(frozen=True)
@@ -389,7 +392,7 @@ LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.r
                   "init_from.genomes_sha256": None, "episode.stall_measure": "progress",
                   "rules.oneway": "ignore", "thesis_quirks": False, "policy": "network",
                   "episode.route_sample": 0, "navigator.speed_limit": False, "rules.speeding": "ignore",
-                  "rules.speeding_penalty": 2.0}
+                  "rules.speeding_penalty": 2.0, "rules.crash_penalty": 0.0}
 MAX_SCENARIOS = 16
 NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
 MAX_LOOKAHEADS = 8

@@ -14,6 +14,7 @@ import taichi as ti
 from shapely.geometry import LineString, Point
 
 from taichi_ads.errors import ScenarioError
+from taichi_ads.scenario.corners import CORNER_RADIUS_M
 from taichi_ads.scenario.city import LevelSurface, buffer_ways, build_city, city_parts
 from taichi_ads.scenario.draw import draw_scenario
 from taichi_ads.scenario.roads import RoadMap, Way
@@ -252,12 +253,14 @@ def test_via_route_joins_points_in_a_closed_loop_inside_the_area():
     rm = grid_map()
     via = [(0, 0), (300, 0), (300, 300), (0, 300), (0, 0)]
     rt = route_via(rm, via, spacing_m=10.0)
-    assert rt.closed and rt.length_m == pytest.approx(1200.0, rel=1e-3)
+    r = CORNER_RADIUS_M  # each corner is an arc: 2 r of straight less, a quarter circle more
+    assert rt.closed and rt.length_m == pytest.approx(1200.0 - 8 * r + 2 * np.pi * r, abs=0.5)
     wp = rt.waypoints[:, :2]
     gaps = np.linalg.norm(np.diff(np.vstack([wp, wp[:1]]), axis=0), axis=1)
-    assert gaps.max() <= 10.0 + 1e-9 and np.median(gaps) == pytest.approx(10.0, rel=1e-6)
+    assert gaps.max() <= 10.0 + 1e-9 and np.median(gaps) == pytest.approx(10.0, rel=0.05)
     route_line = LineString(np.vstack([wp, wp[:1]]))
-    assert max(route_line.distance(Point(p)) for p in via) < 1e-6
+    # the arc passes inside each corner, r (sqrt 2 - 1) from it (resampled chords within 0.1 m)
+    assert all(abs(route_line.distance(Point(p)) - r * (np.sqrt(2) - 1)) < 0.12 for p in via)
     index, _, _, areas = city_parts(rm)
     area = shapely.union_all([c for c, _ in areas.values()])
     assert shapely.contains_xy(area, wp[:, 0], wp[:, 1]).all()
@@ -298,10 +301,12 @@ def test_unconnected_via_points_name_both_points():
 
 def test_explore_on_a_grid_returns_a_loop():
     rt = explore_route(grid_map())
-    assert rt.closed and 1000.0 <= rt.length_m <= 3000.0
+    assert rt.closed and 950.0 <= rt.length_m <= 3000.0  # a loop of about 1 km, its corners rounded
     wp = rt.waypoints[:, :2]
     index = WayIndex(grid_map())
-    assert max(index.nearest(p)[1] for p in wp) < 1e-6  # on the centre-lines
+    off = np.array([index.nearest(p)[1] for p in wp])
+    assert np.median(off) < 1e-6  # on the centre-lines, but in the corners' arcs (r (sqrt 2 - 1) in at most)
+    assert off.max() < CORNER_RADIUS_M * (np.sqrt(2) - 1) + 1e-6
     assert len({(round(x), round(y)) for x, y in wp}) == len(wp)  # simple: no point visited twice
 
 

@@ -73,6 +73,22 @@ def test_driving_straight_into_a_wall_freezes_by_collision():
     assert ro.fitness() == pytest.approx(x, abs=1e-3)  # progress is the distance along +x
 
 
+def test_crash_penalty_charges_a_wall_end_once_and_nothing_else():
+    """rules.crash_penalty: a car driven into the end wall ends with its progress less the penalty;
+    one that reaches the route's end first (the route stops short of the wall) keeps its progress."""
+    got = {}
+    for name, sc in (("wall", _corridor_route_past_wall(40.0)), ("route_end", H.corridor(40.0))):
+        for penalty in (0.0, 75.0):
+            cfg = H.cfg(rules={"crash_penalty": penalty})
+            ro = Rollout(cfg, sc, 1)
+            ro.run(to_field(constant_genomes(cfg, 1, steer=0.0, accel=0.9)))
+            got[name, penalty] = (int(ro.frozen()[0]), float(ro.fitness()[0]), float(ro.episodes()["progress_m"][0, 0]))
+    end, plain, progress = got["wall", 0.0]
+    assert end == COLLIDED and plain == progress > 30.0
+    assert got["wall", 75.0] == (COLLIDED, pytest.approx(progress - 75.0, abs=1e-4), progress)
+    assert got["route_end", 75.0] == got["route_end", 0.0] and got["route_end", 0.0][0] == ROUTE_END
+
+
 @pytest.mark.slow
 def test_reaching_an_open_routes_end_freezes_with_route_end():
     cfg = H.cfg()

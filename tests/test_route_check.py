@@ -204,3 +204,28 @@ def test_rounded_corners_are_arcs_of_the_radius_tangent_to_both_legs():
     for a, b in zip(wp[:-1], wp[1:]):
         mid = 0.5 * (a[:2] + b[:2])
         assert ref.distance(shapely.Point(mid)) <= 0.1 + 1e-9
+
+
+def test_a_loop_is_rounded_at_every_corner_its_seam_included():
+    """A 60 m square sampled every 5 m and starting on a corner: every corner, the first included,
+    becomes an arc of the radius (centre 5 m inside both legs); the loop starts where it did, near
+    that first corner, and ends where it starts."""
+    from taichi_ads.scenario.corners import CORNER_RADIUS_M, round_loop
+    side = np.arange(0.0, 60.0, 5.0)
+    zeros = 0 * side
+    pts = np.vstack([np.column_stack([side, zeros]), np.column_stack([60 + zeros, side]),
+                     np.column_stack([60 - side, 60 + zeros]), np.column_stack([zeros, 60 - side])])
+    pts = np.column_stack([pts, np.zeros(len(pts))])
+    line = round_loop(pts)
+    assert np.array_equal(line[0], line[-1])
+    assert np.linalg.norm(line[0, :2] - pts[0, :2]) < CORNER_RADIUS_M  # starts beside the first corner
+    r = CORNER_RADIUS_M
+    for corner in ([0, 0], [60, 0], [60, 60], [0, 60]):
+        inward = np.sign(np.array([30.0, 30.0]) - corner)
+        centre = np.array(corner) + inward * r
+        near = np.all(np.abs(line[:, :2] - corner) < r - 1e-6, axis=1)  # inside the corner's r x r box
+        assert near.sum() > 5, corner
+        assert np.allclose(np.linalg.norm(line[near, :2] - centre, axis=1), r, atol=1e-6), corner
+    # the rounded loop's length: four sides less 2 r each, plus a full circle of radius r
+    length = np.linalg.norm(np.diff(line[:, :2], axis=0), axis=1).sum()
+    assert abs(length - (4 * (60 - 2 * r) + 2 * np.pi * r)) < 0.05

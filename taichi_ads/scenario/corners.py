@@ -1,9 +1,11 @@
-"""Route lines that follow the road at corners: arcs a car can drive instead of the centre-lines' kinks.
+"""Route lines that follow the road at corners: arcs a car can drive instead of the centre-lines'
+kinks.
 
 A shortest path along centre-lines turns on the spot at every junction node; resampled, its chords
-cut through the kerb. `round_corners` replaces each kink by an arc of CORNER_RADIUS_M tangent to both
-legs (narrower where two kinks leave no room, which the route check then judges), and
-`resample_curved` keeps the arcs while thinning the straights to the waypoint spacing. NumPy only.
+cut through the kerb. `round_corners` replaces each kink by an arc of CORNER_RADIUS_M tangent to
+both legs (narrower where two kinks leave no room, which the route check then judges), `round_loop`
+does the same for a closed loop, its seam included, and `resample_curved` keeps the arcs while
+thinning the straights to the waypoint spacing. NumPy only.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ import numpy as np
 
 CORNER_RADIUS_M = 5.0  # a corner's arc: the car's tightest circle (4.8 m, the route check's turn rule) [m]
 MIN_KINK_DEG = 2.0  # smaller heading changes at a node are left as they are [deg]
+UTURN_DEG = 150.0  # via and explored routes leave kinks sharper than this (a U-turn at a spur's tip) as they
+                  # are: no arc makes one drivable, and the route check must see it [deg]
 ARC_STEP_M = 0.5  # arcs carry a point at least this often before resampling [m]
 MAX_SAGITTA_M = 0.1  # resampled chords keep within this of the rounded line [m]
 
@@ -22,8 +26,9 @@ def _arc_lengths(p: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
 
 
-def round_corners(points: np.ndarray, radius_m: float = CORNER_RADIUS_M) -> np.ndarray:
-    """(m, 3) the open polyline with every kink rounded by a tangent arc; z follows arc length."""
+def round_corners(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kink_deg: float = 180.0) -> np.ndarray:
+    """(m, 3) the open polyline with every kink up to max_kink_deg rounded by a tangent arc; z follows
+    arc length."""
     p = np.asarray(points, np.float64)
     keep = np.concatenate([[True], np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1) > 1e-9])
     p = p[keep]
@@ -33,7 +38,8 @@ def round_corners(points: np.ndarray, radius_m: float = CORNER_RADIUS_M) -> np.n
     d = np.diff(p[:, :2], axis=0)
     heading = np.arctan2(d[:, 1], d[:, 0])
     turn = (heading[1:] - heading[:-1] + math.pi) % (2 * math.pi) - math.pi  # at vertices 1 .. n-2
-    kinks = [i + 1 for i in np.flatnonzero(np.abs(turn) > math.radians(MIN_KINK_DEG))]
+    kinks = [i + 1 for i in np.flatnonzero((np.abs(turn) > math.radians(MIN_KINK_DEG))
+                                           & (np.abs(turn) <= math.radians(max_kink_deg)))]
     tangent = {i: radius_m * math.tan(abs(turn[i - 1]) / 2.0) for i in kinks}
     # two kinks may not share a stretch: shrink both tangents to fit (a tighter arc), and stay off the ends
     for a, b in zip(kinks[:-1], kinks[1:]):
@@ -73,6 +79,32 @@ def round_corners(points: np.ndarray, radius_m: float = CORNER_RADIUS_M) -> np.n
     return q[keep]
 
 
+def round_loop(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kink_deg: float = 180.0) -> np.ndarray:
+    """(m, 3) a closed loop (first point not repeated) with every kink rounded, its seam's included;
+    the result starts at its point nearest the loop's first point and repeats it at the end.
+
+    The loop is cut open for rounding at the vertex farthest along it from every kink, so no arc is
+    squeezed against the cut, then turned back to start where it did."""
+    p = np.asarray(points, np.float64)
+    if np.linalg.norm(p[0, :2] - p[-1, :2]) < 1e-9:
+        p = p[:-1]
+    ring = np.vstack([p, p[:1]])
+    s = _arc_lengths(ring)
+    d = np.diff(ring[:, :2], axis=0)
+    heading = np.arctan2(d[:, 1], d[:, 0])  # segment i runs from vertex i to vertex i + 1
+    turn = (heading - np.roll(heading, 1) + math.pi) % (2 * math.pi) - math.pi  # at vertex i
+    kinks = np.flatnonzero(np.abs(turn) > math.radians(MIN_KINK_DEG))  # U-turns too: no cut at one
+    if len(kinks) == 0:
+        return ring
+    gap = np.abs(s[:-1, None] - s[kinks][None, :])
+    cut = int(np.argmax(np.minimum(gap, s[-1] - gap).min(axis=1)))
+    opened = np.roll(p, -cut, axis=0)
+    line = round_corners(np.vstack([opened, opened[:1]]), radius_m, max_kink_deg)[:-1]
+    start = int(np.argmin(np.linalg.norm(line[:, :2] - p[0, :2], axis=1)))
+    line = np.roll(line, -start, axis=0)
+    return np.vstack([line, line[:1]])
+
+
 def resample_curved(points: np.ndarray, spacing_m: float, max_sagitta_m: float = MAX_SAGITTA_M) -> np.ndarray:
     """(n, 3) waypoints of an open polyline: its ends, and greedily the farthest point up to spacing_m
     on whose chord every point between keeps within max_sagitta_m (arcs keep their shape)."""
@@ -95,4 +127,4 @@ def resample_curved(points: np.ndarray, spacing_m: float, max_sagitta_m: float =
     return p[out]
 
 
-__all__ = ["round_corners", "resample_curved", "CORNER_RADIUS_M"]
+__all__ = ["round_corners", "round_loop", "resample_curved", "CORNER_RADIUS_M", "UTURN_DEG"]

@@ -11,7 +11,7 @@ one-way way may also snap to a road up to ALT_SNAP_M farther (the other carriage
 road), the choice that makes the shortest route; a via route that had to leave the plain shortest
 path says which one-way ways it avoided driving against in `Route.note`. Heights come from the
 caller as `z_of(way, s)` (the city builder's ramp profiles) so this module knows nothing about
-levels. Imports numpy, shapely, networkx, `errors` and `scenario.mesh`.
+levels. Imports numpy, shapely, networkx, `errors` and `scenario.{corners, mesh}`.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import shapely
 from shapely.geometry import LineString, Point
 
 from ..errors import ScenarioError
+from .corners import UTURN_DEG, resample_curved, round_corners, round_loop
 from .mesh import resample_route
 from .roads import RoadMap
 
@@ -161,8 +162,17 @@ def trim_dead_ends(points: np.ndarray, g: nx.Graph, path: list, trim_m: float = 
 
 
 def _finish(points: np.ndarray, spacing_m: float, closed: bool) -> Route:
+    """The route of a centre-line polyline: its corners rounded into arcs a car drives (a loop's seam
+    too; a U-turn left for the route check to refuse), then resampled, keeping the arcs, about every
+    spacing_m."""
     keep = np.concatenate([[True], np.linalg.norm(np.diff(points[:, :2], axis=0), axis=1) > 1e-9])
-    wp = resample_route(points[keep], spacing_m, closed)
+    points = points[keep]
+    if closed and len(points) >= 3:
+        wp = resample_curved(round_loop(points, max_kink_deg=UTURN_DEG), spacing_m)[:-1]  # the seam point once
+    elif len(points) >= 2:
+        wp = resample_curved(round_corners(points, max_kink_deg=UTURN_DEG), spacing_m)
+    else:
+        wp = resample_route(points, spacing_m, closed)
     seg = np.linalg.norm(np.diff(np.vstack([wp, wp[:1]]) if closed else wp, axis=0)[:, :2], axis=1)
     return Route(wp, closed, float(seg.sum()))
 

@@ -21,7 +21,7 @@ from .core import Scenario
 from .paths import SCENARIO_DIR, cache_dir
 from .town import build_roads_scenario, included_file, read_spec
 
-BUILD_VERSION = "10"  # bump whenever a builder's output changes for the same file
+BUILD_VERSION = "11"  # bump whenever a builder's output changes for the same file
 BUILDERS = {"roads": build_roads_scenario, "osm": cities.build_osm_scenario,
             "procedural": lambda spec, file: build_procedural_file(spec, file)}  # kind -> builder(spec, file)
 

@@ -4,9 +4,10 @@ Progress is the car's arc length along the route polyline, found by projecting o
 window of segments around the car's current one (O(1) per step) and unwrapped across a loop's
 seam with a lap counter, so laps accumulate and driving backwards lowers it. Fitness is
 maximised: 'route' is the progress in metres; 'seed' is the thesis's formula; under `rules.speeding:
-penalty` each metre driven faster than the limit's pace costs `speeding_penalty` metres of it. The
-steps over the limit are counted whatever the rule (the time share in history and eval). Imports only
-`config`.
+penalty` each metre driven faster than the limit's pace costs `speeding_penalty` metres of it, and
+a drive that ends against a wall costs `rules.crash_penalty` metres (so a crash near the end is not
+nearly as good as arriving). The steps over the limit are counted whatever the rule (the time share in
+history and eval). Imports only `config`.
 """
 
 
@@ -33,6 +34,7 @@ class FitnessFields:
         self.stall_progress_m = float(cfg.episode.stall_progress_m)
         self.stall_on_fitness = cfg.episode.stall_measure == "fitness"  # the thesis's tool: fitness gained
         self.speeding_penalty = float(cfg.rules.speeding_penalty) if cfg.rules.speeding == "penalty" else 0.0
+        self.crash_penalty = float(cfg.rules.crash_penalty)
         self.route = ti.field(ti.i32, shape=n_cars)  # (n_cars,) the track route the car follows [-]
         self.segment = ti.field(ti.i32, shape=n_cars)  # (n_cars,) current segment of its route [-]
         self.laps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) seam crossings, forward positive [-]
@@ -154,6 +156,13 @@ class FitnessFields:
                 self.excess_m[i] += (vx - limit) * dt
         if ti.static(self.speeding_penalty > 0.0):
             self.fitness[i] -= self.speeding_penalty * self.excess_m[i]
+
+    @ti.func
+    def score_crash(self, i, crashed):
+        """Once, as car i freezes against a wall: charge rules.crash_penalty to its fitness."""
+        if ti.static(self.crash_penalty > 0.0):
+            if crashed:
+                self.fitness[i] -= self.crash_penalty
 
     @ti.func
     def at_route_end(self, track: ti.template(), i):

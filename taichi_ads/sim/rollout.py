@@ -26,7 +26,7 @@ from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import shared_track
 from ..scenario.spawns import SpawnSet, route_spawns
-from .vehicles import DRIVING, IDLE, STILL_GOING, VehicleFields
+from .vehicles import COLLIDED, DRIVING, IDLE, STILL_GOING, VehicleFields
 from .. import runtime
 
 CAR_STRIDE = 1024  # outer-loop iterations per car on the CPU (see __init__)
@@ -142,6 +142,7 @@ class Rollout:
             if ti.static(self.oneway_freeze):
                 wrong_way = tr.wrong_way(v.x[i], v.y[i], v.z[i], v.heading[i])
             v.freeze(i, hit, wrong_way, self.fitness_fields.at_route_end(tr, i), stalled, max_steps)
+            self.fitness_fields.score_crash(i, v.frozen[i] == COLLIDED)
 
     @ti.kernel
     def _copy_genomes(self, src: ti.template()):
