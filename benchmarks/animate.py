@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from taichi_ads import animate
-from taichi_ads.render import RaySpec
-from taichi_ads.recordings import Recording
+from taichi_ads.view import animate
+from taichi_ads.view.render import RaySpec
+from taichi_ads.files.recordings import Recording
 from taichi_ads.scenario.spawns import poses_along as route_poses, project_on_route
 from taichi_ads.scenario.store import load_scenario
 

@@ -51,9 +51,11 @@ def main(argv=None) -> int:
     ap.add_argument("--plot", type=Path, default=None)
     args = ap.parse_args(argv)
 
-    from taichi_ads import evaluate, records, runtime
+    from taichi_ads import runtime
     from taichi_ads.analysis.outcomes import markdown_table, outcome_cells
-    from taichi_ads.rundir import RunDir
+    from taichi_ads.files import records
+    from taichi_ads.files.rundir import RunDir
+    from taichi_ads.run import evaluate
 
     runtime.init("cpu")
     tests = [str(p) for p in TEST_SET]

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from taichi_ads.config import scenario_label
-from taichi_ads.rundir import RunDir
+from taichi_ads.files.rundir import RunDir
 from taichi_ads.scenario.store import load_scenario
 
 CURVE_AT = (0, 10, 25, 50, 100, 150, 199)

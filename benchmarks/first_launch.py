@@ -39,8 +39,9 @@ def instrument(first: list) -> None:
 
 
 def measure(first: list, runs: int, scenario: str, generations: int, top: int) -> None:
-    from taichi_ads import config, evolve
-    from taichi_ads.rundir import RunDir
+    from taichi_ads import config
+    from taichi_ads.files.rundir import RunDir
+    from taichi_ads.run import evolve
     first.clear()
     with tempfile.TemporaryDirectory() as tmp:
         jobs = []

@@ -26,11 +26,11 @@ PHASES = {  # phase: (module path, owner, attribute)
     "GA (rank, diversity, breed)": [("taichi_ads.ga.population", "PopulationFields", "set_fitness"),
                                     ("taichi_ads.ga.population", "PopulationFields", "diversities"),
                                     ("taichi_ads.ga.population", "PopulationFields", "genomes_numpy"),
-                                    ("taichi_ads.evolve", None, "breed")],
-    "files (every record, written together)": [("taichi_ads.records", None, "write_atomic"),
-                                               ("taichi_ads.records", None, "save_best"),
-                                               ("taichi_ads.reporters", "Recorder", "flush")],
-    "recording the best car (poses read)": [("taichi_ads.reporters", "Recorder", "on_generation_end")],
+                                    ("taichi_ads.run.evolve", None, "breed")],
+    "files (every record, written together)": [("taichi_ads.files.records", None, "write_atomic"),
+                                               ("taichi_ads.files.records", None, "save_best"),
+                                               ("taichi_ads.run.reporters", "Recorder", "flush")],
+    "recording the best car (poses read)": [("taichi_ads.run.reporters", "Recorder", "on_generation_end")],
 }
 
 
@@ -59,8 +59,9 @@ def instrument(spent: dict) -> None:
 
 
 def measure(runs: int, generations: int, scenario: str, layers: int = 2, neurons: int = 3) -> None:
-    from taichi_ads import config, evolve
-    from taichi_ads.rundir import RunDir
+    from taichi_ads import config
+    from taichi_ads.files.rundir import RunDir
+    from taichi_ads.run import evolve
     spent: dict = defaultdict(float)
     spent["_depth"] = 0
     instrument(spent)
@@ -98,7 +99,7 @@ def measure(runs: int, generations: int, scenario: str, layers: int = 2, neurons
 
 
 def _history(run_dir):
-    from taichi_ads import records
+    from taichi_ads.files import records
     return records.read_history(Path(run_dir) / "history.csv")
 
 

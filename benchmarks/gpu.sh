@@ -78,7 +78,7 @@ if stage "bench --arch cuda" "$BENCH_S" "$OUT/bench.log" \
     sh -c "\"$PY\" -m taichi_ads bench --arch cuda --population 4096 65536 262144 --json > \"$OUT/bench.json\""; then
   "$PY" - "$OUT/bench.json" "$DEVICE" <<'EOF' | tee "$OUT/bench.txt"
 import json, sys
-from taichi_ads.bench import format_table
+from taichi_ads.run.bench import format_table
 report = json.load(open(sys.argv[1]))
 print(format_table(report))
 for r in report["results"]:

@@ -20,8 +20,8 @@ from taichi_ads import config, runtime
 
 
 def run(path: Path, sets: list[str], out: Path) -> float:
-    from taichi_ads.evolve import evolve
-    from taichi_ads.rundir import RunDir
+    from taichi_ads.files.rundir import RunDir
+    from taichi_ads.run.evolve import evolve
     cfg, name = config.load(path, sets)
     RunDir.create(out, cfg, name)
     return evolve(cfg, name, out)["wall_s"]

@@ -186,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_run(args) -> int:
     from . import config as config_mod
-    from .rundir import RunDir, check_outside_running_sweeps
+    from .files.rundir import RunDir, check_outside_running_sweeps
     if args.resume and args.config:
         raise UserError("give either CONFIG or --resume DIR, not both")
     if args.resume and args.init_from:
@@ -201,7 +201,7 @@ def _cmd_run(args) -> int:
         return EXIT_OK
     view = args.view or args.view_realtime or bool(args.view_frames)
     if view:
-        from .liveview import check_display
+        from .view.liveview import check_display
         check_display()
     if args.resume:
         run = RunDir(args.resume)
@@ -216,22 +216,22 @@ def _cmd_run(args) -> int:
         run_dir = args.out or Path("results") / f"{name}-{stamp}"
         check_outside_running_sweeps(run_dir)
         if cfg.init_from.run is not None:
-            from .evaluate import initial_population
+            from .run.evaluate import initial_population
             init = initial_population(cfg, cfg.init_from.run)
             cfg = init.cfg
     from .scenario.store import load_scenario
     scenarios = [load_scenario(ref, car_length_m=cfg.vehicle.length_m) for ref in cfg.scenarios]  # a bad scenario fails before Taichi starts
-    from .memory import check as check_memory
+    from .run.memory import check as check_memory
     check_memory(cfg, scenarios)  # a run that cannot fit is refused before anything is written
 
-    from .evolve import Interrupted, evolve
+    from .run.evolve import Interrupted, evolve
     if not args.resume:
         RunDir.create(run_dir, cfg, name)
     _start_taichi(args.arch, args.threads)
-    from .reporters import ConsoleProgress
+    from .run.reporters import ConsoleProgress
     reporters = [] if args.quiet else [ConsoleProgress()]
     if view:
-        from .liveview import LiveView
+        from .view.liveview import LiveView
         reporters.append(LiveView(load_scenario(cfg.scenarios[0]), cfg, frames_dir=args.view_frames,
                                   realtime=args.view_realtime))
     print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
@@ -257,7 +257,7 @@ def _cmd_run(args) -> int:
 
 def _look_at_it(run_dir: Path) -> str:
     """The commands that show a finished run: replays only where a generation was recorded."""
-    from .rundir import RunDir
+    from .files.rundir import RunDir
     hint = f"taichi-ads plot {run_dir}"
     if RunDir(run_dir).recorded():
         return (hint + f" | taichi-ads replay {run_dir} | "
@@ -267,8 +267,9 @@ def _look_at_it(run_dir: Path) -> str:
 
 def _cmd_eval(args) -> int:
     from . import config as config_mod
-    from . import evaluate, records
-    from .rundir import RunDir, check_not_being_written
+    from .files import records
+    from .files.rundir import RunDir, check_not_being_written
+    from .run import evaluate
     from .scenario.store import load_scenario
     run = RunDir(args.run_dir)
     cfg = run.config()
@@ -282,7 +283,7 @@ def _cmd_eval(args) -> int:
         raise UserError(f"--scenario: two scenarios are both named {twice!r} in eval.csv (a path counts by "
                         "its file stem)", key="--scenario")
     loaded = [load_scenario(ref) for ref in refs]  # unknown scenario: one line before Taichi starts
-    from .memory import check as check_memory
+    from .run.memory import check as check_memory
     routes = sum(min(sc.n_routes, args.routes or sc.n_routes) for sc in loaded)
     check_memory(dataclasses.replace(cfg, population=len(genomes) + 1, record_best=False), loaded,
                  n_episodes=routes * args.spawns, what="the evaluation")  # + 1: the follower's car
@@ -303,7 +304,7 @@ def _cmd_eval(args) -> int:
           f"{' and the follower' if args.follower and args.drivers != 'follower' else ''} in "
           f"{time.perf_counter() - t0:.1f} s)")
     if args.plot:
-        from .plots import plot_eval
+        from .analysis.plots import plot_eval
         print(f"wrote {plot_eval(out, args.plot)}")
     return EXIT_OK
 
@@ -317,8 +318,8 @@ def _cmd_keys(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from .plots import plot_diversity, plot_fitness
-    from .rundir import check_not_being_written
+    from .analysis.plots import plot_diversity, plot_fitness
+    from .files.rundir import check_not_being_written
     check_not_being_written(args.run_dir)
     a = plot_fitness(args.run_dir)
     b = plot_diversity(args.run_dir)
@@ -327,23 +328,23 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_replay(args) -> int:
-    from .rundir import RunDir
+    from .files.rundir import RunDir
     from .scenario.store import load_scenario
     run = RunDir(args.run_dir)
     cfg = run.config()
-    from . import records
-    from .rundir import check_not_being_written
+    from .files import records
+    from .files.rundir import check_not_being_written
     target = records.check_output_file(args.glb if args.glb is not None else args.out if args.out is not None
                                        else run.file("replay.png"), key="--glb" if args.glb is not None else "--out")
     check_not_being_written(target.parent)
     if args.glb is not None:
-        from .paths3d import export_paths
+        from .view.paths3d import export_paths
         out, what = export_paths(run, load_scenario(cfg.scenarios[0]), args.glb, args.generation or [])
         print(f"wrote {out}: {what}")
         return EXIT_OK
     if args.animate:
         return _animate(args, run, cfg)
-    from .plots import plot_replay
+    from .analysis.plots import plot_replay
     out = plot_replay(run.path, load_scenario(cfg.scenarios[0]), args.out if args.out is not None else run.file("replay.png"),
                       args.generation, extent=args.extent)
     print(f"wrote {out}")
@@ -352,9 +353,9 @@ def _cmd_replay(args) -> int:
 
 def _animate(args, run, cfg) -> int:
     """`replay --animate`: the chosen recorded generations, one after another."""
-    from . import animate
-    from .render import RaySpec
     from .scenario.store import load_scenario
+    from .view import animate
+    from .view.render import RaySpec
     if args.out is None or args.out.suffix.lower() not in (".gif", ".mp4"):
         raise UserError("--animate needs --out FILE.gif or FILE.mp4", key="--out")
     size = animate.parse_size(args.size)
@@ -406,7 +407,7 @@ def _cmd_scenario(args) -> int:
     if args.action == "check":
         return _cmd_scenario_check(args)
     if args.action == "show":
-        from . import records
+        from .files import records
         records.check_output_file(args.out)
     t0 = time.perf_counter()
     scenario = store.load_scenario(args.name)
@@ -434,12 +435,12 @@ def _cmd_scenario(args) -> int:
 
 def _cmd_scenario_check(args) -> int:
     from . import config as config_mod
-    from . import scenario_check
+    from .run import scenario_check
     from .scenario import store
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UserError(f"--out {args.out}: expected a .png file", key="--out")
     if args.out is not None:
-        from . import records
+        from .files import records
         records.check_output_file(args.out)
     cfg, _ = config_mod.load(args.config, [])
     scenario = store.load_scenario(args.name)
@@ -495,14 +496,14 @@ def _cmd_bench(args) -> int:
     from . import config as config_mod
     started = time.perf_counter()
     cfg = config_mod.resolve({"scenario": args.scenario or ["town"]}, args.set)
-    from .evaluate import check_spawns
+    from .run.evaluate import check_spawns
     from .scenario.store import load_scenario
     check_spawns(args.spawns)
     if min(args.population) < 2:
         raise UserError("--population: each size must be at least 2")
     t0 = time.perf_counter()
     scenarios = [load_scenario(ref) for ref in cfg.scenarios]
-    from .memory import check as check_memory
+    from .run.memory import check as check_memory
     biggest = dataclasses.replace(cfg, population=max(args.population), record_best=False)
     check_memory(biggest, scenarios, n_episodes=len(scenarios) * args.spawns, what="the benchmark")
     before = {"scenario_s": time.perf_counter() - t0}
@@ -510,7 +511,7 @@ def _cmd_bench(args) -> int:
     _start_taichi(args.arch, args.threads)
     before["taichi_start_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    from .bench import account_wall, format_table, run_bench
+    from .run.bench import account_wall, format_table, run_bench
     before["imports_s"] = time.perf_counter() - t0
     report = run_bench(cfg, scenarios, args.population, args.steps, threads=args.threads, arch=args.arch,
                        spawns=args.spawns, refs=list(cfg.scenarios))
@@ -526,14 +527,14 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_sweep(args) -> int:
-    from .sweep import run_sweep_command
+    from .sweep.plan import run_sweep_command
     return run_sweep_command(args.sweep_file, args.set, args.out, args.executor, args.workers, args.scheduler,
                              args.dry_run, args.force, print, batch=args.batch, arch=args.arch, threads=args.threads)
 
 
 def _cmd_analyze(args) -> int:
     from .analysis import analyze
-    from .rundir import check_not_being_written
+    from .files.rundir import check_not_being_written
     check_not_being_written(args.out if args.out is not None else args.sweep_dir[0] / "analysis")
     out = analyze(args.sweep_dir, out=args.out, reference_file=args.reference)
     print(f"wrote {out}")

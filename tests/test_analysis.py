@@ -16,8 +16,9 @@ import pytest
 import yaml
 from scipy import stats
 
-from taichi_ads import analysis, config, records
+from taichi_ads import analysis, config
 from taichi_ads.errors import ConfigError
+from taichi_ads.files import records
 
 GEN_SHAPE = (0.5, 1.0, 0.9, 0.8)  # max fitness per generation as a fraction of the run's best
 DIV_SHAPE = (1.3, 1.2, 1.1, 1.0)  # diversity per generation as a multiple of the final value

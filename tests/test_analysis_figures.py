@@ -7,8 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from taichi_ads import plots
-from taichi_ads.analysis import figures, resample
+from taichi_ads.analysis import figures, plots, resample
 
 from .conftest import REPO
 from .test_analysis import write_run
@@ -64,7 +63,7 @@ def test_band_is_nan_with_one_run():
 
 
 def test_analysis_and_plots_import_no_taichi_and_replay_figures_no_scipy():
-    code = ("import sys; import taichi_ads.plots, taichi_ads.analysis.figures; "
+    code = ("import sys; import taichi_ads.analysis.plots, taichi_ads.analysis.figures; "
             "assert 'scipy' not in sys.modules, 'scipy'; "
             "import taichi_ads.analysis.report, taichi_ads.analysis.places; "
             "assert not [m for m in sys.modules if m == 'taichi' or m.startswith('taichi.')], 'taichi'")

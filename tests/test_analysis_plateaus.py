@@ -7,9 +7,9 @@ import csv
 import numpy as np
 import pytest
 
-from taichi_ads import recordings
 from taichi_ads.analysis import analyze, plateaus
 from taichi_ads.analysis.places import route_places
+from taichi_ads.files import recordings
 from taichi_ads.scenario.spawns import point_at
 from taichi_ads.scenario.store import load_scenario
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from taichi_ads import animate as A
-from taichi_ads import render as R
+from taichi_ads.view import animate as A
+from taichi_ads.view import render as R
 from taichi_ads.errors import ConfigError
-from taichi_ads.recordings import END_NAMES, Recording
+from taichi_ads.files.recordings import END_NAMES, Recording
 from taichi_ads.scenario.spawns import poses_along as route_poses, project_on_route
 from taichi_ads.scenario.store import load_scenario
 
@@ -321,7 +321,8 @@ def test_bad_options_are_config_errors_naming_the_key(town, tmp_path, kw, key):
 
 
 def test_animate_never_imports_taichi():
-    code = ("import sys; import taichi_ads.animate as A, taichi_ads.render as R, taichi_ads.liveview, taichi_ads.paths3d; from taichi_ads.scenario.store import load_scenario; "
+    code = ("import sys; import taichi_ads.view.animate as A, taichi_ads.view.render as R, taichi_ads.view.liveview, "
+            "taichi_ads.view.paths3d; from taichi_ads.scenario.store import load_scenario; "
             "R.FrameRenderer(load_scenario('town'), (64, 64), follow=True).render([[0, 0, 0, 0, 0]], [0], [0], 0); "
             "assert 'taichi' not in sys.modules, 'taichi imported'")
     subprocess.run([sys.executable, "-c", code], check=True)

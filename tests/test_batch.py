@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from taichi_ads import config, recordings
-from taichi_ads.evolve import RunJob, evolve, evolve_batch
-from taichi_ads.rundir import RunDir
+from taichi_ads import config
+from taichi_ads.files import recordings
+from taichi_ads.files.rundir import RunDir
+from taichi_ads.run.evolve import RunJob, evolve, evolve_batch
 
 from .test_evolve import history_without_timing
 

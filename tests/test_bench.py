@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from taichi_ads.bench import WALL_PARTS, format_table
+from taichi_ads.run.bench import WALL_PARTS, format_table
 
 from .conftest import REPO
 

@@ -12,10 +12,11 @@ import pytest
 from shapely.geometry import LineString, Point
 from shapely.ops import unary_union
 
-from taichi_ads import config, records
+from taichi_ads import config
 from taichi_ads.cli import main
-from taichi_ads.evolve import evolve
-from taichi_ads.rundir import RunDir
+from taichi_ads.files import records
+from taichi_ads.files.rundir import RunDir
+from taichi_ads.run.evolve import evolve
 from taichi_ads.scenario import store
 from taichi_ads.scenario.city import buffer_ways, city_parts
 from taichi_ads.scenario.osm import read_osm

@@ -206,7 +206,7 @@ def test_int_given_for_float_is_accepted_but_bool_is_not():
 
 def test_all_shipped_configs_are_valid():
     """Every run config loads, and every sweep file (configs/ and configs/thesis/) resolves all its runs."""
-    from taichi_ads.sweep import load_sweep
+    from taichi_ads.sweep.plan import load_sweep
     sweeps = 0
     for p in sorted([*(REPO / "configs").glob("*.yaml"), *(REPO / "configs" / "thesis").glob("*.yaml")]):
         data = yaml.safe_load(p.read_text())

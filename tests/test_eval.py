@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 import taichi as ti
 
-from taichi_ads import cli, config, records
-from taichi_ads.evolve import evolve
+from taichi_ads import cli, config
+from taichi_ads.files import records
+from taichi_ads.run.evolve import evolve
 from taichi_ads.ga import SEED_COPIES_GEN, PopulationFields, seed_from_driver
-from taichi_ads.rundir import RunDir
+from taichi_ads.files.rundir import RunDir
 from taichi_ads.scenario.spawns import route_spawns
 from taichi_ads.sim.episodes import EpisodeSet, aggregate
 from taichi_ads.sim.rollout import Rollout
@@ -193,7 +194,7 @@ def test_eval_reproduces_the_best_fitness_bit_for_bit(saved_run, tmp_path, capsy
 def test_repeated_evaluations_reuse_their_fields_and_give_what_fresh_ones_give(saved_run):
     """A process keeps an evaluation's fields (a sweep's eval block drives every run's best on the same
     test scenarios): other drivers, then the first again, give exactly the rows of fresh fields."""
-    from taichi_ads import evaluate
+    from taichi_ads.run import evaluate
     run = RunDir(saved_run)
     cfg = run.config()
     first = evaluate.saved_drivers(run, "top:3")
@@ -332,7 +333,7 @@ def test_init_from_refuses_another_network_shape_and_a_changed_source(saved_run,
 @pytest.mark.slow
 def test_a_sweep_with_an_eval_block_writes_each_runs_eval_and_the_train_test_matrix(tmp_path):
     import yaml
-    from taichi_ads.sweep import run_sweep_command
+    from taichi_ads.sweep.plan import run_sweep_command
     base = {"population": 8, "generations": 2, "episode": {"max_s": 6}, "record_best": False}
     path = tmp_path / "gen.yaml"
     town2 = str(tmp_path / "town2.yaml")
@@ -371,7 +372,7 @@ def test_a_sweep_with_an_eval_block_writes_each_runs_eval_and_the_train_test_mat
     ({"scenarios": ["town", "scenarios/town.yaml"]}, "eval.scenarios"),
 ])
 def test_a_bad_eval_block_names_its_key(tmp_path, block, key):
-    from taichi_ads.sweep import load_sweep
+    from taichi_ads.sweep.plan import load_sweep
     with pytest.raises(config.ConfigError) as e:
         load_sweep(None, data={"base": {}, "grid": {"population": [4]},
                                "eval": block})
@@ -450,7 +451,7 @@ def test_an_atomic_write_that_fails_names_the_file_not_its_temp_file(tmp_path):
 
 def test_the_eval_table_keeps_its_columns_under_a_long_scenario_name():
     """Issue 26, item 6: console tables misaligned on long names."""
-    from taichi_ads.evaluate import summary_table
+    from taichi_ads.run.evaluate import summary_table
     row = {"driver": 0, "route": 0, "spawn": 0, "fitness": 1.0, "progress_m": 10.0, "distance_m": 10.0,
            "time_s": 1.0, "end": "collided", "collisions": 1, "route_fraction": 0.1, "speeding_share": 0.0}
     rows = [{**row, "scenario": "a_very_long_scenario_name_from_somewhere"}, {**row, "scenario": "town"}]

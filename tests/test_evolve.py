@@ -9,10 +9,11 @@ import time
 import numpy as np
 import pytest
 
-from taichi_ads import config, records, recordings
+from taichi_ads import config
+from taichi_ads.files import records, recordings
 from taichi_ads.errors import ConfigError
-from taichi_ads.evolve import evolve
-from taichi_ads.rundir import RunDir
+from taichi_ads.run.evolve import evolve
+from taichi_ads.files.rundir import RunDir
 
 from .conftest import REPO
 
@@ -199,8 +200,8 @@ def test_rerunning_the_saved_config_reproduces_the_run(tmp_path):
 def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_path, monkeypatch):
     """With a long RECORDS_EVERY_S only generation 0's records and the last ones are written while the
     run goes; an interrupt writes everything done so far, so a resume still repeats the whole run."""
-    from taichi_ads import evolve as evolve_mod
-    from taichi_ads.reporters import Reporter
+    from taichi_ads.run import evolve as evolve_mod
+    from taichi_ads.run.reporters import Reporter
     monkeypatch.setattr(evolve_mod, "RECORDS_EVERY_S", 1e9)
     overrides = ["population=12", "generations=6", "episode.max_s=4", "record.every=1"]
     _, full, _ = run_in_process(tmp_path, "full", overrides)
@@ -229,9 +230,9 @@ def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_
 def test_an_interrupt_a_library_swallowed_still_stops_the_run_at_the_next_generation(tmp_path, monkeypatch):
     """Taichi's compiler catches every exception: a Ctrl-C landing there is remembered by the handler
     and stops the run before the next generation, with its records written."""
-    from taichi_ads import evolve as evolve_mod
+    from taichi_ads.run import evolve as evolve_mod
     from taichi_ads import interrupts
-    from taichi_ads.reporters import Reporter
+    from taichi_ads.run.reporters import Reporter
     monkeypatch.setattr(interrupts, "SEEN", [])
 
     class SwallowedCtrlC(Reporter):
@@ -253,7 +254,8 @@ def test_an_interrupt_a_library_swallowed_still_stops_the_run_at_the_next_genera
 def test_a_one_worker_sweep_stops_on_a_ctrl_c_that_taichis_import_swallowed(monkeypatch):
     """--workers 1 starts Taichi in the sweep's own process: an interrupt swallowed there stops the
     sweep before its first batch (it ran on for ever in CI, 2026-12-21)."""
-    from taichi_ads import executors, interrupts, runtime
+    from taichi_ads.sweep import executors
+    from taichi_ads import interrupts, runtime
     monkeypatch.setattr(interrupts, "SEEN", [])
 
     def init_hit_by_ctrl_c(arch, threads=None):

@@ -91,7 +91,7 @@ def test_follower_law_by_hand():
 @pytest.mark.parametrize("name", ["town", "town_junctions"])
 @pytest.mark.slow
 def test_follower_laps_the_built_in_routes_without_a_collision(name):
-    from taichi_ads.evaluate import evaluate
+    from taichi_ads.run.evaluate import evaluate
     from taichi_ads.sim.policy import genome_size
     cfg = H.cfg(policy="follower", episode={"max_s": 150.0})
     sc = load_scenario(name)

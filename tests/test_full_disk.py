@@ -7,7 +7,8 @@ import os
 
 import pytest
 
-from taichi_ads import cli, records
+from taichi_ads import cli
+from taichi_ads.files import records
 
 SMALL = ["--set", "population=20", "--set", "episode.max_s=6", "--set", "checkpoint_every=1", "--quiet"]
 

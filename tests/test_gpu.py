@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from taichi_ads.records import TIMING_COLUMNS
+from taichi_ads.files.records import TIMING_COLUMNS
 
 from .conftest import REPO
 

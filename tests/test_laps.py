@@ -8,8 +8,9 @@ import sys
 
 import pytest
 
-from taichi_ads import cli, records
-from taichi_ads.rundir import RunDir
+from taichi_ads import cli
+from taichi_ads.files import records
+from taichi_ads.files.rundir import RunDir
 
 from .conftest import REPO
 

@@ -5,7 +5,8 @@ import sys
 
 import pytest
 
-from taichi_ads import config, memory
+from taichi_ads import config
+from taichi_ads.run import memory
 from taichi_ads.errors import ConfigError
 
 from .conftest import REPO

@@ -10,7 +10,7 @@ import pytest
 
 from taichi_ads import config
 from taichi_ads.errors import ConfigError
-from taichi_ads.rundir import LOCK_FILE, RunDir
+from taichi_ads.files.rundir import LOCK_FILE, RunDir
 
 from .conftest import REPO
 
@@ -109,7 +109,7 @@ def test_a_users_own_name_and_config_are_not_taken_for_a_killed_start(tmp_path):
 
 def test_temp_files_of_killed_writes_go_from_recordings_and_analysis_too(tmp_path):
     """Issue 26, item 13: only the top level was cleaned."""
-    from taichi_ads.rundir import lock_directory, unlock_directory
+    from taichi_ads.files.rundir import lock_directory, unlock_directory
     d = tmp_path / "run"
     stale = [d / ".history.csv.a1.tmp", d / "recordings" / ".gen_000003.npz.b2.tmp", d / "analysis" / ".report.md.c3.tmp"]
     for p in stale:

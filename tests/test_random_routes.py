@@ -158,8 +158,8 @@ def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_s
     import csv
 
     from taichi_ads import config
-    from taichi_ads.evolve import RunJob, evolve, evolve_batch
-    from taichi_ads.rundir import RunDir
+    from taichi_ads.run.evolve import RunJob, evolve, evolve_batch
+    from taichi_ads.files.rundir import RunDir
     from taichi_ads.sim.episodes import sample_routes
 
     from .test_evolve import history_without_timing
@@ -179,7 +179,7 @@ def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_s
         assert (a / "history_by_episode.csv").read_text() == (b / "history_by_episode.csv").read_text()
         with open(a / "history_by_episode.csv", newline="") as f:
             rows = list(csv.DictReader(f))
-        from taichi_ads import recordings
+        from taichi_ads.files import recordings
         for g in range(4):  # each generation drove the routes its (seed, generation) draws, 2 spawns each
             got = [int(r["route"]) for r in rows if int(r["generation"]) == g]
             assert got == [r for r in sample_routes(6, 2, cfg.seed, g, 0) for _ in range(2)]

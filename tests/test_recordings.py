@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import yaml
 
-from taichi_ads import config, recordings
+from taichi_ads import config
 from taichi_ads.errors import ConfigError
+from taichi_ads.files import recordings
 
 
 def recording(poses, steps, generation=3):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from taichi_ads import records
+from taichi_ads.files import records
 
 
 def test_atomic_write_leaves_old_file_when_writing_fails(tmp_path, monkeypatch):

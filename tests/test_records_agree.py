@@ -5,8 +5,9 @@ import sys
 
 import pytest
 
-from taichi_ads import config, records
-from taichi_ads.sweep import SweepRun, run_status
+from taichi_ads import config
+from taichi_ads.files import records
+from taichi_ads.sweep.plan import SweepRun, run_status
 
 from .conftest import REPO
 from .test_evolve import history_without_timing, run_in_process

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from taichi_ads import cli, config
-from taichi_ads.rundir import RunDir
+from taichi_ads.files.rundir import RunDir
 from taichi_ads.scenario.store import load_scenario
 
 from .conftest import osm_dir

@@ -8,10 +8,12 @@ import io
 import numpy as np
 import pytest
 
-from taichi_ads import config, executors, records
+from taichi_ads import config
 from taichi_ads.cli import main
 from taichi_ads.errors import ConfigError
-from taichi_ads.rundir import RunDir
+from taichi_ads.files import records
+from taichi_ads.files.rundir import RunDir
+from taichi_ads.sweep import executors
 
 CFG = config.resolve({}, ["population=4", "generations=5", "record_best=true"])
 
@@ -254,7 +256,7 @@ def test_plot_draws_a_good_run(run, capsys):
 
 
 def test_replay_frames_the_route_and_paths_or_the_whole_map(run, tmp_path, capsys):
-    from taichi_ads.plots import REPLAY_MARGIN_M, replay_frame
+    from taichi_ads.analysis.plots import REPLAY_MARGIN_M, replay_frame
     from taichi_ads.scenario.store import load_scenario
     town = load_scenario("town")
     path = np.array([[500.0, 30.0, 0, 0, 0], [520.0, 40.0, 0, 0, 0]])  # a car that left the map east

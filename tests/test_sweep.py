@@ -6,10 +6,12 @@ import shutil
 import pytest
 import yaml
 
-from taichi_ads import config, evolve as evolve_mod, records
+from taichi_ads import config
+from taichi_ads.run import evolve as evolve_mod
+from taichi_ads.files import records
 from taichi_ads.errors import ConfigError
-from taichi_ads.rundir import RunDir
-from taichi_ads.sweep import load_sweep, point_name, run_sweep_command
+from taichi_ads.files.rundir import RunDir
+from taichi_ads.sweep.plan import load_sweep, point_name, run_sweep_command
 
 from .conftest import REPO
 
@@ -286,7 +288,7 @@ def test_a_batched_sweep_gives_the_histories_of_one_run_at_a_time(tmp_path):
 
 
 def test_batch_sizes_follow_the_option_and_keep_unlike_runs_apart():
-    from taichi_ads.sweep import Task, make_batches, parse_batch
+    from taichi_ads.sweep.plan import Task, make_batches, parse_batch
     tasks = [Task(f"r{k}", "x", k, {}, f"d{k}", False, batch_key="AB"[k % 2]) for k in range(10)]
     assert [len(b) for b in make_batches(tasks, parse_batch("off"), 2, {})] == [1] * 10
     assert [[t.name for t in b] for b in make_batches(tasks, parse_batch("3"), 2, {})] == [

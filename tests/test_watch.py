@@ -10,8 +10,8 @@ import pytest
 import trimesh
 from PIL import Image, ImageSequence
 
-from taichi_ads import render
-from taichi_ads.rundir import RunDir
+from taichi_ads.files.rundir import RunDir
+from taichi_ads.view import render
 
 from .conftest import REPO
 from .test_evolve import history_without_timing
@@ -85,7 +85,7 @@ def test_glb_holds_the_road_and_the_paths_at_their_heights(recorded_run, tmp_pat
     mesh = scene.geometry["path_gen2_rank0"].copy()
     mesh.apply_transform(scene.graph.get("path_gen2_rank0")[0])  # as a viewer places it
     # glTF is y-up: the ribbon's height is its y, the recorded z lifted by RIBBON_LIFT_M
-    from taichi_ads.paths3d import RIBBON_LIFT_M
+    from taichi_ads.view.paths3d import RIBBON_LIFT_M
     heights = np.unique(np.round(mesh.vertices[:, 1], 3))
     assert np.allclose(heights.min(), path[:, 2].min() + RIBBON_LIFT_M, atol=0.02)
     # the ribbon follows the path: x and -y of the glTF frame are the map's x and y
@@ -151,7 +151,7 @@ def test_live_view_draws_cars_and_hud_and_changes_no_result(recorded_run, tmp_pa
 
 
 def test_a_ribbon_climbs_a_bridge_with_its_path():
-    from taichi_ads.paths3d import RIBBON_LIFT_M, RIBBON_WIDTH_M, ribbon
+    from taichi_ads.view.paths3d import RIBBON_LIFT_M, RIBBON_WIDTH_M, ribbon
     s = np.linspace(0.0, 100.0, 401)
     z = 6.0 * np.sin(np.pi * s / 100.0)  # up over a 6 m bridge and down again
     path = np.stack([s, 0.2 * s, z], axis=1)

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from taichi_ads import cli, config
-from taichi_ads.rundir import RunDir
+from taichi_ads.files.rundir import RunDir
 
 REPO = Path(__file__).resolve().parent.parent
 SMALL = ["--set", "population=8", "--set", "episode.max_s=4", "--quiet"]

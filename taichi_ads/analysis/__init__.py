@@ -11,6 +11,7 @@
 | `reference` | the thesis's reported numbers and Kendall's tau against them |
 | `tables` | runs.csv, table.md / table.csv |
 | `figures` | every PNG: one run's (`taichi-ads plot`, `replay`, `eval --plot`) and a sweep's |
+| `plots` | one run's figures under the names the CLI and `view.animate` import (from `figures`) |
 | `generalisation` | the train x test matrix of a sweep with an `eval` block |
 | `report` | `analyze`: the files and report.md |
 | `forked` | a part of `analyze` drawn in a forked child on a second core meanwhile |

@@ -23,9 +23,9 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .. import records  # noqa: E402
+from ..files import records  # noqa: E402
 from ..errors import ConfigError  # noqa: E402
-from ..rundir import RunDir  # noqa: E402
+from ..files.rundir import RunDir  # noqa: E402
 from .load import SELECTIONS  # noqa: E402
 from .resample import N_BOOT, bootstrap_band  # noqa: E402
 

@@ -12,7 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from .. import methods, records
+from .. import methods
+from ..files import records
 from . import stats
 from .load import SELECTIONS
 from .stats import METHOD_WORDS, describe_fit, f3 as _f3, fmt_p as _fmt_p, holm, polynomial_fits

@@ -3,7 +3,7 @@
 Everything comes from the run files a sweep leaves (config.yaml and history.csv through RunDir,
 optionally DIR/sweep.yaml); nothing is re-simulated. Several sweep directories pool into one `Sweep`
 (the thesis's appendix 4 pools its three cities), the scenario then one more factor. Imports
-`config`, `records`, `rundir`, `errors`; never Taichi.
+`config`, `files.records`, `files.rundir`, `errors`; never Taichi.
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .. import config, methods, records
+from .. import config, methods
 from ..errors import ConfigError
-from ..rundir import RunDir
+from ..files import records
+from ..files.rundir import RunDir
 
 # the selection methods, from the one table of GA methods
 SELECTIONS: tuple[str, ...] = tuple(methods.SELECTIONS)

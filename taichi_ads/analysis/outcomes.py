@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-from .. import records
+from ..files import records
 
 RATES = ("success", "crash", "stalled", "timeout", "wrong_way")
 END_OF_RATE = {"crash": "collided", "stalled": "stalled", "timeout": "timed_out", "wrong_way": "wrong_way"}

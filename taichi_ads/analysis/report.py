@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import records
 from ..errors import ConfigError
+from ..files import records
 from . import effects as fx
 from . import figures, generalisation, hypotheses, plateaus, reference, tables
 from .forked import Forked

@@ -28,7 +28,7 @@ import yaml
 
 from .. import __version__
 from ..errors import ScenarioError
-from ..records import write_atomic
+from ..files.records import write_atomic
 
 DEFAULT_ENDPOINT = "https://overpass-api.de/api/interpreter"  # public; never contacted by the tests
 MAX_BBOX_AREA_DEG2 = 0.25  # largest bbox [square degrees]: about 50 x 50 km, already a big download

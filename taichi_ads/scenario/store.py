@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..config import GENERATED_PREFIX, OSM_PREFIX, inline_spec
 from ..errors import ScenarioError
-from ..records import write_atomic
+from ..files.records import write_atomic
 from . import cities
 from .core import Scenario
 from .paths import SCENARIO_DIR, cache_dir

@@ -2,7 +2,7 @@
 
 A run's drivers are driven with the run's own vehicle, sensors, network, inputs, episode rules and
 fitness formula; every driver is a car of one batch per scenario (an `EpisodeSet`), so K spawns x
-D drivers cost one population-wide simulation. Joins `rundir`, `scenario` and `sim`; never `ga/`
+D drivers cost one population-wide simulation. Joins `files.rundir`, `scenario` and `sim`; never `ga/`
 except to make generation 0 of an --init-from run.
 """
 
@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import records
-from .config import InitFromConfig, RunConfig
-from .errors import ConfigError, UserError
-from .rundir import RunDir
-from .scenario.spawns import MAX_SPAWNS
+from ..config import InitFromConfig, RunConfig
+from ..errors import ConfigError, UserError
+from ..files import records
+from ..files.rundir import RunDir
+from ..scenario.spawns import MAX_SPAWNS
 
 END_ORDER = ("route_end", "timed_out", "stalled", "collided", "wrong_way")
 
@@ -47,7 +47,7 @@ def saved_drivers(run: RunDir, which: str) -> np.ndarray:
     kind, k = parse_drivers(which)
     cfg = run.config()
     if kind == "follower":  # the reference driver ignores the genome it is given
-        from .sim.policy import genome_size
+        from ..sim.policy import genome_size
         return np.zeros((1, genome_size(cfg.layer_sizes)), np.float32)
     if kind == "best":
         best = run.best()
@@ -84,8 +84,8 @@ EVAL_SETS_KEPT = 8  # distinct evaluations a process keeps (each also holds its 
 def _eval_fields(cfg: RunConfig, scenarios, n_drivers: int, n_weights: int, spawns: int, max_routes=None):
     import taichi as ti
 
-    from . import runtime
-    from .sim.episodes import EpisodeSet
+    from .. import runtime
+    from ..sim.episodes import EpisodeSet
 
     key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_drivers, n_weights, spawns, max_routes)
     return runtime.kept(_EVAL_FIELDS, key, lambda: (
@@ -102,8 +102,8 @@ def evaluate(cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spaw
              max_routes: int | None = None) -> list[dict]:
     """One row per (driver, scenario, route, spawn), in that order; needs Taichi initialised. Under
     `policy: follower` the rows' driver is "follower"."""
-    from .config import scenario_label
-    from .scenario.store import load_scenario
+    from ..config import scenario_label
+    from ..scenario.store import load_scenario
 
     return evaluate_loaded(cfg, genomes, [(scenario_label(ref), load_scenario(ref)) for ref in scenario_refs],
                            spawns, max_routes)
@@ -113,7 +113,7 @@ def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns
                     max_routes: int | None = None) -> list[dict]:
     """`evaluate` on scenarios already loaded: [(name, Scenario)]; max_routes: the first this many
     routes of each (default all)."""
-    from .sim.vehicles import END_NAMES
+    from ..sim.vehicles import END_NAMES
 
     genomes = np.asarray(genomes, np.float32)
     n = len(genomes)

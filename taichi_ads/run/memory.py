@@ -10,8 +10,8 @@ what cannot fit, not an accounting. No Taichi.
 
 from __future__ import annotations
 
-from .config import RunConfig
-from .errors import ConfigError
+from ..config import RunConfig
+from ..errors import ConfigError
 
 TAICHI_BASE_BYTES = 240e6  # the process with Taichi started and a town run's kernels compiled, measured (VmHWM) [B]
 VIRTUAL_EXTRA_BYTES = 2.0e9  # address space Taichi, LLVM and the thread stacks reserve beyond what is used [B]

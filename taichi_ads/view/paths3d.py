@@ -13,9 +13,9 @@ import numpy as np
 import trimesh
 from matplotlib import colormaps
 
-from . import records
-from .errors import ConfigError
-from .scenario.export import ROAD_RGBA, Y_UP
+from ..errors import ConfigError
+from ..files import records
+from ..scenario.export import ROAD_RGBA, Y_UP
 
 RIBBON_WIDTH_M = 1.2
 RIBBON_LIFT_M = 0.3  # above the recorded car height, so the road never hides the path

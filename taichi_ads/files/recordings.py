@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ConfigError
 from . import records
-from .errors import ConfigError
 
 FOLDER = "recordings"
 END_NAMES = ("driving", "collided", "stalled", "timed_out", "route_end", "wrong_way")  # = sim.vehicles.END_NAMES

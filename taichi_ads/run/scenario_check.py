@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import RunConfig
-from .scenario.core import Scenario
-from .scenario.route_check import CHECKS, UNITS, RouteCheck, check_route
-from .scenario.route_check import CLEARANCE_M, LEVEL_TOL_M, MAX_GRADE, START_CLEARANCE_M
-from .scenario.explore import MAX_TURN_DEG
+from ..config import RunConfig
+from ..scenario.core import Scenario
+from ..scenario.route_check import CHECKS, UNITS, RouteCheck, check_route
+from ..scenario.route_check import CLEARANCE_M, LEVEL_TOL_M, MAX_GRADE, START_CLEARANCE_M
+from ..scenario.explore import MAX_TURN_DEG
 
 FOLLOWER_MIN_SPEED_MPS = 2.0  # the follower's drive may last route length / this + FOLLOWER_SLACK_S [s]
 FOLLOWER_SLACK_S = 30.0
@@ -66,7 +66,7 @@ def follower_drives(base: RunConfig, name: str, sc: Scenario) -> FollowerDrive:
     """The follower from the route's own spawn: completed means the route's end (open) or a lap (loop),
     with no wall touched."""
     from .evaluate import evaluate_loaded
-    from .sim.policy import genome_size
+    from ..sim.policy import genome_size
 
     cfg = follower_config(base, sc)
     row = evaluate_loaded(cfg, np.zeros((1, genome_size(cfg.layer_sizes)), np.float32), [(name, sc)], 1)[0]

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 from PIL import ImageDraw
 
-from .errors import UserError
-from .recordings import ranking
-from .reporters import Generation, Reporter
+from ..errors import UserError
+from ..files.recordings import ranking
+from ..run.reporters import Generation, Reporter
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # before pygame is first imported
 

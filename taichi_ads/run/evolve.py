@@ -1,4 +1,4 @@
-"""The generation loop: evaluate every car, record, breed, checkpoint. The only module that joins sim/ and ga/.
+"""The generation loop: evaluate every car, record, breed, checkpoint. In run/, the layer that joins sim/ and ga/.
 
 One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed;
 reporters (progress lines, recordings, live views) are called at fixed points of it.
@@ -28,17 +28,18 @@ from typing import Sequence
 
 import numpy as np
 
-from . import interrupts, records, recordings, runtime
-from .config import RunConfig, scenario_label
-from .errors import ConfigError
-from .ga import breed, seed_from_driver
-from .ga.population import PopulationFields
+from .. import interrupts, runtime
+from ..config import RunConfig, scenario_label
+from ..errors import ConfigError
+from ..files import records, recordings
+from ..files.rundir import RunDir, lock_directory, unlock_directory
+from ..ga import breed, seed_from_driver
+from ..ga.population import PopulationFields
+from ..scenario.store import load_scenario
+from ..sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, run_stats
+from ..sim.policy import genome_size
 from .memory import check as check_memory
 from .reporters import Generation, Recorder, Reporter
-from .rundir import RunDir, lock_directory, unlock_directory
-from .scenario.store import load_scenario
-from .sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, run_stats
-from .sim.policy import genome_size
 
 RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
 

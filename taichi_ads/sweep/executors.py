@@ -1,6 +1,6 @@
-"""Executors for sweeps: run batches of `sweep.Task`s and yield (task, outcome) as each run finishes.
+"""Executors for sweeps: run batches of `plan.Task`s and yield (task, outcome) as each run finishes.
 
-A batch is a list of runs simulated together (`evolve.evolve_batch`): one car launch and one GA launch
+A batch is a list of runs simulated together (`run.evolve.evolve_batch`): one car launch and one GA launch
 serve all of them, and each run's records equal the run made alone. A batch of one is a run on its own.
 An outcome is {"ok": True, "summary": dict, "wall_s": s} or {"ok": False, "error": one line, "wall_s": s}.
 A run's exception is caught where it ran and becomes its error line, so one bad run never stops the others.
@@ -26,9 +26,10 @@ import uuid
 from pathlib import Path
 from typing import Iterator
 
-from . import interrupts, records
-from .errors import ConfigError, UserError
-from .rundir import RunDir, lock_directory, unlock_directory
+from .. import interrupts
+from ..errors import ConfigError, UserError
+from ..files import records
+from ..files.rundir import RunDir, lock_directory, unlock_directory
 
 INSTALL_DASK = "pip install 'taichi-ads[distributed]'"
 RUNS_PER_WORKER = 50  # batches a local worker process makes before a fresh one takes over
@@ -44,8 +45,8 @@ def _error_line(exc: BaseException) -> str:
 def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
     """Run one batch of tasks in this process (Taichi must be started); an outcome per task, in order.
     Never raises for a run's own errors; Ctrl-C or SIGTERM checkpoints every run, then KeyboardInterrupt."""
-    from . import config as config_mod
-    from . import evolve as evolve_mod
+    from .. import config as config_mod
+    from ..run import evolve as evolve_mod
 
     t0 = time.perf_counter()
     outcomes: list = [None] * len(tasks)
@@ -91,7 +92,7 @@ def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
 
 def _evaluate_best(run_dir: Path, spec: dict) -> None:
     """The finished run's best driver on the sweep's test scenarios: its eval.csv."""
-    from . import evaluate
+    from ..run import evaluate
     run = RunDir(run_dir)
     rows = evaluate.evaluate(run.config(), evaluate.saved_drivers(run, "best"), spec["scenarios"], spec["spawns"])
     records.write_atomic(run.file("eval.csv"), evaluate.eval_csv(rows))
@@ -143,7 +144,7 @@ def _init_local_worker(threads: int, arch: str = "cpu", parent: int | None = Non
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
     _die_with(parent if parent is not None else os.getppid())
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the sweep, which stops its workers
-    from . import runtime
+    from .. import runtime
     runtime.init(arch, threads=threads)
     _worker_threads, _worker_arch = threads, arch
 
@@ -175,7 +176,7 @@ def run_local(batches, workers: int, scheduler: str | None = None, arch: str = "
     share = max(1, (os.cpu_count() or 1) // n)
     share = min(share, threads) if threads else share
     if n == 1:
-        from . import runtime
+        from .. import runtime
         runtime.init(arch, threads)  # keeps the threads of a runtime already started
         interrupts.check()  # Ctrl-C while Taichi imported, which its catch-all handlers swallow
         for batch in batches:
@@ -243,7 +244,7 @@ def run_dask_batch(tasks, files: list[dict], threads_by_host: dict, arch: str = 
         os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
         from dataclasses import replace
 
-        from . import runtime
+        from .. import runtime
         threads = _threads_here(threads_by_host)
         if max_threads:
             threads = min(threads, max_threads) if threads else max_threads

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import config as config_mod
+from .. import config as config_mod
+from ..config import RunConfig
+from ..errors import ConfigError
 from . import records, recordings
-from .config import RunConfig
-from .errors import ConfigError
 
 # What reading a damaged record can raise: a bad cell or JSON (ValueError, UnicodeDecodeError too), a
 # value of the wrong shape (TypeError), a truncated or overwritten .npz/.npy, a folder where a file belongs.

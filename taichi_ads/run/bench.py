@@ -15,12 +15,12 @@ import time
 
 import taichi as ti
 
-from . import runtime
-from .config import RunConfig
-from .ga.population import PopulationFields
-from .scenario.core import Scenario
-from .sim.episodes import EpisodeSet
-from .sim.policy import genome_size
+from .. import runtime
+from ..config import RunConfig
+from ..ga.population import PopulationFields
+from ..scenario.core import Scenario
+from ..sim.episodes import EpisodeSet
+from ..sim.policy import genome_size
 
 WARMUP_STEPS = 50  # steps of the untimed first run, which compiles the kernels (or loads them from the cache)
 REPEATS = 3  # timed runs per population; the fastest is reported

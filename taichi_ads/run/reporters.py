@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from . import recordings
+from ..files import recordings
 
 
 @dataclass

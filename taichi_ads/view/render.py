@@ -12,8 +12,8 @@ from functools import lru_cache
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from .recordings import END_NAMES
-from .scenario.core import Scenario
+from ..files.recordings import END_NAMES
+from ..scenario.core import Scenario
 
 CAR_SIZE_M = (4.5, 1.8)  # body length, width [m] (= the config's car defaults)
 MIN_CAR_PX = 10.0  # a car is drawn at least this long, so it shows on a zoomed-out city map [px]

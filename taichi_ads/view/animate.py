@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from . import records
-from .errors import ConfigError
-from .recordings import Recording
+from ..errors import ConfigError
+from ..files import records
+from ..files.recordings import Recording
+from ..scenario.core import Scenario
 from .render import CAR_SIZE_M, FrameRenderer, RaySpec
-from .scenario.core import Scenario
 from .video import MAX_FPS, Mp4Writer, writer_for
 
 TITLE_S = 1.5  # a title card before each recording [s]
@@ -172,7 +172,7 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
 
     rows = [chosen_rows(rec, k) for rec in recordings]
     fps = default_fps(recordings, rows, speed, out.suffix.lower()) if fps is None else float(fps)
-    from . import plots  # matplotlib.pyplot: only when animating, never for the live window
+    from ..analysis import plots  # matplotlib.pyplot: only when animating, never for the live window
     paths = [rec.path(int(i)) for rec, rs in zip(recordings, rows) for i in rs]
     frame = plots.replay_frame(scenario, paths, extent)
     def on_route(rec):  # the scenario with the route the recording's cars drove

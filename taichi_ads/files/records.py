@@ -57,7 +57,7 @@ def write_atomic(path: Path, data: bytes | str) -> None:
 def check_output_file(path, key: str = "--out") -> Path:
     """A file a command will write, checked before the work that makes it: a name (not ""), not a
     folder, under a folder that exists or can be made and can be written. ConfigError otherwise."""
-    from .errors import ConfigError
+    from ..errors import ConfigError
     if path is None or str(path).strip() == "":
         raise ConfigError("expected a file name, got ''", key=key)
     path = Path(path)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from PIL import GifImagePlugin, Image, ImageChops
 
-from .errors import ConfigError
+from ..errors import ConfigError
 
 from .render import gif_palette
 

@@ -5,7 +5,8 @@ A sweep file holds `base` (a config file, relative to the sweep file, or an inli
 `seeds` (a list) or `replicates` (N seeds: base seed + 0..N-1), and an optional `name`.
 Each run is one normal run in DIR/runs/<name>-s<seed>/. Everything is validated before anything
 starts; a re-run on the same DIR skips finished runs and resumes unfinished ones.
-The runs themselves go to an executor (executors.py). Imports config, errors, records, rundir; never Taichi.
+The runs themselves go to an executor (executors.py). Imports config, errors, files.records, files.rundir;
+never Taichi.
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ from typing import Any, Callable
 
 import yaml
 
-from . import config as config_mod
-from . import records
-from .config import RunConfig
-from .errors import ConfigError
-from .rundir import RunDir, lock_directory
+from .. import config as config_mod
+from ..config import RunConfig
+from ..errors import ConfigError
+from ..files import records
+from ..files.rundir import RunDir, lock_directory
 
 SWEEP_KEYS = {
     "name": "sweep name, used for the default output folder (default: the file name)",
@@ -289,13 +290,13 @@ def _eval_spec(data: dict, file: str) -> dict | None:
     if config_mod.shared_label(scen):
         raise ConfigError("two scenarios would share a name in eval.csv (a path counts by its file stem)",
                           file=file, key="eval.scenarios")
-    from .scenario.spawns import MAX_SPAWNS
+    from ..scenario.spawns import MAX_SPAWNS
     spawns = spec.get("spawns", 1)
     if isinstance(spawns, bool) or not isinstance(spawns, int) or not 1 <= spawns <= MAX_SPAWNS:
         raise ConfigError(f"expected a whole number 1 to {MAX_SPAWNS}, got {spawns!r}", file=file,
                           key="eval.spawns")
-    from .errors import ScenarioError
-    from .scenario.store import check_scenario_ref
+    from ..errors import ScenarioError
+    from ..scenario.store import check_scenario_ref
     for ref in scen:
         try:
             check_scenario_ref(ref)
@@ -319,8 +320,8 @@ def _resolve_named(base_data: dict, overrides: dict, file: str, key: str | None,
 
 
 def _check_scenarios(runs: list[SweepRun], file: str) -> None:
-    from .errors import ScenarioError
-    from .scenario.store import check_scenario_ref
+    from ..errors import ScenarioError
+    from ..scenario.store import check_scenario_ref
     for ref in dict.fromkeys(ref for r in runs for ref in r.config.scenarios):
         try:
             check_scenario_ref(ref)
@@ -575,7 +576,7 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
     print_fn(f"sweep {sweep.name}: {progress.done + n_done}/{len(steps)} runs done, {failed} failed"
              f"{f' ({len(unreadable)} unreadable)' if unreadable else ''}, "
              f"{_clock(time.perf_counter() - progress.started)}. Results in {out}")
-    from .analysis import analyze
+    from ..analysis import analyze
     try:  # the analysis of whatever finished, failed runs or not
         print_fn(f"sweep {sweep.name}: analysis in {analyze(out)}")
     except ConfigError as exc:
