@@ -3,18 +3,21 @@
 Imports point one way: the floor -> files/ -> scenario/ -> sim/ | ga/ -> run/ -> sweep/ | view/ | analysis/
 -> the command line. Three rules a newcomer can keep in mind: only run/ (and the layers above it) joins
 sim/ and ga/; files/ never imports Taichi; the floor imports nothing above it. files/ sits below
-scenario/ because the scenario store writes its cache through `files.records.write_atomic`.
+scenario/ because the scenario store writes its cache through `files.records.write_atomic`. The README's
+Python example imports three old paths, kept as re-exports that nothing inside the package uses.
 """
 
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "taichi_ads"
 
 FLOOR = {"__init__", "config", "errors", "methods", "rng", "runtime", "interrupts"}  # top-level modules
 TOP = {"cli", "entry", "__main__"}  # the command line: `entry` imports `cli`, which imports every layer
+SHIMS = {"evolve": "run.evolve", "reporters": "run.reporters", "rundir": "files.rundir"}  # the README's paths
 SUBPACKAGES = {"files", "scenario", "sim", "ga", "run", "sweep", "view", "analysis"}
 RANK = {"floor": 0, "files": 1, "scenario": 2, "sim": 3, "ga": 3, "run": 4, "sweep": 5, "view": 5, "analysis": 5,
         "top": 6}
@@ -42,7 +45,7 @@ def layer(module: str) -> str:
         return "floor"  # the package's own __init__
     if len(parts) == 2 and parts[1] in FLOOR:
         return "floor"
-    if len(parts) == 2 and parts[1] in TOP:
+    if len(parts) == 2 and (parts[1] in TOP or parts[1] in SHIMS):
         return "top"
     if parts[1] in SUBPACKAGES:
         return parts[1]
@@ -167,3 +170,33 @@ def test_the_checks_catch_each_violation():
     bad = taichi_importers(broken, TAICHI_FREE)
     assert any(b.startswith("taichi_ads.files.records imports Taichi (") for b in bad)
     assert any("through taichi_ads.runtime" in b for b in bad if b.startswith("taichi_ads.files.recordings"))
+
+
+def test_nothing_in_the_package_imports_through_the_readme_shims():
+    shims = {f"taichi_ads.{name}" for name in SHIMS}
+    assert [f"{module}:{line} imports {name}" for module, found in imports(package_sources()).items()
+            for name, line in found if name in shims] == []
+
+
+def test_the_readme_shims_only_re_export():
+    sources = package_sources()
+    for name, home in SHIMS.items():
+        body = ast.parse(sources[f"taichi_ads.{name}"]).body
+        doc, imported, listed = body
+        assert isinstance(doc, ast.Expr) and isinstance(doc.value, ast.Constant)
+        assert isinstance(imported, ast.ImportFrom) and imported.level == 1 and imported.module == home
+        assert isinstance(listed, ast.Assign) and listed.targets[0].id == "__all__"
+        assert ast.literal_eval(listed.value) == [a.name for a in imported.names]
+
+
+def test_the_readme_python_example_imports_the_package_objects():
+    readme = (PACKAGE.parent / "README.md").read_text()
+    example = re.search(r"```python\n(.*?)```", readme[readme.index("Your own, from Python"):], re.S).group(1)
+    lines = [ln for ln in example.splitlines() if ln.startswith(("from ", "import "))]
+    assert "from taichi_ads.evolve import evolve" in lines and "from taichi_ads.rundir import RunDir" in lines
+    names: dict = {}
+    exec("\n".join(lines), names)
+    from taichi_ads.files.rundir import RunDir
+    from taichi_ads.run.evolve import evolve
+    from taichi_ads.run.reporters import Reporter
+    assert (names["evolve"], names["Reporter"], names["RunDir"]) == (evolve, Reporter, RunDir)
