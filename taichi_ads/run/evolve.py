@@ -1,0 +1,417 @@
+"""The generation loop: evaluate every car, record, breed, checkpoint. In run/, the layer that joins sim/ and ga/.
+
+One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed;
+reporters (progress lines, recordings, live views) are called at fixed points of it.
+A checkpoint holds the bred population, so a resumed run repeats the uninterrupted one exactly.
+A run's files (history, best, recordings, checkpoint, together) are written at most every
+RECORDS_EVERY_S and at its end or interruption: a generation of 20 cars takes tens of milliseconds,
+and writing every one of them cost a quarter of a thesis run. A killed run redoes the few seconds
+since its last records, to the same results.
+
+The loop drives a batch of runs as one simulation (`evolve_batch`): runs sharing scenarios, cars,
+sensors, episodes, network shape and population (`RunConfig.batch_key`) put their cars into the same
+launches and breed in the same GA launches, each with its own settings, seed and generation. A car
+reads only its own state and a run's GA only its own rows, so every run's records equal those of the
+run made alone (`evolve` is a batch of one). Each run keeps its own directory, checkpoints and resume.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import signal
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .. import interrupts, runtime
+from ..config import RunConfig, scenario_label
+from ..errors import ConfigError
+from ..files import records, recordings
+from ..files.rundir import RunDir, lock_directory, unlock_directory
+from ..ga import breed, seed_from_driver
+from ..ga.population import PopulationFields
+from ..scenario.store import load_scenario
+from ..sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, run_stats
+from ..sim.policy import genome_size
+from .memory import check as check_memory
+from .reporters import Generation, Recorder, Reporter
+
+RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
+
+
+@dataclass
+class RunState:
+    """What the loop carries between generations (all NumPy or plain values)."""
+
+    history: list[dict] = field(default_factory=list)
+    best_genome: np.ndarray | None = None
+    best_fitness: float = -np.inf
+    best_generation: int = -1
+    wall_s: float = 0.0
+    episode_history: list[dict] = field(default_factory=list)  # rows of history_by_episode.csv
+
+
+class Interrupted(Exception):
+    """Ctrl-C or SIGTERM arrived; the checkpoint of the last finished generation is on disk."""
+
+
+def _on_main_thread() -> bool:
+    """Python lets only the main thread install signal handlers (a dask worker runs tasks on others)."""
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextlib.contextmanager
+def _interrupts_deferred():
+    """Hold SIGINT/SIGTERM while records are written, then raise once they are safe."""
+    if not _on_main_thread():
+        yield
+        return
+    pending = []
+
+    def hold(signum, frame):
+        pending.append(signum)
+
+    old = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if pending:
+            raise KeyboardInterrupt
+
+
+def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
+           reporters: Sequence[Reporter] = (), threads: int | None = None, arch: str = "cpu",
+           initial_genomes: np.ndarray | None = None, initial_driver: np.ndarray | None = None) -> dict:
+    """Run (or continue) an evolution in `out_dir`; returns the summary written to summary.json.
+
+    reporters: progress lines, live views, your own (see `reporters`); the recorder is always on.
+    A new run's generation 0 (`--init-from`): initial_genomes (population, n_weights) as they are, or
+    initial_driver (n_weights,) unchanged plus mutated copies; else random genomes.
+    """
+    job = RunJob(cfg, name, Path(out_dir), resume, tuple(reporters), initial_genomes, initial_driver)
+    outcome = evolve_batch([job], threads=threads, arch=arch)[0]
+    if isinstance(outcome, BaseException):
+        raise outcome
+    return outcome
+
+
+@dataclass
+class RunJob:
+    """One run of a batch: what `evolve` is given for it."""
+
+    cfg: RunConfig
+    name: str
+    out_dir: Path
+    resume: bool = False
+    reporters: Sequence[Reporter] = ()
+    initial_genomes: np.ndarray | None = None
+    initial_driver: np.ndarray | None = None
+
+
+def evolve_batch(jobs: Sequence[RunJob], threads: int | None = None, arch: str = "cpu") -> list:
+    """Run (or continue) every job as one simulation; returns, per job, its summary or the exception
+    that stopped it before its first generation (a damaged checkpoint, a directory another process
+    holds): one run's bad start never stops the others. Ctrl-C or SIGTERM checkpoints every run and
+    raises `Interrupted`. The jobs must share `RunConfig.batch_key`."""
+    if len({job.cfg.batch_key() for job in jobs}) != 1:
+        raise ValueError("runs batched together must share scenarios, cars, sensors, episodes, network and population")
+    outcomes: list = [None] * len(jobs)
+    runs: list[_Run] = []
+    try:
+        for k, job in enumerate(jobs):
+            try:
+                lock_directory(job.out_dir)  # held already when RunDir.create made it; released when the run ends
+                runs.append(_Run(job, k, len(runs)))
+            except Exception as exc:  # this run's own start failed; the others go on
+                outcomes[k] = exc
+                unlock_directory(job.out_dir)
+        if runs:
+            _drive(runs, threads, arch, outcomes)
+    finally:
+        for job in jobs:
+            unlock_directory(job.out_dir)
+    return outcomes
+
+
+class _Run:
+    """One run's side of the batched loop: its config, state, reporters and records.
+
+    Its genomes are rows slot * population .. (slot + 1) * population of the batch's population."""
+
+    def __init__(self, job: RunJob, index: int, slot: int):
+        self.job, self.index, self.slot = job, index, slot
+        self.cfg, self.out_dir = job.cfg, Path(job.out_dir)
+        self.recorder = Recorder()
+        self.reporters = [self.recorder, *job.reporters]
+        self.last_write: float | None = None  # perf_counter of the last records written; None: none yet
+        self.best_unsaved = False
+        self.n_weights = genome_size(self.cfg.layer_sizes)
+        self.state = RunState()
+        self.gen = 0
+        self.genomes: np.ndarray | None = None  # generation 0 or the checkpoint's, until loaded into the batch
+        self.evaluated = np.zeros((self.cfg.population, self.n_weights), np.float32)  # the genomes `fitness` belongs to
+        if job.resume:
+            ckpt = RunDir(self.out_dir).checkpoint()
+            if ckpt.config_digest not in self.cfg.results_digests() or ckpt.genomes.shape != (self.cfg.population, self.n_weights):
+                raise ConfigError("the checkpoint belongs to a different config",
+                                  file=str(self.out_dir / "checkpoint.npz"))
+            self.genomes = ckpt.genomes
+            self.state = RunState(history=ckpt.history, best_genome=ckpt.best_genome, best_fitness=ckpt.best_fitness,
+                                  best_generation=ckpt.best_generation, wall_s=ckpt.wall_s,
+                                  episode_history=list(ckpt.episode_history or []))
+            self.gen = ckpt.generation
+            if ckpt.evaluated_genomes is not None:
+                self.evaluated = ckpt.evaluated_genomes
+        elif job.initial_genomes is not None:
+            self.genomes = np.asarray(job.initial_genomes, np.float32)
+        self.start_gen = self.gen
+        self.log = records.HistoryLog(self.state.history)
+        self.view: RunSlice | None = None  # its genomes in the batch's simulation, once it starts
+
+    @property
+    def rows(self) -> slice:
+        n = self.cfg.population
+        return slice(self.slot * n, (self.slot + 1) * n)
+
+    @property
+    def active(self) -> bool:
+        return self.gen < self.cfg.generations
+
+    @property
+    def by_episode(self) -> bool:
+        return self.view.n_episodes > 1
+
+    def start(self, sim: EpisodeSet) -> None:
+        """Its view of the batch's simulation; records agree with the checkpoint before anything else;
+        reporters learn the run starts."""
+        self.view = sim.slice(self.rows.start, self.cfg.population)
+        if self.job.resume:
+            # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
+            # checkpoint's own copy is the truth, written back before anything else
+            self._write_histories()
+        for r in self.reporters:
+            r.on_run_start(self.cfg, self.out_dir, self.start_gen)
+
+    def write_records(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
+        """Everything the run has not written yet, its checkpoint last (a resumed run never lacks a
+        recording, and history.csv always agrees with the checkpoint), from the batch's bulk reads
+        (this run's rows taken here)."""
+        st = self.state
+        self.recorder.flush(self.out_dir)
+        if self.best_unsaved:
+            records.save_best(self.out_dir, st.best_genome, st.best_fitness, st.best_generation, self.cfg.layer_sizes)
+            self.best_unsaved = False
+        self._write_histories()
+        records.Checkpoint(generation=self.gen, genomes=genomes[self.rows], fitness=fitness[self.rows],
+                           config_digest=self.cfg.digest(), history=st.history,
+                           best_genome=st.best_genome if st.best_genome is not None
+                           else np.zeros(self.n_weights, np.float32),
+                           best_fitness=st.best_fitness, best_generation=st.best_generation,
+                           wall_s=st.wall_s, evaluated_genomes=self.evaluated,
+                           episode_history=st.episode_history if self.by_episode else None
+                           ).save(self.out_dir, history_json=self.log.json())
+        self.last_write = time.perf_counter()
+
+    def _write_histories(self) -> None:
+        """history.csv (and history_by_episode.csv) as the run holds them now."""
+        records.write_atomic(self.out_dir / "history.csv", self.log.csv())
+        if self.by_episode:
+            records.write_atomic(self.out_dir / "history_by_episode.csv",
+                                 records.episode_history_csv(self.state.episode_history))
+
+    def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:
+        """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
+        st, gen, episodes = self.state, self.gen, report.episodes
+        fitness, route_progress = report.fitness, aggregate(episodes["progress_m"], "mean")
+        stats = run_stats(episodes)
+        self.evaluated = evaluated[self.rows]
+        best_i = int(recordings.ranking(fitness)[0][0])
+        if fitness[best_i] > st.best_fitness:
+            st.best_genome = self.evaluated[best_i].copy()
+            st.best_fitness = float(fitness[best_i])
+            st.best_generation = gen
+            self.best_unsaved = True
+        st.wall_s += wall_s
+        row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
+                                     stats["sim_steps"], stats["car_steps"], wall_s, stats["speeding_share"],
+                                     max_route_fraction(episodes, report.sim.route_ahead()))
+        self.log.append(row)
+        if self.by_episode:
+            st.episode_history += records.episode_rows(gen, report.sim.labels, episodes["fitness"],
+                                                       episodes["progress_m"])
+        report.row, report.run_wall_s = row, st.wall_s
+        for r in self.reporters:
+            r.on_generation_end(report)
+        self.gen += 1
+
+    def records_due(self) -> bool:
+        """After a generation: at its end, and at multiples of checkpoint_every once RECORDS_EVERY_S
+        have passed since the last records (the first generation's are written at once)."""
+        if self.gen == self.cfg.generations:
+            return True
+        if self.gen % self.cfg.checkpoint_every != 0:
+            return False
+        return self.last_write is None or time.perf_counter() - self.last_write >= RECORDS_EVERY_S
+
+    def finish(self, threads, arch) -> dict:
+        summary = _write_summary(self.cfg, self.job.name, self.out_dir, self.state, threads, arch)
+        for r in self.reporters:
+            r.on_run_end(summary)
+        return summary
+
+
+def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
+    """The batched generation loop over `runs` (already started); fills outcomes[run.index]."""
+    cfg = runs[0].cfg
+    n_pop, n_weights = cfg.population, runs[0].n_weights
+    scenarios = [(scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios]
+    recording = next((r.cfg for r in runs if r.cfg.records_poses), None)
+    batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
+    check_memory(batch_cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
+    pop, sim = _fields_for(cfg, scenarios, n_pop, n_weights, len(runs), recording is not None)
+    _load_generation(pop, runs)
+    for run in runs:
+        run.start(sim)
+
+    old_term = signal.signal(signal.SIGTERM, interrupts.on_signal) if _on_main_thread() else None
+    def finish_those_done() -> None:  # a run resumed at its last generation is done before the loop
+        for run in runs:
+            if not run.active and outcomes[run.index] is None:
+                with _interrupts_deferred():
+                    outcomes[run.index] = run.finish(threads, arch)
+                unlock_directory(run.out_dir)
+
+    try:
+        finish_those_done()
+        while any(run.active for run in runs):
+            interrupts.check()  # a signal that Taichi's compiler (first generation) swallowed
+            _generation(pop, sim, runs)
+            finish_those_done()
+    except KeyboardInterrupt:
+        # pop.current holds each run's generation run.gen before evaluation (breeding is never
+        # interrupted midway, and run.gen moves on with its records, in the same deferred block)
+        with _interrupts_deferred():
+            genomes, fitness = pop.genomes_numpy(), pop.fitness.to_numpy()
+            for run in runs:
+                if outcomes[run.index] is None:
+                    run.write_records(genomes, fitness)
+                    _write_summary(run.cfg, run.job.name, run.out_dir, run.state, threads, arch)
+        raise Interrupted from None
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+# A process keeps the fields (and so the compiled kernels) of the batches it made (`runtime.kept`): a later
+# batch of the same simulation, size and recording reuses them; every run resets all they hold.
+_FIELDS: dict[tuple, tuple[PopulationFields, EpisodeSet]] = {}
+FIELD_SETS_KEPT = 8  # distinct simulations a process keeps (each also holds its memory)
+
+
+def _fields_for(cfg: RunConfig, scenarios, n_pop: int, n_weights: int, n_runs: int, record: bool):
+    key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_pop, n_weights, n_runs, record)
+
+    def make():
+        # the episodes first: a map's shared track, made by the first of them, then gets an SNode tree of
+        # its own, whose upload kernels Taichi's offline cache finds again whatever the batch size and
+        # shape; allocated after the population, the track shared the population's tree and its key
+        sim = EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record, n_groups=n_runs)
+        return PopulationFields(n_pop, n_weights, n_runs=n_runs), sim
+    return runtime.kept(_FIELDS, key, make, FIELD_SETS_KEPT)
+
+
+def _load_generation(pop: PopulationFields, runs: list[_Run]) -> None:
+    """Each run's first generation to evaluate into its rows: its checkpoint's or given genomes, a
+    saved driver's mutated copies, or random genomes from its own seed."""
+    pop.init_random([r.cfg.seed for r in runs], [r.cfg.network.init_range for r in runs])
+    if any(r.genomes is None and r.job.initial_driver is not None for r in runs):
+        if len(runs) > 1:
+            raise ValueError("a run seeded from a saved driver runs alone, not in a batch")
+        seed_from_driver(pop, runs[0].cfg, runs[0].job.initial_driver)
+        return
+    given = [r for r in runs if r.genomes is not None]
+    if given:
+        genomes = pop.genomes_numpy()
+        for r in given:
+            genomes[r.rows] = r.genomes
+        pop.load_genomes(genomes)
+
+
+def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> None:
+    """Drive, score, record and breed one generation of every active run of the batch."""
+    t0 = time.perf_counter()
+    sim.set_idle(np.repeat([not run.active for run in runs], pop.n_pop))
+    active = [run for run in runs if run.active]
+    reports = {}
+    for run in active:
+        reports[run.slot] = report = Generation(index=run.gen, cfg=run.cfg, out_dir=run.out_dir, sim=run.view,
+                                                run_wall_s=run.state.wall_s)
+        for r in run.reporters:
+            r.on_generation_start(report)
+    chunks = [rep.chunk_steps for rep in reports.values() if rep.chunk_steps]
+
+    def on_chunk(steps_done: int, cars_driving: int) -> None:  # cars_driving: in the whole batch
+        for run in active:
+            for r in run.reporters:
+                r.on_chunk(reports[run.slot], steps_done, cars_driving)
+
+    sim.sample_routes([(run.cfg.seed, run.gen) for run in sorted(runs, key=lambda r: r.slot)])  # route_sample
+    sim.run(pop.current, record=any(rep.record for rep in reports.values()), on_chunk=on_chunk,
+            chunk_steps=min(chunks) if chunks else None)
+    results = sim.results()
+    fitness = np.zeros(pop.n_runs * pop.n_pop, np.float32)  # a finished run's rows: unused, bred harmlessly
+    for run in active:
+        report = reports[run.slot]
+        report.episodes = run.view.part(results)
+        fitness[run.rows] = aggregate(report.episodes["fitness"], run.cfg.fitness_aggregate)
+        report.fitness = fitness[run.rows]
+    with _interrupts_deferred():
+        pop.set_fitness(fitness)
+        diversity = pop.diversities()
+        evaluated = pop.genomes_numpy()
+        breed(pop, [run.cfg for run in runs], [min(run.gen, run.cfg.generations) for run in runs])
+        wall = time.perf_counter() - t0
+        # the generation's wall time, shared among the batch's runs by their car-steps
+        steps = {run.slot: int(reports[run.slot].episodes["steps"].sum(dtype=np.int64)) for run in active}
+        total = sum(steps.values())
+        for run in active:
+            share = steps[run.slot] / total if total > 0 else 1.0 / len(active)
+            run.score(reports[run.slot], float(diversity[run.slot]), evaluated, wall * share)
+        due = [run for run in active if run.records_due()]
+        if due:
+            genomes, bred_fitness = pop.genomes_numpy(), pop.fitness.to_numpy()
+            for run in due:
+                run.write_records(genomes, bred_fitness)
+
+
+def _write_summary(cfg: RunConfig, name: str, out_dir: Path, state: RunState, threads, arch) -> dict:
+    car_steps = sum(r["car_steps"] for r in state.history)
+    sim_wall = sum(r["wall_s"] for r in state.history)
+    summary = {
+        "config_name": name,
+        "scenario": cfg.scenario,
+        "seed": cfg.seed,
+        "population": cfg.population,
+        "generations_done": len(state.history),
+        "generations": cfg.generations,
+        "best_fitness": state.best_fitness if state.history else None,
+        "best_generation": state.best_generation,
+        "final_max_fitness": state.history[-1]["max_fitness"] if state.history else None,
+        "final_median_fitness": state.history[-1]["median_fitness"] if state.history else None,
+        **records.route_summary(state.history),
+        "wall_s": state.wall_s,
+        "car_steps": car_steps,
+        "car_steps_per_s": car_steps / sim_wall if sim_wall > 0 else 0.0,
+        "threads": threads,
+        "arch": arch,
+        "config_digest": cfg.digest(),
+    }
+    records.write_summary(out_dir, summary)
+    return summary
