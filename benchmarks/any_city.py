@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from taichi_ads import atomic
 
 HERE = Path(__file__).resolve().parent
 TEST_SET = [HERE / "any_city" / "austin_test.yaml", HERE / "any_city" / "greenville_test.yaml"]
@@ -53,7 +54,6 @@ def main(argv=None) -> int:
 
     from taichi_ads import runtime
     from taichi_ads.analysis.outcomes import markdown_table, outcome_cells
-    from taichi_ads.files import records
     from taichi_ads.files.rundir import RunDir
     from taichi_ads.run import evaluate
 
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
             follower_rows = evaluate.evaluate(evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"),
                                               tests, args.spawns)
         rows = rows + follower_rows
-        records.write_atomic(Path(run_dir) / "eval_any_city.csv", evaluate.eval_csv(rows))
+        atomic.write_atomic(Path(run_dir) / "eval_any_city.csv", evaluate.eval_csv(rows))
         label = training_label(cfg)
         maps[label] = n_training_maps(cfg)
         groups.append((label, rows))
@@ -80,7 +80,7 @@ def main(argv=None) -> int:
     cells = outcome_cells(groups)
     args.out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(cells)
-    records.write_atomic(args.out / "any_city.md", table)
+    atomic.write_atomic(args.out / "any_city.md", table)
     with open(args.out / "any_city.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["trained_on", "training_maps", "tested_on", "runs", "measure", "mean", "ci_lo", "ci_hi",

@@ -18,6 +18,7 @@ from pathlib import Path
 
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")
 
+from . import atomic  # noqa: E402
 from . import interrupts  # noqa: E402
 from .errors import UserError  # noqa: E402
 
@@ -267,7 +268,6 @@ def _look_at_it(run_dir: Path) -> str:
 
 def _cmd_eval(args) -> int:
     from . import config as config_mod
-    from .files import records
     from .files.rundir import RunDir, check_not_being_written
     from .run import evaluate
     from .scenario.store import load_scenario
@@ -287,17 +287,17 @@ def _cmd_eval(args) -> int:
     routes = sum(min(sc.n_routes, args.routes or sc.n_routes) for sc in loaded)
     check_memory(dataclasses.replace(cfg, population=len(genomes) + 1, record_best=False), loaded,
                  n_episodes=routes * args.spawns, what="the evaluation")  # + 1: the follower's car
-    out = records.check_output_file(args.out if args.out is not None else run.file("eval.csv"))
+    out = atomic.check_output_file(args.out if args.out is not None else run.file("eval.csv"))
     check_not_being_written(out.parent)
     if args.plot is not None:
-        records.check_output_file(args.plot, key="--plot")
+        atomic.check_output_file(args.plot, key="--plot")
     _start_taichi(args.arch, args.threads)
     t0 = time.perf_counter()
     rows = evaluate.evaluate(cfg, genomes, refs, args.spawns, args.routes)
     if args.follower and args.drivers != "follower":  # the reference driver's rows: what the maps allow
         rows += evaluate.evaluate(evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), refs,
                                   args.spawns, args.routes)
-    records.write_atomic(out, evaluate.eval_csv(rows))
+    atomic.write_atomic(out, evaluate.eval_csv(rows))
     print(evaluate.summary_table(rows), end="")
     print(f"wrote {out} ({len(genomes)} drivers x {len(refs)} scenarios x {args.spawns} spawns"
           f"{'' if args.routes is None else f' x up to {args.routes} routes'}"
@@ -332,9 +332,8 @@ def _cmd_replay(args) -> int:
     from .scenario.store import load_scenario
     run = RunDir(args.run_dir)
     cfg = run.config()
-    from .files import records
     from .files.rundir import check_not_being_written
-    target = records.check_output_file(args.glb if args.glb is not None else args.out if args.out is not None
+    target = atomic.check_output_file(args.glb if args.glb is not None else args.out if args.out is not None
                                        else run.file("replay.png"), key="--glb" if args.glb is not None else "--out")
     check_not_being_written(target.parent)
     if args.glb is not None:
@@ -407,8 +406,7 @@ def _cmd_scenario(args) -> int:
     if args.action == "check":
         return _cmd_scenario_check(args)
     if args.action == "show":
-        from .files import records
-        records.check_output_file(args.out)
+        atomic.check_output_file(args.out)
     t0 = time.perf_counter()
     scenario = store.load_scenario(args.name)
     took = time.perf_counter() - t0
@@ -440,8 +438,7 @@ def _cmd_scenario_check(args) -> int:
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UserError(f"--out {args.out}: expected a .png file", key="--out")
     if args.out is not None:
-        from .files import records
-        records.check_output_file(args.out)
+        atomic.check_output_file(args.out)
     cfg, _ = config_mod.load(args.config, [])
     scenario = store.load_scenario(args.name)
     _start_taichi("cpu", args.threads)

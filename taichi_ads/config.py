@@ -2,7 +2,7 @@
 
 Every field carries a one-line doc (meaning, unit, range) used for error messages and CLI help.
 Unknown keys are rejected with a "did you mean" hint; every value is type- and range-checked.
-Imports only the standard library, yaml and `errors`.
+Imports only the standard library, yaml, `errors` and `methods`.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import taichi as ti
 
+from taichi_ads import atomic
 from taichi_ads import cli, config
 from taichi_ads.files import records
 from taichi_ads.run.evolve import evolve
@@ -445,7 +446,7 @@ def test_an_atomic_write_that_fails_names_the_file_not_its_temp_file(tmp_path):
     blocker = tmp_path / "afile"
     blocker.write_text("x")
     with pytest.raises(OSError) as e:
-        records.write_atomic(blocker / "sub" / "eval.csv", "data")
+        atomic.write_atomic(blocker / "sub" / "eval.csv", "data")
     assert e.value.filename == str(blocker / "sub" / "eval.csv")
 
 

@@ -12,7 +12,7 @@ from taichi_ads.scenario.spawns import project_on_route
 from taichi_ads.scenario.store import load_scenario
 from taichi_ads.sim.follower import np_follower_command, np_follower_inputs
 from taichi_ads.sim.rollout import Rollout
-from taichi_ads.sim.vehicles import END_NAMES
+from taichi_ads.ends import END_NAMES
 
 from . import sim_helpers as H
 from .test_observe import _l_route, _poses
@@ -99,7 +99,7 @@ def test_follower_laps_the_built_in_routes_without_a_collision(name):
     for r in rows:
         assert r["collisions"] == 0 and r["end"] == "timed_out", r
         assert r["progress_m"] > sc.route_length_m  # a lap and more from every spawn
-    assert set(END_NAMES.values()) >= {r["end"] for r in rows}
+    assert set(END_NAMES) >= {r["end"] for r in rows}
 
 
 HAIRPIN = """

@@ -2,9 +2,8 @@
 
 Imports point one way: the floor -> files/ -> scenario/ -> sim/ | ga/ -> run/ -> sweep/ | view/ | analysis/
 -> the command line. Three rules a newcomer can keep in mind: only run/ (and the layers above it) joins
-sim/ and ga/; files/ never imports Taichi; the floor imports nothing above it. files/ sits below
-scenario/ because the scenario store writes its cache through `files.records.write_atomic`. The README's
-Python example imports three old paths, kept as re-exports that nothing inside the package uses.
+sim/ and ga/; files/ never imports Taichi; the floor imports nothing above it. Every layer writes files
+through the floor's `atomic.write_atomic`. The README's Python example imports three old paths, kept as re-exports that nothing inside the package uses.
 """
 
 from __future__ import annotations
@@ -15,7 +14,7 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "taichi_ads"
 
-FLOOR = {"__init__", "config", "errors", "methods", "rng", "runtime", "interrupts"}  # top-level modules
+FLOOR = {"__init__", "atomic", "config", "ends", "errors", "methods", "rng", "runtime", "interrupts"}  # top-level modules
 TOP = {"cli", "entry", "__main__"}  # the command line: `entry` imports `cli`, which imports every layer
 SHIMS = {"evolve": "run.evolve", "reporters": "run.reporters", "rundir": "files.rundir"}  # the README's paths
 SUBPACKAGES = {"files", "scenario", "sim", "ga", "run", "sweep", "view", "analysis"}

@@ -23,7 +23,7 @@ from taichi_ads.scenario.osm import read_osm, unproject
 from taichi_ads.scenario.spawns import SpawnSet, project_on_route
 from taichi_ads.sim.rollout import Rollout
 from taichi_ads.sim.track import TrackFields
-from taichi_ads.sim.vehicles import WRONG_WAY
+from taichi_ads.ends import WRONG_WAY
 
 from . import sim_helpers as H
 from .test_rollout import constant_genomes, to_field

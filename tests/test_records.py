@@ -3,19 +3,20 @@
 import numpy as np
 import pytest
 
+from taichi_ads import atomic
 from taichi_ads.files import records
 
 
 def test_atomic_write_leaves_old_file_when_writing_fails(tmp_path, monkeypatch):
     target = tmp_path / "history.csv"
-    records.write_atomic(target, "old\n")
+    atomic.write_atomic(target, "old\n")
 
     def boom(*a, **k):
         raise OSError("disk full")
 
-    monkeypatch.setattr(records.os, "replace", boom)
+    monkeypatch.setattr(atomic.os, "replace", boom)
     with pytest.raises(OSError):
-        records.write_atomic(target, "new\n")
+        atomic.write_atomic(target, "new\n")
     assert target.read_text() == "old\n"
     assert [p.name for p in tmp_path.iterdir()] == ["history.csv"]  # no temp file left
 
@@ -29,7 +30,7 @@ def test_generation_row_uses_the_true_median():
 def test_history_csv_round_trips(tmp_path):
     rows = [records.generation_row(g, np.array([g, g + 1.25]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
             for g in range(3)]
-    records.write_atomic(tmp_path / "history.csv", records.history_csv(rows))
+    atomic.write_atomic(tmp_path / "history.csv", records.history_csv(rows))
     assert records.read_history(tmp_path / "history.csv") == rows
 
 

@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
+from taichi_ads import atomic
 from taichi_ads import config
-from taichi_ads.files import records
 from taichi_ads.sweep.plan import SweepRun, run_status
 
 from .conftest import REPO
@@ -51,5 +51,5 @@ def test_a_sweep_resumes_a_done_run_whose_records_disagree_and_survives_a_damage
     assert run_status(run, out)[0] == "done"
     truncate_history(out, 1)
     assert run_status(run, out) == ("resume", "its records disagree; the resume rebuilds them")
-    records.write_atomic(out / "summary.json", "{not json")
+    atomic.write_atomic(out / "summary.json", "{not json")
     assert run_status(run, out)[0] == "resume"  # the checkpoint says how far it got

@@ -19,7 +19,7 @@ from taichi_ads.sim.fitness import ROUTE_END_M, FitnessFields
 from taichi_ads.sim.policy import genome_size, layer_offsets
 from taichi_ads.sim.rollout import Rollout
 from taichi_ads.sim.track import TrackFields
-from taichi_ads.sim.vehicles import COLLIDED, ROUTE_END, STALLED, TIMED_OUT
+from taichi_ads.ends import COLLIDED, ROUTE_END, STALLED, TIMED_OUT
 
 from . import sim_helpers as H
 

@@ -218,7 +218,8 @@ def test_a_loop_is_rounded_at_every_corner_its_seam_included():
     pts = np.column_stack([pts, np.zeros(len(pts))])
     line = round_loop(pts)
     assert np.array_equal(line[0], line[-1])
-    assert np.linalg.norm(line[0, :2] - pts[0, :2]) < CORNER_RADIUS_M  # starts beside the first corner
+    assert np.linalg.norm(line[0, :2] - pts[0, :2]) <= CORNER_RADIUS_M + 1e-9  # starts beside the first corner,
+    assert abs(line[1, 1] - line[0, 1]) < 1e-9 < line[1, 0] - line[0, 0]  # heading east along the first side
     r = CORNER_RADIUS_M
     for corner in ([0, 0], [60, 0], [60, 60], [0, 60]):
         inward = np.sign(np.array([30.0, 30.0]) - corner)

@@ -8,6 +8,7 @@ import io
 import numpy as np
 import pytest
 
+from taichi_ads import atomic
 from taichi_ads import config
 from taichi_ads.cli import main
 from taichi_ads.errors import ConfigError
@@ -33,7 +34,7 @@ def run(tmp_path):
     r = RunDir.create(d, CFG, "tiny")
     rows = [records.generation_row(g, np.array([g, g + 1.0]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
             for g in range(3)]
-    records.write_atomic(d / "history.csv", records.history_csv(rows))
+    atomic.write_atomic(d / "history.csv", records.history_csv(rows))
     ckpt().save(d)
     records.save_best(d, np.ones(6, np.float32), 9.5, 2, (2, 2))
     records.write_summary(d, {"generations_done": 3, "best_fitness": 9.5})

@@ -23,6 +23,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .. import atomic
 from ..files import records  # noqa: E402
 from ..errors import ConfigError  # noqa: E402
 from ..files.rundir import RunDir  # noqa: E402
@@ -59,7 +60,7 @@ def save(fig, out: Path, tight: bool = True) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})
     plt.close(fig)
-    records.write_atomic(Path(out), buf.getvalue())
+    atomic.write_atomic(Path(out), buf.getvalue())
     return Path(out)
 
 

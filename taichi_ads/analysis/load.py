@@ -3,7 +3,7 @@
 Everything comes from the run files a sweep leaves (config.yaml and history.csv through RunDir,
 optionally DIR/sweep.yaml); nothing is re-simulated. Several sweep directories pool into one `Sweep`
 (the thesis's appendix 4 pools its three cities), the scenario then one more factor. Imports
-`config`, `files.records`, `files.rundir`, `errors`; never Taichi.
+`config`, `methods`, `errors` and `files`; never Taichi.
 """
 
 from __future__ import annotations

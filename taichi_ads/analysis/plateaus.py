@@ -5,7 +5,7 @@ their cars could not take. Their mean has a bootstrap CI of zero width that read
 and a comparison between configurations whose runs all stop there compares nothing. This module
 finds such groups from runs.csv's values and from where each run's best car stopped (its recording
 of the best generation: RUN/recordings/, first scenario, first spawn), and says where that is along
-the route. Imports `files.rundir`, `scenario` (no Taichi) and `places`.
+the route. Imports `errors`, `files`, `scenario` (no Taichi), `load` and `places`.
 """
 
 from __future__ import annotations

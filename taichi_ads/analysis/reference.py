@@ -3,7 +3,7 @@
 Only the ranking is compared: the project's routes and map extracts are not the thesis's, so absolute
 fitness values are not comparable, and the thesis ran one seed per configuration. Kendall's tau between
 the two orders of a city's configurations says whether the project ranks them as the thesis did.
-Imports `stats`; never Taichi.
+Imports `errors` and `stats`; never Taichi.
 """
 
 from __future__ import annotations

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
 from ..errors import ConfigError
-from ..files import records
 from . import effects as fx
 from . import figures, generalisation, hypotheses, plateaus, reference, tables
 from .forked import Forked
@@ -51,7 +51,7 @@ def analyze(sweep_dirs, out: Path | None = None, reference_file: Path | None = N
         _check_own_folder(Path(out))
     out = Path(out) if out is not None else sweep.root / "analysis"
     out.mkdir(parents=True, exist_ok=True)
-    records.write_atomic(out / ANALYSIS_MARK, "taichi-ads analysis: this folder's files are rewritten by `taichi-ads analyze`\n")
+    atomic.write_atomic(out / ANALYSIS_MARK, "taichi-ads analysis: this folder's files are rewritten by `taichi-ads analyze`\n")
     for stale in [*out.glob("*.png"), *out.glob("correlation_*.csv")]:  # figures that may not apply any more
         stale.unlink()
 
@@ -64,14 +64,14 @@ def analyze(sweep_dirs, out: Path | None = None, reference_file: Path | None = N
         stops, places, stop_note = plateaus.sweep_stops(sweep)
         flat = plateaus.find_plateaus(sweep, stops, places)
         rows = tables.run_rows(sweep, {k: v.best.s for k, v in stops.items()})
-        records.write_atomic(out / "runs.csv", tables.to_csv(rows))
+        atomic.write_atomic(out / "runs.csv", tables.to_csv(rows))
 
         ref = _reference(sweep, reference_file)
         table = tables.config_table(sweep, ref)
-        records.write_atomic(out / "table.csv", tables.to_csv(table))
+        atomic.write_atomic(out / "table.csv", tables.to_csv(table))
         on_plateau = _seeds_on_plateau(sweep, flat)
         table_md = tables.table_md(table, on_plateau)
-        records.write_atomic(out / "table.md", table_md)
+        atomic.write_atomic(out / "table.md", table_md)
 
         factors = [k for k in sweep.varying]
         effects = fx.factor_tests(data, factors)
@@ -84,7 +84,7 @@ def analyze(sweep_dirs, out: Path | None = None, reference_file: Path | None = N
         later.close()
     sections = [_intro(sweep, kinds), _results(table_md, curves), *sections, tail]
     text = "\n".join(line for part in sections for line in part)
-    records.write_atomic(out / "report.md", text.rstrip() + "\n")
+    atomic.write_atomic(out / "report.md", text.rstrip() + "\n")
     return out
 
 
@@ -267,7 +267,7 @@ def _effects_section(effects: fx.Effects, data: list[dict], factors: list[str], 
         if labels:
             p = figures.fig_correlation(labels, names, pear, spear, len(data), note, out)
             for kind, mat in (("pearson", pear), ("spearman", spear)):
-                records.write_atomic(out / f"correlation_{kind}.csv", tables.to_csv(
+                atomic.write_atomic(out / f"correlation_{kind}.csv", tables.to_csv(
                     [{"factor": a, **{b: (None if np.isnan(v) else float(v)) for b, v in zip(names, line)}}
                      for a, line in zip(labels, mat)]))
             lines += ["The correlation matrix shows the swept factors against the outcomes only: how the factors "
@@ -400,7 +400,7 @@ def _generalisation(sweep: Sweep, out: Path) -> list[str]:
         return ["## Generalisation", "", f"Not computed: an eval.csv is unreadable ({exc}).", ""]
     if m is None:
         return []
-    records.write_atomic(out / "generalisation.csv", tables.to_csv(generalisation.table_rows(m)))
+    atomic.write_atomic(out / "generalisation.csv", tables.to_csv(generalisation.table_rows(m)))
     fig = generalisation.figure(m, out / "generalisation.png", figures.save)
     return ["## Generalisation: trained on x tested on", "",
             "Each run's best driver (best.npz) drove every test scenario from evenly spread spawns; a cell "

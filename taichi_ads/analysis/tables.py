@@ -1,6 +1,6 @@
 """runs.csv (one row per run) and table.md / table.csv (one row per configuration, the thesis's layout:
 mean over seeds with a percentile bootstrap CI, and the thesis's own numbers where it reported them).
-Imports `resample`; never Taichi.
+Imports `methods`, `load` and `resample`; never Taichi.
 """
 
 from __future__ import annotations

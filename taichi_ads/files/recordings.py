@@ -29,11 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
+from ..ends import RECORDED_END_NAMES as END_NAMES
 from ..errors import ConfigError
 from . import records
 
 FOLDER = "recordings"
-END_NAMES = ("driving", "collided", "stalled", "timed_out", "route_end", "wrong_way")  # = sim.vehicles.END_NAMES
 HEADING_UNIT = 2.0 * np.pi / 8192.0  # [rad]
 HEADING_TURN = 8192  # heading units per full turn
 _KEYS = ("generation", "dt_s", "genome", "rank", "fitness", "end", "end_names", "steps", "start", "delta")
@@ -112,7 +113,7 @@ class Recording:
 
     def save(self, run_dir: Path) -> Path:
         out = file_for(run_dir, self.generation)
-        records.write_atomic(out, records.npz_bytes(compressed=True, **self.encode()))
+        atomic.write_atomic(out, records.npz_bytes(compressed=True, **self.encode()))
         return out
 
 

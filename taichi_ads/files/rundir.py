@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
 from .. import config as config_mod
 from ..config import RunConfig
 from ..errors import ConfigError
@@ -206,7 +207,7 @@ class RunDir:
         if cfg.generations < done:
             raise ConfigError(f"{cfg.generations} is fewer than the {done} generations already done; "
                               f"resume with generations={done} or more", file=str(path), key="generations")
-        records.write_atomic(path, config_mod.dump(cfg))
+        atomic.write_atomic(path, config_mod.dump(cfg))
         self._config = cfg
         return cfg
 
@@ -238,8 +239,8 @@ class RunDir:
             shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
             raise ConfigError(f"holds files taichi-ads did not write ({shown}); choose an empty or new --out",
                               file=str(path))
-        records.write_atomic(path / "config.yaml", config_mod.dump(cfg))
-        records.write_atomic(path / "name.txt", name + "\n")
+        atomic.write_atomic(path / "config.yaml", config_mod.dump(cfg))
+        atomic.write_atomic(path / "name.txt", name + "\n")
         return cls(path)
 
 
@@ -275,7 +276,7 @@ def lock_directory(path: Path) -> None:
     os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
     _HELD[key] = fd
     _MADE[key] = (made, lock_was_there)
-    for folder in ("", *WRITTEN_SUBFOLDERS):  # records.write_atomic's temp files, from a killed write
+    for folder in ("", *WRITTEN_SUBFOLDERS):  # atomic.write_atomic's temp files, from a killed write
         for stale in (path / folder).glob(".*.tmp"):
             stale.unlink(missing_ok=True)
 

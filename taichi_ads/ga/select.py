@@ -5,7 +5,7 @@ Each run's method comes from the one table in `methods`; its selector reads that
 selects the same parents in a batch as alone, and equal to the plain reading in tests/ga_reference.py.
 Two launches serve any mix of methods: one task per run for the thesis's sequential loops
 (the tournament's shared pool, the roulette's prefix sums), then one task per car.
-Imports Taichi, `methods` and `rng`; never `sim/`.
+Imports Taichi, `methods`, `rng` and `population`; never `sim/`.
 """
 
 import taichi as ti

@@ -5,7 +5,7 @@ Offspring slot i belongs to car i of the evaluated generation (as in the thesis)
 floor(random_fraction * n) slots (elites excluded) get fresh uniform genomes; every other slot
 gets uniform crossover of its two parents, then mutation. One kernel, parallel over cars and
 blocks of genes.
-Imports Taichi, `methods` and `rng`; never `sim/`.
+Imports Taichi, `methods`, `rng` and `population`; never `sim/`.
 """
 
 import taichi as ti

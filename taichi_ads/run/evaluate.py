@@ -113,7 +113,7 @@ def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns
                     max_routes: int | None = None) -> list[dict]:
     """`evaluate` on scenarios already loaded: [(name, Scenario)]; max_routes: the first this many
     routes of each (default all)."""
-    from ..sim.vehicles import END_NAMES
+    from ..ends import END_NAMES
 
     genomes = np.asarray(genomes, np.float32)
     n = len(genomes)

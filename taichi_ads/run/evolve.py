@@ -28,6 +28,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .. import atomic
 from .. import interrupts, runtime
 from ..config import RunConfig, scenario_label
 from ..errors import ConfigError
@@ -221,9 +222,9 @@ class _Run:
 
     def _write_histories(self) -> None:
         """history.csv (and history_by_episode.csv) as the run holds them now."""
-        records.write_atomic(self.out_dir / "history.csv", self.log.csv())
+        atomic.write_atomic(self.out_dir / "history.csv", self.log.csv())
         if self.by_episode:
-            records.write_atomic(self.out_dir / "history_by_episode.csv",
+            atomic.write_atomic(self.out_dir / "history_by_episode.csv",
                                  records.episode_history_csv(self.state.episode_history))
 
     def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:

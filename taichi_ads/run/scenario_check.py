@@ -32,7 +32,7 @@ class FollowerDrive:
     completed: bool
     progress_m: float
     time_s: float
-    end: str  # the end reason's name (records' END_NAMES)
+    end: str  # the end reason's name (`ends.END_NAMES`)
     collisions: int
 
 

@@ -2,7 +2,8 @@
 
 The extract is looked up beside the scenario file, then in $TAICHI_ADS_OSM_DIR, then in the user
 cache (where `taichi-ads scenario fetch` puts downloads), or taken as an explicit path.
-Imports the reader (`osm`) and the builder (`city`) when first needed; no Taichi.
+Imports `config`, `errors` and the scenario modules, the reader (`osm`) and the builder (`city`)
+only when first needed; no Taichi.
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ level's area at about the same height (a ramp's foot on its street) are dropped 
 across the joint; (5) one-way ways become the way pieces of the one-way rule (`oneway`). Route and
 spawn come from `routing` and `explore`, keeping to one-way directions; a given spawn heading
 against one is an error. Imports numpy, shapely, `errors` and `scenario.{core, mesh, level_area,
-oneway, roads, routing, explore}`; no Taichi.
+oneway, roads, routing, explore, random_routes, route_check, speed_limits}`; no Taichi.
 """
 
 from __future__ import annotations

@@ -81,7 +81,8 @@ def round_corners(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kin
 
 def round_loop(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kink_deg: float = 180.0) -> np.ndarray:
     """(m, 3) a closed loop (first point not repeated) with every kink rounded, its seam's included;
-    the result starts at its point nearest the loop's first point and repeats it at the end.
+    the result starts near the loop's first point, heading along its first segment, and repeats that
+    point at the end.
 
     The loop is cut open for rounding at the vertex farthest along it from every kink, so no arc is
     squeezed against the cut, then turned back to start where it did."""
@@ -101,6 +102,15 @@ def round_loop(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kink_d
     opened = np.roll(p, -cut, axis=0)
     line = round_corners(np.vstack([opened, opened[:1]]), radius_m, max_kink_deg)[:-1]
     start = int(np.argmin(np.linalg.norm(line[:, :2] - p[0, :2], axis=1)))
+    # a first point on a corner's arc moves on to the arc's end, so the loop starts heading along its
+    # first road, as the loop did (a spawn given there heads that way)
+    first = heading[0]
+    for _ in range(len(line)):
+        d = line[(start + 1) % len(line), :2] - line[start, :2]
+        off = (math.atan2(d[1], d[0]) - first + math.pi) % (2 * math.pi) - math.pi
+        if abs(off) <= math.radians(MIN_KINK_DEG):
+            break
+        start = (start + 1) % len(line)
     line = np.roll(line, -start, axis=0)
     return np.vstack([line, line[:1]])
 

@@ -4,7 +4,7 @@ A loop of about `route.length_m` (1 km by default) on through roads, with no tur
 can take (no U-turns, no hops between the carriageways of a divided road), found by a search bounded
 in steps and seconds; the spawn on a straight stretch heading along it. Loops and paths keep to
 one-way directions (see `routing`). When no such loop exists the best open path is used and the
-Route carries a note saying so. Imports numpy, networkx and `routing`.
+Route carries a note saying so. Imports numpy, shapely, networkx, `errors` and `scenario.{roads, routing}`.
 """
 
 from __future__ import annotations

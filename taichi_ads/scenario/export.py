@@ -71,6 +71,6 @@ def export_scenario(name: str, out: Path) -> tuple[Path, str]:
     scene.apply_transform(Y_UP)
     out.parent.mkdir(parents=True, exist_ok=True)
     data = scene.export(file_type=out.suffix.lower().lstrip("."))
-    from ..files.records import write_atomic
+    from ..atomic import write_atomic
     write_atomic(out, data if isinstance(data, bytes) else str(data))
     return out, what

@@ -1,9 +1,9 @@
 """Downloading an OSM extract for a bbox from an Overpass API endpoint, safely.
 
-Owns the Overpass query, the download with retries and backoff, the check that a response is a
-complete OSM XML document, and the atomic writes of the extract, its sidecar (query, endpoint,
-date, sha256) and a scenario file for a fetched place. A failed download never leaves a file
-behind and never replaces a good one. Imports `errors` and the standard library (plus yaml).
+Owns the Overpass query, the download with retries and backoff, the check that a response is a complete
+OSM XML document, and the atomic writes of the extract, its sidecar (query, endpoint, date, sha256) and
+a scenario file for a fetched place. A failed download never leaves a file behind and never replaces a
+good one. Imports `errors`, `files.records` (atomic writes) and the standard library (plus yaml).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import yaml
 
 from .. import __version__
 from ..errors import ScenarioError
-from ..files.records import write_atomic
+from ..atomic import write_atomic
 
 DEFAULT_ENDPOINT = "https://overpass-api.de/api/interpreter"  # public; never contacted by the tests
 MAX_BBOX_AREA_DEG2 = 0.25  # largest bbox [square degrees]: about 50 x 50 km, already a big download

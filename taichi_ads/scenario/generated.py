@@ -7,7 +7,7 @@ the run config writes an inline `scenario: {kind: procedural, ...}` block) takes
 maps of seeds S .. S + M - 1 laid side by side as tiles of one world, TILE_GAP_M apart, with every
 map's routes: a run samples them per generation (`episode.route_sample`) as it does a city's routes,
 on one uploaded track. Each map is cached on its own, so pools that share seeds share builds.
-Imports numpy, `errors`, `scenario.{core, procedural, cities}`; no Taichi.
+Imports numpy, `config`, `errors`, `scenario.{core, procedural, cities, city}`; no Taichi.
 """
 
 from __future__ import annotations

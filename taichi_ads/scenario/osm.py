@@ -1,9 +1,10 @@
-"""Reading OpenStreetMap extracts into a `RoadMap`: drivable ways with widths, levels and one-way
-flags, building footprints, all projected to a local transverse Mercator frame.
+"""Reading OpenStreetMap extracts into a `RoadMap`: drivable ways with widths, levels and one-way flags,
+building footprints, all projected to a local transverse Mercator frame.
 
-OSM XML (plain, gzip, bzip2, xz) and PBF go through pyosmium; Overpass JSON through a small parser
-of its `elements` list. Every problem with the input becomes one `ScenarioError` naming the file,
-never a pyosmium traceback. Imports `roads` and `errors` of the package only; no Taichi.
+OSM XML (plain, gzip, bzip2, xz) and PBF go through pyosmium; Overpass JSON through a small parser of
+its `elements` list. Every problem with the input becomes one `ScenarioError` naming the file, never a
+pyosmium traceback. Imports `errors`, `scenario.roads` and `scenario.speed_limits` of the package only;
+no Taichi.
 """
 
 from __future__ import annotations

@@ -2,11 +2,12 @@
 
 N origin-destination routes of L metres on the drivable graph, keeping to one-way directions and the
 extract's turn restrictions (`type=restriction`: a drawn path that breaks one is drawn again), drawn
-from the seed alone (the same N routes on every machine): an origin node at random, then at random
-one of the road edges where a shortest drive from it reaches L metres; the route ends there.
-Corners are rounded into arcs a car can drive (`corners`). Each route must pass the builder's route check (`accept`, `route_check`) and the explorer's turn
-rule; a failing one is drawn again, at most MAX_TRIES_PER_ROUTE times per route. Every route starts
-on the road heading along itself (its own spawn). Imports numpy, networkx and `routing`.
+from the seed alone (the same N routes on every machine): an origin node at random, then at random one
+of the road edges where a shortest drive from it reaches L metres; the route ends there. Corners are
+rounded into arcs a car can drive (`corners`). Each route must pass the builder's route check (`accept`,
+`route_check`) and the explorer's turn rule; a failing one is drawn again, at most MAX_TRIES_PER_ROUTE
+times per route. Every route starts on the road heading along itself (its own spawn). Imports numpy,
+networkx, `errors` and `scenario.{corners, explore, roads, routing}`.
 """
 
 from __future__ import annotations

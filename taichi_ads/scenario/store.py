@@ -2,7 +2,7 @@
 
 Built scenarios are cached as .npz in the user cache, keyed by the sha256 of the scenario file's
 bytes and BUILD_VERSION, so an edited file or a changed builder rebuilds and nothing goes stale.
-Imports `errors` and the scenario builders; no Taichi.
+Imports `config`, `errors`, `files.records` (atomic writes) and the scenario builders; no Taichi.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ..config import GENERATED_PREFIX, OSM_PREFIX, inline_spec
 from ..errors import ScenarioError
-from ..files.records import write_atomic
+from ..atomic import write_atomic
 from . import cities
 from .core import Scenario
 from .paths import SCENARIO_DIR, cache_dir

@@ -16,7 +16,7 @@ from ..config import RunConfig
 from ..scenario.core import Scenario
 from ..scenario.spawns import episode_starts, route_ahead_m
 from .rollout import Rollout
-from .vehicles import ROUTE_END, STILL_GOING
+from ..ends import ROUTE_END, STILL_GOING
 
 RESULT_KEYS = ("fitness", "progress_m", "distance_m", "steps", "end", "collisions", "over_steps")
 

@@ -13,7 +13,7 @@ Speed: the circle through the car, tangent to its heading, through the route poi
 sqrt(LATERAL_ACCEL_MPS2 * the smallest such radius), within [MIN_SPEED_MPS, MAX_SPEED_MPS], and at most
 LIMIT_SHARE of the speed limit on the car's stretch of route (a reference driver keeps the law); the
 pedal is SPEED_GAIN * (target - v), clipped to [-1, 1]. `np_follower_command` is the plain NumPy reading.
-Imports `config`; route points come from the `Observer`.
+Imports `config` and `scenario.spawns`; route points come from the `Observer`.
 """
 
 import math

@@ -8,7 +8,8 @@ The navigator says which way the route goes, so that a driver can learn to turn 
   (left positive) / offset_scale_m, clipped to [-1, 1]. A pure-pursuit driver steers by the first of
   these, so a small network can learn it, and a junction shows as the far bearings swinging first.
 The route position (segment, arc length) comes from `FitnessFields`, updated every step.
-Imports `config` only; the track, vehicles, sensors, fitness and policy are passed in.
+Imports `config` and the scenario contract (`scenario.{core, spawns}`) only; the track, vehicles,
+sensors, fitness and policy are passed in.
 """
 
 import math

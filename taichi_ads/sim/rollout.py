@@ -26,7 +26,8 @@ from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import shared_track
 from ..scenario.spawns import SpawnSet, route_spawns
-from .vehicles import COLLIDED, DRIVING, IDLE, STILL_GOING, VehicleFields
+from ..ends import COLLIDED, DRIVING, IDLE, STILL_GOING
+from .vehicles import VehicleFields
 from .. import runtime
 
 CAR_STRIDE = 1024  # outer-loop iterations per car on the CPU (see __init__)
@@ -261,7 +262,7 @@ class Rollout:
         return self.fitness_fields.progress.to_numpy()
 
     def frozen(self) -> np.ndarray:
-        """(n_cars,) i32 frozen reason, a `vehicles.END_NAMES` code."""
+        """(n_cars,) i32 frozen reason, an `ends` code."""
         return self.vehicles.frozen.to_numpy()
 
     @ti.kernel
@@ -279,7 +280,7 @@ class Rollout:
 
     def episodes(self) -> dict[str, np.ndarray]:
         """Per car of the last run, each (n_genomes, n_spawns): fitness, progress_m, distance_m,
-        steps, end (END_NAMES code), collisions and over_steps (steps over the speed limit): the bulk
+        steps, end (`ends` code), collisions and over_steps (steps over the speed limit): the bulk
         reads `eval` and per-episode records use, in one kernel (seven to_numpy calls compiled seven)."""
         reals = np.empty((3, self.n_cars), np.float32)
         counts = np.empty((4, self.n_cars), np.int32)
@@ -292,7 +293,7 @@ class Rollout:
 
     def poses_now(self) -> dict[str, np.ndarray]:
         """Every car now, for a live view between launches: poses (n_cars, 5) x, y, z, heading,
-        forward speed; end (n_cars,) END_NAMES code; fitness (n_cars,) so far. Seven bulk reads."""
+        forward speed; end (n_cars,) `ends` code; fitness (n_cars,) so far. Seven bulk reads."""
         v = self.vehicles
         poses = np.stack([v.x.to_numpy(), v.y.to_numpy(), v.z.to_numpy(), v.heading.to_numpy(),
                           v.vx.to_numpy()], axis=1)

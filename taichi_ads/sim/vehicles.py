@@ -12,16 +12,11 @@ import numpy as np
 import taichi as ti
 
 from ..config import RunConfig
+from ..ends import COLLIDED, ROUTE_END, STALLED, TIMED_OUT, WRONG_WAY
 
 G_MPS2 = 9.81
 BRAKE_ABOVE_MPS = 0.1  # accelerate < 0 brakes above this forward speed, reverses below [m/s]
 
-# frozen reasons (0 = still driving); END_NAMES are the words records and `eval` use
-# IDLE: a car of a batched run that has finished its generations, frozen from the start
-DRIVING, COLLIDED, STALLED, TIMED_OUT, ROUTE_END, WRONG_WAY, IDLE = 0, 1, 2, 3, 4, 5, 6
-END_NAMES = {DRIVING: "driving", COLLIDED: "collided", STALLED: "stalled", TIMED_OUT: "timed_out",
-             ROUTE_END: "route_end", WRONG_WAY: "wrong_way", IDLE: "idle"}
-STILL_GOING = (DRIVING, TIMED_OUT, ROUTE_END)  # the ends a drive's alive_at_end counts
 
 
 @ti.data_oriented
@@ -66,7 +61,7 @@ class VehicleFields:
         self.steer = ti.field(ti.f32, shape=n_cars)  # (n_cars,) front-wheel steer angle [rad]
         self.slope_x = ti.field(ti.f32, shape=n_cars)  # (n_cars,) road dz/dx under the car [-]
         self.slope_y = ti.field(ti.f32, shape=n_cars)  # (n_cars,) road dz/dy under the car [-]
-        self.frozen = ti.field(ti.i32, shape=n_cars)  # (n_cars,) END_NAMES code: 0 driving, 1 collided, ...
+        self.frozen = ti.field(ti.i32, shape=n_cars)  # (n_cars,) an `ends` code: 0 driving, 1 collided, ...
         self.steps = ti.field(ti.i32, shape=n_cars)  # (n_cars,) physics steps driven [-]
         self.odometer = ti.field(ti.f32, shape=n_cars)  # (n_cars,) distance driven, on or off the route [m]
 

@@ -26,9 +26,9 @@ import uuid
 from pathlib import Path
 from typing import Iterator
 
+from .. import atomic
 from .. import interrupts
 from ..errors import ConfigError, UserError
-from ..files import records
 from ..files.rundir import RunDir, lock_directory, unlock_directory
 
 INSTALL_DASK = "pip install 'taichi-ads[distributed]'"
@@ -95,7 +95,7 @@ def _evaluate_best(run_dir: Path, spec: dict) -> None:
     from ..run import evaluate
     run = RunDir(run_dir)
     rows = evaluate.evaluate(run.config(), evaluate.saved_drivers(run, "best"), spec["scenarios"], spec["spawns"])
-    records.write_atomic(run.file("eval.csv"), evaluate.eval_csv(rows))
+    atomic.write_atomic(run.file("eval.csv"), evaluate.eval_csv(rows))
 
 
 # ---------------------------------------------------------------- local
@@ -280,7 +280,7 @@ def _files_to_send(task) -> dict:
 def write_run_files(run_dir: Path, files: dict) -> None:
     """Each file atomically; summary.json last, so a run reads as finished only once all is written."""
     for rel in sorted(files, key=lambda r: (r == "summary.json", r == "checkpoint.npz", r)):
-        records.write_atomic(Path(run_dir) / rel, files[rel])
+        atomic.write_atomic(Path(run_dir) / rel, files[rel])
 
 
 def check_scheduler_address(scheduler: str) -> None:

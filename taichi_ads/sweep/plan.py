@@ -5,8 +5,8 @@ A sweep file holds `base` (a config file, relative to the sweep file, or an inli
 `seeds` (a list) or `replicates` (N seeds: base seed + 0..N-1), and an optional `name`.
 Each run is one normal run in DIR/runs/<name>-s<seed>/. Everything is validated before anything
 starts; a re-run on the same DIR skips finished runs and resumes unfinished ones.
-The runs themselves go to an executor (executors.py). Imports config, errors, files.records, files.rundir;
-never Taichi.
+The runs themselves go to an executor (executors.py). Imports config, errors, files,
+scenario (spawns, store), analysis and executors; never Taichi.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ from typing import Any, Callable
 
 import yaml
 
+from .. import atomic
 from .. import config as config_mod
 from ..config import RunConfig
 from ..errors import ConfigError
-from ..files import records
 from ..files.rundir import RunDir, lock_directory
 
 SWEEP_KEYS = {
@@ -537,7 +537,7 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
         return 0
 
     lock_directory(out)  # one sweep writes a sweep directory (its runs are locked by their workers)
-    records.write_atomic(out / "sweep.yaml", yaml.safe_dump(sweep.resolved(), sort_keys=False))
+    atomic.write_atomic(out / "sweep.yaml", yaml.safe_dump(sweep.resolved(), sort_keys=False))
     tasks = []
     unreadable = [(run, detail) for run, status, detail in steps if status == "unreadable"]
     for run, detail in unreadable:

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import atomic
 from ..errors import ConfigError
-from ..files import records
 from ..files.recordings import Recording
 from ..scenario.core import Scenario
 from .render import CAR_SIZE_M, FrameRenderer, RaySpec
@@ -193,7 +193,7 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
     os.close(fd)
-    os.chmod(tmp_name, 0o666 & ~records.UMASK)  # mkstemp makes 0600; an animation is an ordinary file
+    os.chmod(tmp_name, 0o666 & ~atomic.UMASK)  # mkstemp makes 0600; an animation is an ordinary file
     tmp = Path(tmp_name)
     writer = None
     done = 0

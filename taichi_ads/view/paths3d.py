@@ -13,8 +13,8 @@ import numpy as np
 import trimesh
 from matplotlib import colormaps
 
+from .. import atomic
 from ..errors import ConfigError
-from ..files import records
 from ..scenario.export import ROAD_RGBA, Y_UP
 
 RIBBON_WIDTH_M = 1.2
@@ -80,6 +80,6 @@ def export_paths(run, scenario, out: Path, generations: list[int]) -> tuple[Path
                 n_paths += 1
     scene.apply_transform(Y_UP)
     data = scene.export(file_type=out.suffix.lower().lstrip("."))
-    records.write_atomic(out, data if isinstance(data, bytes) else str(data))
+    atomic.write_atomic(out, data if isinstance(data, bytes) else str(data))
     return out, (f"the road surface ({len(scenario.faces)} triangles) and {n_paths} recorded paths of "
                  f"generation{'s' if len(recs) > 1 else ''} {', '.join(str(r.generation) for r in recs)}")

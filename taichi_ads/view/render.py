@@ -12,7 +12,7 @@ from functools import lru_cache
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from ..files.recordings import END_NAMES
+from ..ends import COLLIDED, ROUTE_END, STALLED, TIMED_OUT, WRONG_WAY
 from ..scenario.core import Scenario
 
 CAR_SIZE_M = (4.5, 1.8)  # body length, width [m] (= the config's car defaults)
@@ -22,8 +22,6 @@ MAX_BACKGROUND_PX = 25_000_000  # follow mode's pre-rendered map (75 MB RGB); th
 ROUTE_WIDTH_M = 2.5  # the route band's width [m], 4 to 14 px (a band, not a road)
 _U_TOL = 1e-6  # = sim.track._U_TOL: a ray through a wall's end point still hits it
 
-COLLIDED, STALLED, TIMED_OUT, ROUTE_END, WRONG_WAY = (END_NAMES.index(n) for n in
-                                                      ("collided", "stalled", "timed_out", "route_end", "wrong_way"))
 
 # Every colour drawn is an entry of the GIF palette below, so quantising finds each exactly.
 BG = (244, 243, 238)
