@@ -7,8 +7,7 @@ import os
 
 import pytest
 
-from taichi_ads import cli
-from taichi_ads.files import records
+from taichi_ads import atomic, cli
 
 SMALL = ["--set", "population=20", "--set", "episode.max_s=6", "--set", "checkpoint_every=1", "--quiet"]
 
@@ -34,9 +33,9 @@ def test_a_full_disk_is_one_line_and_the_resume_is_the_uninterrupted_run(tmp_pat
         real_fsync(fd)
 
     part = tmp_path / "part"
-    monkeypatch.setattr(records.os, "fsync", fsync_until_full)
+    monkeypatch.setattr(atomic.os, "fsync", fsync_until_full)
     rc = cli.main(["run", "--out", str(part), "--set", "generations=6", *SMALL])
-    monkeypatch.setattr(records.os, "fsync", real_fsync)
+    monkeypatch.setattr(atomic.os, "fsync", real_fsync)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and err[-1].startswith(f"taichi-ads: error: {part}") and "No space left on device" in err[-1]
     assert "Traceback" not in "\n".join(err) and not list(part.rglob("*.tmp"))
