@@ -58,6 +58,37 @@ def level_cell_z(grid, plane: np.ndarray, usable: np.ndarray) -> np.ndarray:
     return np.where(level, lo, np.float32(_BIG)).astype(np.float32)
 
 
+def surface_arrays(tri: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(edges (nf, 9), plane (nf, 5), usable (nf,)) of triangles (nf, 3, 3) [m], f64, vectorised: per
+    face its three inward edge lines (nx, ny, offset; counter-clockwise order) and the plane through
+    its first vertex (ax, ay, az, dz/dx, dz/dy). A degenerate face (or the one padding face of a map
+    without any) keeps edges that contain no point, offsets _BIG. Taichi-free: the kernels read these."""
+    tri = np.asarray(tri, np.float64).reshape(-1, 3, 3)
+    nf = max(1, len(tri))
+    edges = np.zeros((nf, 9))
+    edges[:, 2::3] = _BIG
+    plane = np.zeros((nf, 5))
+    usable = np.zeros(nf, bool)
+    if not len(tri):
+        return edges, plane, usable
+    a, b, c = tri[:, 0], tri[:, 1].copy(), tri[:, 2].copy()
+    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    usable[:] = np.abs(area2) >= 1e-12
+    cw = area2 < 0
+    b[cw], c[cw] = tri[cw, 2], tri[cw, 1]  # counter-clockwise
+    f = np.flatnonzero(usable)
+    for e, (p, q) in enumerate(((a, b), (b, c), (c, a))):
+        ex, ey = q[f, 0] - p[f, 0], q[f, 1] - p[f, 1]
+        h = np.hypot(ex, ey)
+        nx, ny = -ey / h, ex / h  # inward for a ccw triangle
+        edges[f, 3 * e], edges[f, 3 * e + 1], edges[f, 3 * e + 2] = nx, ny, nx * p[f, 0] + ny * p[f, 1]
+    # plane z = az + gx (x - ax) + gy (y - ay)
+    m = np.stack([b[f, :2] - a[f, :2], c[f, :2] - a[f, :2]], axis=1)
+    g = np.linalg.solve(m, np.stack([b[f, 2] - a[f, 2], c[f, 2] - a[f, 2]], axis=1)[..., None])[..., 0]
+    plane[f] = np.column_stack([a[f], g + 0.0])  # + 0.0: a level face's -0 slope is +0
+    return edges, plane, usable
+
+
 def oneway_cells(grid, oneway: np.ndarray) -> np.ndarray:
     """(n_cells,) i32: 1 where a one-way piece is listed; elsewhere `wrong_way` is false and skips its loop."""
     out = np.zeros(len(grid.start) - 1, bool)
@@ -133,26 +164,7 @@ class TrackFields:
         self.tri_edges = ti.Vector.field(9, ti.f32, shape=nf)  # (n_faces,) 3 x (nx, ny, offset) [m]
         self.tri_plane = ti.Vector.field(5, ti.f32, shape=nf)  # (n_faces,) ax, ay, az [m], dz/dx, dz/dy
         self.surf_start, self.surf_items = self._grid_fields(sg)  # CSR offsets per cell, face index per entry
-        edges = np.full((nf, 9), 0.0)
-        edges[:, 2::3] = _BIG  # padding face: never contains a point
-        plane = np.zeros((nf, 5))
-        usable = np.zeros(nf, bool)  # a face that can contain a point (not degenerate, not padding)
-        for f, (a, b, c) in enumerate(tri):
-            area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-            if abs(area2) < 1e-12:
-                continue  # degenerate: keep the never-inside padding
-            usable[f] = True
-            if area2 < 0:
-                b, c = c, b
-                area2 = -area2
-            for e, (p, q) in enumerate(((a, b), (b, c), (c, a))):
-                ex, ey = q[0] - p[0], q[1] - p[1]
-                n = np.array([-ey, ex]) / np.hypot(ex, ey)  # inward for a ccw triangle
-                edges[f, 3 * e: 3 * e + 3] = (n[0], n[1], n[0] * p[0] + n[1] * p[1])
-            # plane z = az + gx (x - ax) + gy (y - ay)
-            m = np.array([[b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]])
-            gx, gy = np.linalg.solve(m, np.array([b[2] - a[2], c[2] - a[2]]))
-            plane[f] = (a[0], a[1], a[2], gx + 0.0, gy + 0.0)  # + 0.0: a level face's -0 slope is +0
+        edges, plane, usable = surface_arrays(tri)
         self._pending.append((self.tri_edges, edges.astype(np.float32)))
         plane32 = plane.astype(np.float32)  # as the kernel reads them
         self._pending.append((self.tri_plane, plane32))
