@@ -6,8 +6,8 @@ seed giving identical histories.
 Marked `gpu`: without a device each test skips and says why (TAICHI_ADS_REQUIRE_GPU=1 turns the
 skip into a failure, as benchmarks/gpu.sh sets it). Taichi has one runtime per process and this
 suite's is the CPU (conftest.py), so every CUDA check runs in a child process:
-`python -m tests.test_gpu CHECK [ARCH]` starts Taichi on ARCH (default cuda) and runs the CPU tests of
-tests/test_CHECK.py there (with ARCH cpu it checks this runner itself on any machine).
+`python -m tests.test_gpu FOLDER.NAME [ARCH]` starts Taichi on ARCH (default cuda) and runs the CPU tests of
+tests/FOLDER/test_NAME.py there (with ARCH cpu it checks this runner itself on any machine).
 """
 
 from __future__ import annotations
@@ -97,17 +97,17 @@ def history(run_dir: Path) -> list[dict]:
 
 @gpu
 def test_rays_on_cuda_match_shapely(cuda):
-    assert "passed" in on_cuda("sensors")
+    assert "passed" in on_cuda("sim.sensors")
 
 
 @gpu
 def test_vehicle_step_on_cuda_matches_the_hand_worked_answers(cuda):
-    assert "passed" in on_cuda("vehicles")
+    assert "passed" in on_cuda("sim.vehicles")
 
 
 @gpu
 def test_mlp_on_cuda_matches_numpy(cuda):
-    assert "passed" in on_cuda("policy")
+    assert "passed" in on_cuda("sim.policy")
 
 
 # ---------------------------------------------------------------- the commands with --arch cuda
@@ -188,17 +188,17 @@ def test_arch_cuda_without_a_device_is_one_line_and_exit_2():
 
 
 def _maps():
-    """tests/test_sensors.py's `maps` fixture, built the same way."""
+    """tests/sim/test_sensors.py's `maps` fixture, built the same way."""
     import numpy as np
 
     from taichi_ads.sim.track import TrackFields
 
-    from . import test_sensors as S
+    from .sim import test_sensors as S
     rng = np.random.default_rng(7)
     return [(sc, S.RayProbe(TrackFields(sc))) for sc in (S.random_map(rng, cell_m=c) for c in (4.0, 10.0, 25.0))]
 
 
-FIXTURES = {"sensors": {"maps": _maps}}  # the fixtures a module's tests take, by name
+FIXTURES = {"sim.sensors": {"maps": _maps}}  # the fixtures a module's tests take, by name
 
 
 def _cases(fn):
@@ -213,10 +213,17 @@ def _cases(fn):
         yield {k: v for d in combo for k, v in d.items()}
 
 
+def module_path(name: str) -> str:
+    """The file of check NAME: "sim.sensors" is tests/sim/test_sensors.py (no folder: a file at tests/)."""
+    *folders, base = name.split(".")
+    return "/".join(["tests", *folders, f"test_{base}.py"])
+
+
 def run_module_tests(name: str) -> int:
-    """Call every test_* of tests/test_NAME.py (each parametrized case), fixtures from FIXTURES."""
+    """Call every test_* of tests/FOLDER/test_NAME.py for NAME "FOLDER.NAME" (each parametrized case),
+    fixtures from FIXTURES."""
     import importlib
-    module = importlib.import_module(f"tests.test_{name}")
+    module = importlib.import_module(module_path(name)[:-len(".py")].replace("/", "."))
     made = {k: make() for k, make in FIXTURES.get(name, {}).items()}
     n = 0
     for fname, fn in inspect.getmembers(module, inspect.isfunction):
@@ -238,4 +245,4 @@ if __name__ == "__main__":
 
     runtime.init(sys.argv[2] if len(sys.argv) > 2 else "cuda")
     count = run_module_tests(sys.argv[1])
-    print(f"{count} tests of tests/test_{sys.argv[1]}.py passed on {runtime.device_name()}")
+    print(f"{count} tests of {module_path(sys.argv[1])} passed on {runtime.device_name()}")

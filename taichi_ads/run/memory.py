@@ -35,7 +35,7 @@ def recorded_cars(cfg: RunConfig) -> int:
 def estimate(cfg: RunConfig, n_walls: int = 0, n_faces: int = 0, n_episodes: int | None = None) -> dict[str, float]:
     """Bytes by part for a run of `cfg` on scenarios with n_walls walls and n_faces triangles in all and
     n_episodes per genome (default cfg.n_episodes: one route per scenario). Checked against the measured
-    peak of three shapes (tests/test_memory.py): many cars, all cars of a long episode recorded, a city."""
+    peak of three shapes (tests/run/test_memory.py): many cars, all cars of a long episode recorded, a city."""
     sizes = cfg.layer_sizes
     n_weights = sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
     cars = cfg.population * (cfg.n_episodes if n_episodes is None else n_episodes)

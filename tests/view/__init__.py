@@ -1,0 +1,1 @@
+"""Tests of `taichi_ads.view`."""
