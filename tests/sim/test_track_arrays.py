@@ -58,7 +58,7 @@ def test_surface_arrays_equal_the_face_loop_on_the_town_and_without_faces():
 
 def test_surface_arrays_equal_the_face_loop_on_a_city_with_levels():
     """San Diego's extract: I-5 and its ramps make sloped and stacked faces."""
-    from .conftest import osm_dir
+    from ..conftest import osm_dir
     osm_dir()  # skips on a clone without the test extracts, fails in CI
     sc = load_scenario("san_diego")
     tri = np.asarray(sc.vertices, np.float64)[np.asarray(sc.faces, np.int64)]
