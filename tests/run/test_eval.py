@@ -79,6 +79,7 @@ def config_weights(cfg):
     return genome_size(cfg.layer_sizes)
 
 
+@pytest.mark.slow
 def test_every_episode_of_one_launch_equals_that_episode_driven_alone():
     cfg = H.cfg(episode={"max_s": 8.0})
     sc = H.ring()
@@ -124,6 +125,7 @@ def test_aggregate_fitness_is_the_mean_or_min_of_the_separate_episodes():
 
 # ---------------------------------------------------------------- training on many places
 
+@pytest.mark.slow
 def test_a_multi_episode_run_records_each_episode_and_resumes_identically(tmp_path):
     over = SMALL + ["episode.spawns=3", "record_best=false"]
     cfg = config.resolve({}, over)
@@ -174,6 +176,7 @@ def saved_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_eval_reproduces_the_best_fitness_bit_for_bit(saved_run, tmp_path, capsys):
     out = tmp_path / "e.csv"
     rc, text, err = main_rc(capsys, "eval", saved_run, "--out", out)
@@ -192,6 +195,7 @@ def test_eval_reproduces_the_best_fitness_bit_for_bit(saved_run, tmp_path, capsy
     assert "town" in text and "mean m" in text
 
 
+@pytest.mark.slow
 def test_repeated_evaluations_reuse_their_fields_and_give_what_fresh_ones_give(saved_run):
     """A process keeps an evaluation's fields (a sweep's eval block drives every run's best on the same
     test scenarios): other drivers, then the first again, give exactly the rows of fresh fields."""
@@ -211,6 +215,7 @@ def test_repeated_evaluations_reuse_their_fields_and_give_what_fresh_ones_give(s
     assert fresh["first"] != fresh["other"]
 
 
+@pytest.mark.slow
 def test_eval_rows_come_in_driver_scenario_spawn_order(saved_run, tmp_path, capsys):
     out, png = tmp_path / "e.csv", tmp_path / "e.png"
     town2 = tmp_path / "town2.yaml"
@@ -280,6 +285,7 @@ def test_seed_from_driver_keeps_it_and_mutates_copies_as_the_plain_reference():
     assert 0.2 < changed < 0.6  # about mutation_chance of the weights
 
 
+@pytest.mark.slow
 def test_init_from_puts_the_best_driver_in_generation_0(saved_run, tmp_path, capsys):
     out = tmp_path / "child"
     rc, _, err = main_rc(capsys, "run", "--init-from", saved_run, "--out", out, "--quiet",
@@ -304,6 +310,7 @@ def test_init_from_puts_the_best_driver_in_generation_0(saved_run, tmp_path, cap
     assert records.read_history(same / "history.csv")[0]["max_fitness"] >= best
 
 
+@pytest.mark.slow
 def test_init_from_refuses_another_network_shape_and_a_changed_source(saved_run, tmp_path, capsys):
     rc, _, err = main_rc(capsys, "run", "--init-from", saved_run, "--out", tmp_path / "a",
                          "--set", "network.hidden_layers=2")

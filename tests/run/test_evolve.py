@@ -105,6 +105,7 @@ def test_same_seed_same_history_with_one_and_two_threads(tmp_path):
     assert history_without_timing(tmp_path / "t1") == history_without_timing(tmp_path / "t2")
 
 
+@pytest.mark.slow
 def test_same_seed_twice_gives_identical_history_and_other_seed_differs(tmp_path):
     _, a, _ = run_in_process(tmp_path, "a", TINY)
     _, b, _ = run_in_process(tmp_path, "b", TINY)
@@ -227,6 +228,7 @@ def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_
     assert sorted(recordings.recorded_generations(part)) == list(range(6))
 
 
+@pytest.mark.slow
 def test_an_interrupt_a_library_swallowed_still_stops_the_run_at_the_next_generation(tmp_path, monkeypatch):
     """Taichi's compiler catches every exception: a Ctrl-C landing there is remembered by the handler
     and stops the run before the next generation, with its records written."""

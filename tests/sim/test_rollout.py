@@ -73,6 +73,7 @@ def test_driving_straight_into_a_wall_freezes_by_collision():
     assert ro.fitness() == pytest.approx(x, abs=1e-3)  # progress is the distance along +x
 
 
+@pytest.mark.slow
 def test_crash_penalty_charges_a_wall_end_once_and_nothing_else():
     """rules.crash_penalty: a car driven into the end wall ends with its progress less the penalty;
     one that reaches the route's end first (the route stops short of the wall) keeps its progress."""

@@ -208,6 +208,7 @@ def test_rerun_skips_finished_runs_and_resumes_unfinished_ones(tmp_path, monkeyp
     assert sweep(path, "base.generations=3", out=out) == 0 and calls == []
 
 
+@pytest.mark.slow
 def test_changed_sweep_is_refused_and_force_restarts(tmp_path):
     path = write_sweep(tmp_path, {"base": BASE, "runs": [{"name": "a"}]})
     out = tmp_path / "out"
