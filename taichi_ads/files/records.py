@@ -28,6 +28,8 @@ HISTORY_COLUMNS = (
 LATER_COLUMNS = ("distinct_progress", "speeding_share", "max_route_fraction")
 PROGRESS_BIN_M = 10.0  # distinct_progress counts the 10 m stretches of route where cars ended
 TIMING_COLUMNS = ("wall_s",)
+
+
 def npz_bytes(compressed: bool = False, **arrays) -> bytes:
     buf = io.BytesIO()
     (np.savez_compressed if compressed else np.savez)(buf, **arrays)

@@ -22,6 +22,11 @@ ARC_STEP_M = 0.5  # arcs carry a point at least this often before resampling [m]
 MAX_SAGITTA_M = 0.1  # resampled chords keep within this of the rounded line [m]
 
 
+def _wrap(angle):
+    """An angle [rad] (or array of them) in [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
 def _arc_lengths(p: np.ndarray) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1))])
 
@@ -37,7 +42,7 @@ def round_corners(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kin
     s = _arc_lengths(p)
     d = np.diff(p[:, :2], axis=0)
     heading = np.arctan2(d[:, 1], d[:, 0])
-    turn = (heading[1:] - heading[:-1] + math.pi) % (2 * math.pi) - math.pi  # at vertices 1 .. n-2
+    turn = _wrap(heading[1:] - heading[:-1])  # at vertices 1 .. n-2
     kinks = [i + 1 for i in np.flatnonzero((np.abs(turn) > math.radians(MIN_KINK_DEG))
                                            & (np.abs(turn) <= math.radians(max_kink_deg)))]
     tangent = {i: radius_m * math.tan(abs(turn[i - 1]) / 2.0) for i in kinks}
@@ -93,7 +98,7 @@ def round_loop(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kink_d
     s = _arc_lengths(ring)
     d = np.diff(ring[:, :2], axis=0)
     heading = np.arctan2(d[:, 1], d[:, 0])  # segment i runs from vertex i to vertex i + 1
-    turn = (heading - np.roll(heading, 1) + math.pi) % (2 * math.pi) - math.pi  # at vertex i
+    turn = _wrap(heading - np.roll(heading, 1))  # at vertex i
     kinks = np.flatnonzero(np.abs(turn) > math.radians(MIN_KINK_DEG))  # U-turns too: no cut at one
     if len(kinks) == 0:
         return ring
@@ -107,7 +112,7 @@ def round_loop(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kink_d
     first = heading[0]
     for _ in range(len(line)):
         d = line[(start + 1) % len(line), :2] - line[start, :2]
-        off = (math.atan2(d[1], d[0]) - first + math.pi) % (2 * math.pi) - math.pi
+        off = _wrap(math.atan2(d[1], d[0]) - first)
         if abs(off) <= math.radians(MIN_KINK_DEG):
             break
         start = (start + 1) % len(line)

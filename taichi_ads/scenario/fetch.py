@@ -3,7 +3,7 @@
 Owns the Overpass query, the download with retries and backoff, the check that a response is a complete
 OSM XML document, and the atomic writes of the extract, its sidecar (query, endpoint, date, sha256) and
 a scenario file for a fetched place. A failed download never leaves a file behind and never replaces a
-good one. Imports `errors`, `files.records` (atomic writes) and the standard library (plus yaml).
+good one. Imports `errors`, `atomic` (whole-file writes) and the standard library (plus yaml).
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Built scenarios are cached as .npz in the user cache, keyed by the sha256 of the scenario file's
 bytes and BUILD_VERSION, so an edited file or a changed builder rebuilds and nothing goes stale.
-Imports `config`, `errors`, `files.records` (atomic writes) and the scenario builders; no Taichi.
+Imports `config`, `errors`, `atomic` (whole-file writes) and the scenario builders; no Taichi.
 """
 
 from __future__ import annotations

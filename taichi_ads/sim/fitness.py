@@ -7,7 +7,7 @@ maximised: 'route' is the progress in metres; 'seed' is the thesis's formula; un
 penalty` each metre driven faster than the limit's pace costs `speeding_penalty` metres of it, and
 a drive that ends against a wall costs `rules.crash_penalty` metres (so a crash near the end is not
 nearly as good as arriving). The steps over the limit are counted whatever the rule (the time share in
-history and eval). Imports only `config`.
+history and eval). Imports only `config` and `ends`.
 """
 
 
@@ -15,6 +15,7 @@ import numpy as np
 import taichi as ti
 
 from ..config import RunConfig
+from ..ends import COLLIDED
 
 WINDOW = 3  # segments searched either side of the current one
 ROUTE_END_M = 1.0  # a car this close to an open route's end has driven all of it [m]
@@ -158,10 +159,11 @@ class FitnessFields:
             self.fitness[i] -= self.speeding_penalty * self.excess_m[i]
 
     @ti.func
-    def score_crash(self, i, crashed):
-        """Once, as car i freezes against a wall: charge rules.crash_penalty to its fitness."""
+    def score_crash(self, i, end):
+        """After car i's freeze check (`end`, its `ends` code, COLLIDED only on the step it hit): charge
+        rules.crash_penalty to its fitness; without the rule nothing is compiled."""
         if ti.static(self.crash_penalty > 0.0):
-            if crashed:
+            if end == COLLIDED:
                 self.fitness[i] -= self.crash_penalty
 
     @ti.func

@@ -26,7 +26,7 @@ from .policy import PolicyFields
 from .sensors import SensorFields
 from .track import shared_track
 from ..scenario.spawns import SpawnSet, route_spawns
-from ..ends import COLLIDED, DRIVING, IDLE, STILL_GOING
+from ..ends import DRIVING, IDLE, STILL_GOING
 from .vehicles import VehicleFields
 from .. import runtime
 
@@ -143,7 +143,7 @@ class Rollout:
             if ti.static(self.oneway_freeze):
                 wrong_way = tr.wrong_way(v.x[i], v.y[i], v.z[i], v.heading[i])
             v.freeze(i, hit, wrong_way, self.fitness_fields.at_route_end(tr, i), stalled, max_steps)
-            self.fitness_fields.score_crash(i, v.frozen[i] == COLLIDED)
+            self.fitness_fields.score_crash(i, v.frozen[i])
 
     @ti.kernel
     def _copy_genomes(self, src: ti.template()):
