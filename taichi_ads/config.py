@@ -296,6 +296,10 @@ class RunConfig:
                           choices=("route", "seed"))
     fitness_aggregate: str = option(
         "mean", "a genome's fitness over its (scenario, spawn) episodes", choices=("mean", "min"))
+    fitness_scale: str = option(
+        "metres", "each episode's fitness in metres (route progress less the rules' penalties), or route_fraction: "
+        "divided by the metres of route ahead of the episode's start (a loop's lap), so every route weighs the "
+        "same whatever its length (needs fitness: route)", choices=("metres", "route_fraction"))
     init_from: InitFromConfig = section(InitFromConfig)
     rules: RulesConfig = section(RulesConfig)
     thesis_quirks: bool = option(
@@ -392,7 +396,8 @@ LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.r
                   "init_from.genomes_sha256": None, "episode.stall_measure": "progress",
                   "rules.oneway": "ignore", "thesis_quirks": False, "policy": "network",
                   "episode.route_sample": 0, "navigator.speed_limit": False, "rules.speeding": "ignore",
-                  "rules.speeding_penalty": 2.0, "rules.crash_penalty": 0.0}
+                  "rules.speeding_penalty": 2.0, "rules.crash_penalty": 0.0,
+                  "fitness_scale": "metres"}
 MAX_SCENARIOS = 16
 NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
 MAX_LOOKAHEADS = 8
@@ -601,6 +606,9 @@ def _cross_checks(cfg: RunConfig, file: str | None) -> None:
     if cfg.vehicle.cg_to_front_m >= cfg.vehicle.wheelbase_m:
         raise ConfigError(f"must be less than vehicle.wheelbase_m ({cfg.vehicle.wheelbase_m})",
                           file=file, key="vehicle.cg_to_front_m")
+    if cfg.fitness_scale == "route_fraction" and cfg.fitness != "route":
+        raise ConfigError("route_fraction divides route progress by the route's length; it needs fitness: route",
+                          file=file, key="fitness_scale")
     if cfg.elites >= cfg.population:
         raise ConfigError(f"must be less than population ({cfg.population})", file=file, key="elites")
     if SELECTIONS[cfg.selection].tournament and cfg.tournament_size > cfg.population:

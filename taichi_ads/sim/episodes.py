@@ -105,9 +105,13 @@ class EpisodeSet:
         return total
 
     def results(self) -> dict[str, np.ndarray]:
-        """Each of RESULT_KEYS as (n_genomes, E), episodes in `labels` order (bulk reads)."""
+        """Each of RESULT_KEYS as (n_genomes, E), episodes in `labels` order (bulk reads); under
+        `fitness_scale: route_fraction` each fitness is divided by its episode's route ahead."""
         parts = [ro.episodes() for ro in self.rollouts]
-        return {k: np.concatenate([p[k] for p in parts], axis=1) for k in RESULT_KEYS}
+        out = {k: np.concatenate([p[k] for p in parts], axis=1) for k in RESULT_KEYS}
+        if self.cfg.fitness_scale == "route_fraction":
+            out["fitness"] = route_fractions(out["fitness"], [self.route_ahead(g) for g in range(self.n_groups)])
+        return out
 
     def route_ahead(self, group: int = 0) -> np.ndarray:
         """(E,) per episode of a group's last (or next) drive, in `labels` order: the route left to
@@ -135,6 +139,16 @@ def sample_routes(n_routes: int, k: int, seed: int, generation: int, scenario: i
         return list(range(n_routes))
     rng = np.random.default_rng([int(seed), int(generation), int(scenario)])
     return sorted(int(r) for r in rng.choice(n_routes, size=k, replace=False))
+
+
+def route_fractions(fitness: np.ndarray, aheads: list[np.ndarray]) -> np.ndarray:
+    """(n_genomes, E) f32 fitness divided by the route ahead of each episode's start: group g of the
+    len(aheads) equal groups of rows by aheads[g] (E,), in f64, rounded once to f32."""
+    f = np.asarray(fitness, np.float64).copy()
+    per = len(f) // max(len(aheads), 1)
+    for g, ahead in enumerate(aheads):
+        f[g * per:(g + 1) * per] /= np.asarray(ahead, np.float64)[None, :]
+    return f.astype(np.float32)
 
 
 def max_route_fraction(results: dict[str, np.ndarray], ahead: np.ndarray) -> float:
