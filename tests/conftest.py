@@ -29,5 +29,8 @@ def osm_dir() -> Path:
 
 
 @pytest.fixture
-def shared_osm_dir() -> Path:
-    return osm_dir()
+def shared_osm_dir(monkeypatch) -> Path:
+    """The extracts' folder, also as $TAICHI_ADS_OSM_DIR so that scenarios naming them find them."""
+    path = osm_dir()
+    monkeypatch.setenv("TAICHI_ADS_OSM_DIR", str(path))
+    return path
