@@ -46,9 +46,16 @@ def synthetic_recording(sc, n_cars: int = 20, seconds: float = 40.0, dt_s: float
         driven = np.minimum(t, steps[i]) * dt_s
         poses[i] = route_poses(sc, s0 + speed[i] * driven - 2.0 * i, rng.uniform(-1.0, 1.0))
         poses[i, :, 4] = np.where(t < steps[i], speed[i], 0.0)
-    return Recording(generation=7, dt_s=dt_s, genome=np.arange(n_cars, dtype=np.int32),
-                     rank=np.arange(n_cars, dtype=np.int32), fitness=-np.arange(n_cars, dtype=np.float32),
-                     end=end, steps=steps, poses=poses)
+    return Recording(
+        generation=7,
+        dt_s=dt_s,
+        genome=np.arange(n_cars, dtype=np.int32),
+        rank=np.arange(n_cars, dtype=np.int32),
+        fitness=-np.arange(n_cars, dtype=np.float32),
+        end=end,
+        steps=steps,
+        poses=poses,
+    )
 
 
 def main(argv=None) -> int:
@@ -62,18 +69,28 @@ def main(argv=None) -> int:
     sc = load_scenario(args.scenario)
     rec = synthetic_recording(sc, seconds=args.seconds)
     rays = RaySpec(count=5, spread_deg=180.0, length_m=25.0)
-    runs = [("gif, fixed", "fixed.gif", {}), ("mp4, fixed", "fixed.mp4", {}),
-            ("gif, follow + rays", "follow.gif", {"follow": "best", "rays": rays}),
-            ("mp4, follow + rays", "follow.mp4", {"follow": "best", "rays": rays})]
-    print(f"{sc.name}: {rec.n_cars} cars, {rec.poses.shape[1] - 1} steps of {rec.dt_s} s, {size[0]}x{size[1]} px, "
-          f"{FPS} fps", file=sys.stderr, flush=True)
+    runs = [
+        ("gif, fixed", "fixed.gif", {}),
+        ("mp4, fixed", "fixed.mp4", {}),
+        ("gif, follow + rays", "follow.gif", {"follow": "best", "rays": rays}),
+        ("mp4, follow + rays", "follow.mp4", {"follow": "best", "rays": rays}),
+    ]
+    print(
+        f"{sc.name}: {rec.n_cars} cars, {rec.poses.shape[1] - 1} steps of {rec.dt_s} s, {size[0]}x{size[1]} px, "
+        f"{FPS} fps",
+        file=sys.stderr,
+        flush=True,
+    )
     print(f"{'run':<20} {'frames':>6} {'stored':>6} {'s':>6} {'fps':>6} {'MB':>6}")
     for label, name, kw in runs:
         t0 = time.perf_counter()
         res = animate.animate([rec], sc, args.out_dir / name, cars="all", fps=FPS, size=size, title="benchmark", **kw)
         wall = time.perf_counter() - t0
-        print(f"{label:<20} {res['frames']:>6} {res['stored']:>6} {wall:>6.1f} {res['frames'] / wall:>6.0f} "
-              f"{res['bytes'] / 1e6:>6.2f}", flush=True)
+        print(
+            f"{label:<20} {res['frames']:>6} {res['stored']:>6} {wall:>6.1f} {res['frames'] / wall:>6.0f} "
+            f"{res['bytes'] / 1e6:>6.2f}",
+            flush=True,
+        )
     return 0
 
 

@@ -29,16 +29,18 @@ TEST_SET = [HERE / "any_city" / "austin_test.yaml", HERE / "any_city" / "greenvi
 
 def training_label(cfg) -> str:
     from taichi_ads.config import scenario_label
+
     return " + ".join(scenario_label(s) for s in cfg.scenarios)
 
 
 def n_training_maps(cfg) -> int:
     """Generated maps count one each (a pool its size); a city counts as one map."""
     import json
+
     n = 0
     for ref in cfg.scenarios:
-        if ref.startswith("procedural:") and not ref[len("procedural:"):].isdigit():
-            n += int(json.loads(ref[len("procedural:"):]).get("pool", 1))
+        if ref.startswith("procedural:") and not ref[len("procedural:") :].isdigit():
+            n += int(json.loads(ref[len("procedural:") :]).get("pool", 1))
         else:
             n += 1
     return n
@@ -67,8 +69,9 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         rows = evaluate.evaluate(cfg, evaluate.saved_drivers(run, "best"), tests, args.spawns)
         if follower_rows is None:  # the reference driver on the first run's car: the same for every run here
-            follower_rows = evaluate.evaluate(evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"),
-                                              tests, args.spawns)
+            follower_rows = evaluate.evaluate(
+                evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), tests, args.spawns
+            )
         rows = rows + follower_rows
         atomic.write_atomic(Path(run_dir) / "eval_any_city.csv", evaluate.eval_csv(rows))
         label = training_label(cfg)
@@ -83,12 +86,23 @@ def main(argv=None) -> int:
     atomic.write_atomic(args.out / "any_city.md", table)
     with open(args.out / "any_city.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["trained_on", "training_maps", "tested_on", "runs", "measure", "mean", "ci_lo", "ci_hi",
-                    "follower", "map_bound"])
+        w.writerow(
+            [
+                "trained_on",
+                "training_maps",
+                "tested_on",
+                "runs",
+                "measure",
+                "mean",
+                "ci_lo",
+                "ci_hi",
+                "follower",
+                "map_bound",
+            ]
+        )
         for c in cells:
             for k, (m, lo, hi) in c.values.items():
-                w.writerow([c.train, maps[c.train], c.test, c.n_runs, k, m, lo, hi, c.follower.get(k, ""),
-                            c.map_bound])
+                w.writerow([c.train, maps[c.train], c.test, c.n_runs, k, m, lo, hi, c.follower.get(k, ""), c.map_bound])
     print(table)
     if args.plot:
         plot(cells, maps, args.plot)
@@ -98,6 +112,7 @@ def main(argv=None) -> int:
 
 def plot(cells, maps: dict, out: Path) -> None:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -109,10 +124,21 @@ def plot(cells, maps: dict, out: Path) -> None:
             if c.test == test and not all(part.startswith("procedural-") for part in c.train.split(" + ")):
                 m, lo, hi = (100 * v for v in c.values["success"])
                 err = None if not np.isfinite(lo) else [[m - lo], [hi - m]]
-                ax.errorbar([maps[c.train]], [m], yerr=err, fmt="*", ms=12, color=colour, capsize=4,
-                            label=f"{len(c.train.split(' + ')) - 1} cities' routes + generated maps, on {test}")
-        mine = sorted((maps[c.train], i, c) for i, c in enumerate(cells) if c.test == test
-                      and all(part.startswith("procedural-") for part in c.train.split(" + ")))
+                ax.errorbar(
+                    [maps[c.train]],
+                    [m],
+                    yerr=err,
+                    fmt="*",
+                    ms=12,
+                    color=colour,
+                    capsize=4,
+                    label=f"{len(c.train.split(' + ')) - 1} cities' routes + generated maps, on {test}",
+                )
+        mine = sorted(
+            (maps[c.train], i, c)
+            for i, c in enumerate(cells)
+            if c.test == test and all(part.startswith("procedural-") for part in c.train.split(" + "))
+        )
         mine = [(m, c) for m, _, c in mine]
         x = [m for m, _ in mine]
         y = [100 * c.values["success"][0] for _, c in mine]
@@ -123,8 +149,13 @@ def plot(cells, maps: dict, out: Path) -> None:
             ax.fill_between(x, lo, hi, color=colour, alpha=0.2)
         ref = next((c.follower for c in cells if c.test == test and c.follower), None)
         if ref:
-            ax.axhline(100 * ref["success"] - 0.8 * n, color=colour, ls="--", lw=1,
-                       label=f"follower (reference) on {test}: {100 * ref['success']:.0f} %")
+            ax.axhline(
+                100 * ref["success"] - 0.8 * n,
+                color=colour,
+                ls="--",
+                lw=1,
+                label=f"follower (reference) on {test}: {100 * ref['success']:.0f} %",
+            )
     ax.set_xscale("log")
     ax.set_xlabel("maps trained on (a city counts as one)")
     ax.set_ylabel("routes completed [%]")

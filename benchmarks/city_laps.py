@@ -64,7 +64,9 @@ def main(argv=None) -> int:
         p = spawn0_progress(run)
         lap = np.flatnonzero(p >= lengths[scen])
         wall = json.loads((d / "summary.json").read_text())["wall_s"]
-        print(f"{d.name:44s} {lengths[scen]:6.0f} {str(lap[0]) if len(lap) else 'never':>9s} {p.max():7.0f} {wall:7.1f}")
+        print(
+            f"{d.name:44s} {lengths[scen]:6.0f} {str(lap[0]) if len(lap) else 'never':>9s} {p.max():7.0f} {wall:7.1f}"
+        )
         label = d.name.rsplit("-s", 1)[0]
         curves[(scen, label)].append(p)
     print()
@@ -80,8 +82,10 @@ def main(argv=None) -> int:
         print(f"{label:44s} " + " ".join(f"{c:>17s}" for c in cells))
     if args.plot:
         import matplotlib
+
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+
         fig, ax = plt.subplots(figsize=(8, 4.5), dpi=100)
         for n_line, ((scen, label), ps) in enumerate(curves.items()):
             n = min(len(p) for p in ps)

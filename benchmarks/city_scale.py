@@ -36,7 +36,7 @@ _BOUNDS = re.compile(r"<bounds[^>]*/>")
 def read_source(path: Path) -> tuple[str, tuple[float, float, float, float]]:
     """The source's node and way elements (relations left out) and its nodes' (lat, lon) extent."""
     text = path.read_text(encoding="utf-8")
-    body = text[text.index("<node"):text.rindex("</osm>")]
+    body = text[text.index("<node") : text.rindex("</osm>")]
     body = _RELATION.sub("", body)
     lats, lons = zip(*((float(m.group(2)), float(m.group(3))) for m in _NODE.finditer(body)))
     return body, (min(lats), min(lons), max(lats), max(lons))
@@ -47,16 +47,19 @@ def tile(body: str, t: int, dlat: float, dlon: float) -> str:
     off = t * ID_STEP
 
     def node(m):
-        return (f'<node id="{int(m.group(1)) + off}" lat="{float(m.group(2)) + dlat:.7f}" '
-                f'lon="{float(m.group(3)) + dlon:.7f}"')
+        return (
+            f'<node id="{int(m.group(1)) + off}" lat="{float(m.group(2)) + dlat:.7f}" '
+            f'lon="{float(m.group(3)) + dlon:.7f}"'
+        )
 
     body = _NODE.sub(node, body)
     body = _WAY.sub(lambda m: f'<way id="{int(m.group(1)) + off}"', body)
     return _ND.sub(lambda m: f'<nd ref="{int(m.group(1)) + off}"', body)
 
 
-def write_tiled(body: str, extent, n_tiles: int, out: Path, gap: float = 0.05,
-                spread_km: tuple[float, float] | None = None) -> Path:
+def write_tiled(
+    body: str, extent, n_tiles: int, out: Path, gap: float = 0.05, spread_km: tuple[float, float] | None = None
+) -> Path:
     """n_tiles copies on a near-square grid, each one step of its extent (plus the gap) apart, or
     spread evenly over spread_km (east, north) when given."""
     s, w, n, e = extent
@@ -70,8 +73,10 @@ def write_tiled(body: str, extent, n_tiles: int, out: Path, gap: float = 0.05,
         step_lon = max(step_lon, spread_km[0] / km_lon / cols)
     with open(out, "w", encoding="utf-8") as f:
         f.write('<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="city_scale.py">\n')
-        f.write(f'  <bounds minlat="{s:.7f}" minlon="{w:.7f}" maxlat="{s + rows * step_lat:.7f}" '
-                f'maxlon="{w + cols * step_lon:.7f}"/>\n  ')
+        f.write(
+            f'  <bounds minlat="{s:.7f}" minlon="{w:.7f}" maxlat="{s + rows * step_lat:.7f}" '
+            f'maxlon="{w + cols * step_lon:.7f}"/>\n  '
+        )
         for t in range(n_tiles):
             f.write(tile(body, t, (t // cols) * step_lat, (t % cols) * step_lon))
         f.write("</osm>\n")
@@ -89,8 +94,11 @@ def build_one(path: str) -> None:
     wall_s = time.perf_counter() - t0
     peak_gb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20  # KiB on Linux
     m = scenario.metadata
-    print(f"RESULT road_km={m['road_km']:.0f} ways={m['n_ways']} walls={len(scenario.walls)} "
-          f"faces={len(scenario.faces)} build_s={wall_s:.1f} peak_gb={peak_gb:.2f}", flush=True)
+    print(
+        f"RESULT road_km={m['road_km']:.0f} ways={m['n_ways']} walls={len(scenario.walls)} "
+        f"faces={len(scenario.faces)} build_s={wall_s:.1f} peak_gb={peak_gb:.2f}",
+        flush=True,
+    )
 
 
 def main(argv=None) -> int:
@@ -98,8 +106,13 @@ def main(argv=None) -> int:
     ap.add_argument("--source", default="greenville_downtown.osm", help="extract in $TAICHI_ADS_OSM_DIR")
     ap.add_argument("--tiles", type=int, nargs="*", default=[1, 9, 25], help="tile counts, one build each")
     ap.add_argument("--mb", type=float, default=50.0, help="also an extract of about this many MB (0: none)")
-    ap.add_argument("--spread-km", type=float, nargs=2, default=(30.0, 35.0),
-                    help="east and north footprint of the --mb extract [km]")
+    ap.add_argument(
+        "--spread-km",
+        type=float,
+        nargs=2,
+        default=(30.0, 35.0),
+        help="east and north footprint of the --mb extract [km]",
+    )
     ap.add_argument("--gap", type=float, default=0.05, help="gap between tiles, a fraction of a tile's extent")
     ap.add_argument("--one", help=argparse.SUPPRESS)  # child: build this file
     args = ap.parse_args(argv)
@@ -126,8 +139,10 @@ def main(argv=None) -> int:
                 print(f"{n:5d} {mb:7.1f}  failed (exit {proc.returncode}): {tail}")
                 continue
             f = dict(kv.split("=") for kv in line.split()[1:])
-            print(f"{n:5d} {mb:7.1f} {f['road_km']:>7s} {f['ways']:>7s} {f['build_s']:>7s} {f['peak_gb']:>7s}  {layout}",
-                  flush=True)
+            print(
+                f"{n:5d} {mb:7.1f} {f['road_km']:>7s} {f['ways']:>7s} {f['build_s']:>7s} {f['peak_gb']:>7s}  {layout}",
+                flush=True,
+            )
             path.unlink()
     return 0
 

@@ -23,6 +23,7 @@ from taichi_ads import runtime
 def instrument(first: list) -> None:
     """Record (seconds, kernel name) of each kernel instance's first launch into `first`."""
     import taichi.lang.kernel_impl as kernel_impl
+
     launch = kernel_impl.Kernel.launch_kernel
     seen: set[int] = set()
 
@@ -35,6 +36,7 @@ def instrument(first: list) -> None:
             return launch(self, t_kernel, *args)
         finally:
             first.append((time.perf_counter() - t, self.func.__qualname__))
+
     kernel_impl.Kernel.launch_kernel = timed
 
 
@@ -42,6 +44,7 @@ def measure(first: list, runs: int, scenario: str, generations: int, top: int) -
     from taichi_ads import config
     from taichi_ads.files.rundir import RunDir
     from taichi_ads.run import evolve
+
     first.clear()
     with tempfile.TemporaryDirectory() as tmp:
         jobs = []
@@ -56,8 +59,10 @@ def measure(first: list, runs: int, scenario: str, generations: int, top: int) -
     for seconds, name in first:
         by_name[name][0] += 1
         by_name[name][1] += seconds
-    print(f"\na batch of {runs} run(s) on {scenario}, {generations} generations: {wall:.2f} s, of which first launches "
-          f"{sum(s for s, _ in first):.2f} s over {len(first)} kernel instances")
+    print(
+        f"\na batch of {runs} run(s) on {scenario}, {generations} generations: {wall:.2f} s, of which first launches "
+        f"{sum(s for s, _ in first):.2f} s over {len(first)} kernel instances"
+    )
     for name, (count, seconds) in sorted(by_name.items(), key=lambda kv: -kv[1][1])[:top]:
         print(f"  {seconds:6.2f} s  {count:3d} x {name}")
 

@@ -23,13 +23,17 @@ from taichi_ads import runtime
 PHASES = {  # phase: (module path, owner, attribute)
     "simulation kernels": [("taichi_ads.sim.episodes", "EpisodeSet", "run")],
     "bulk reads of results": [("taichi_ads.sim.episodes", "EpisodeSet", "results")],
-    "GA (rank, diversity, breed)": [("taichi_ads.ga.population", "PopulationFields", "set_fitness"),
-                                    ("taichi_ads.ga.population", "PopulationFields", "diversities"),
-                                    ("taichi_ads.ga.population", "PopulationFields", "genomes_numpy"),
-                                    ("taichi_ads.run.evolve", None, "breed")],
-    "files (every record, written together)": [("taichi_ads.files.records", None, "write_atomic"),
-                                               ("taichi_ads.files.records", None, "save_best"),
-                                               ("taichi_ads.run.reporters", "Recorder", "flush")],
+    "GA (rank, diversity, breed)": [
+        ("taichi_ads.ga.population", "PopulationFields", "set_fitness"),
+        ("taichi_ads.ga.population", "PopulationFields", "diversities"),
+        ("taichi_ads.ga.population", "PopulationFields", "genomes_numpy"),
+        ("taichi_ads.run.evolve", None, "breed"),
+    ],
+    "files (every record, written together)": [
+        ("taichi_ads.files.records", None, "write_atomic"),
+        ("taichi_ads.files.records", None, "save_best"),
+        ("taichi_ads.run.reporters", "Recorder", "flush"),
+    ],
     "recording the best car (poses read)": [("taichi_ads.run.reporters", "Recorder", "on_generation_end")],
 }
 
@@ -46,11 +50,13 @@ def _wrap(spent: dict, phase: str, fn):
         finally:
             spent[phase] += time.perf_counter() - t
             spent["_depth"] -= 1
+
     return timed
 
 
 def instrument(spent: dict) -> None:
     import importlib
+
     for phase, targets in PHASES.items():
         for module, owner, name in targets:
             mod = importlib.import_module(module)
@@ -62,12 +68,26 @@ def measure(runs: int, generations: int, scenario: str, layers: int = 2, neurons
     from taichi_ads import config
     from taichi_ads.files.rundir import RunDir
     from taichi_ads.run import evolve
+
     spent: dict = defaultdict(float)
     spent["_depth"] = 0
     instrument(spent)
-    cfgs = [config.resolve({"preset": "thesis", "scenario": scenario, "population": 20, "generations": generations,
-                            "seed": seed, "mutation_chance": 60, "mutation_rate": 2, "selection": "tournament",
-                            "network": {"hidden_layers": layers, "neurons_per_layer": neurons}}) for seed in range(runs)]
+    cfgs = [
+        config.resolve(
+            {
+                "preset": "thesis",
+                "scenario": scenario,
+                "population": 20,
+                "generations": generations,
+                "seed": seed,
+                "mutation_chance": 60,
+                "mutation_rate": 2,
+                "selection": "tournament",
+                "network": {"hidden_layers": layers, "neurons_per_layer": neurons},
+            }
+        )
+        for seed in range(runs)
+    ]
     with tempfile.TemporaryDirectory() as tmp:
         jobs = []
         for k, cfg in enumerate(cfgs):
@@ -83,13 +103,16 @@ def measure(runs: int, generations: int, scenario: str, layers: int = 2, neurons
                     for k in list(spent):
                         if k != "_depth":
                             spent[k] = 0.0
+
         jobs[0].reporters = (Clock(),)
         evolve.evolve_batch(jobs)
         total = time.perf_counter() - gen_start["t"]
         car_steps = sum(sum(r["car_steps"] for r in _history(j.out_dir)[2:]) for j in jobs)
     per = 1e3 / (runs * (generations - 2))
-    print(f"\n{runs} run(s) of 20 cars, {layers} x {neurons} network, on {scenario}, generations 2-{generations - 1}: "
-          f"{total * per:.2f} ms per run-generation, {car_steps / total / 1e6:.2f} M car-steps/s")
+    print(
+        f"\n{runs} run(s) of 20 cars, {layers} x {neurons} network, on {scenario}, generations 2-{generations - 1}: "
+        f"{total * per:.2f} ms per run-generation, {car_steps / total / 1e6:.2f} M car-steps/s"
+    )
     named = 0.0
     for phase in PHASES:
         named += spent[phase]
@@ -100,6 +123,7 @@ def measure(runs: int, generations: int, scenario: str, layers: int = 2, neurons
 
 def _history(run_dir):
     from taichi_ads.files import records
+
     return records.read_history(Path(run_dir) / "history.csv")
 
 

@@ -22,6 +22,7 @@ from taichi_ads import config, runtime
 def run(path: Path, sets: list[str], out: Path) -> float:
     from taichi_ads.files.rundir import RunDir
     from taichi_ads.run.evolve import evolve
+
     cfg, name = config.load(path, sets)
     RunDir.create(out, cfg, name)
     return evolve(cfg, name, out)["wall_s"]
@@ -36,8 +37,11 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
     runtime.init("cpu")
-    cases = {"off": ["record.every=0"], "top:20 every 10th": ["record.every=10", "record.cars=top:20"],
-             "all cars, every generation": ["record.every=1", "record.cars=all"]}
+    cases = {
+        "off": ["record.every=0"],
+        "top:20 every 10th": ["record.every=10", "record.cars=top:20"],
+        "all cars, every generation": ["record.every=1", "record.cars=all"],
+    }
     with tempfile.TemporaryDirectory() as tmp:
         run(config.DEFAULT_CONFIG, cases["off"], Path(tmp) / "warm")  # compile once
         walls = {k: [] for k in cases}
@@ -54,8 +58,10 @@ def main(argv=None) -> int:
         rec = out / "recordings"
         n = len(list(rec.glob("*.npz")))
         size = folder_bytes(rec)
-        print(f"thesis run (300 generations, 20 cars, best car recorded each generation, {wall:.1f} s): "
-              f"{n} recordings, {size / 1e6:.2f} MB ({size / n / 1e3:.1f} kB each)")
+        print(
+            f"thesis run (300 generations, 20 cars, best car recorded each generation, {wall:.1f} s): "
+            f"{n} recordings, {size / 1e6:.2f} MB ({size / n / 1e3:.1f} kB each)"
+        )
     return 0
 
 

@@ -67,57 +67,106 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="evolve drivers from a YAML config (default: configs/default.yaml)")
     run.add_argument("config", nargs="?", help="run config YAML")
-    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                     help="override a config key, dotted (network.hidden_layers=2); repeatable")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, dotted (network.hidden_layers=2); repeatable",
+    )
     run.add_argument("--out", type=_directory, help="run directory (default results/<config-name>-<timestamp>/)")
     run.add_argument("--resume", type=Path, metavar="DIR", help="continue the stopped run in DIR")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
-    run.add_argument("--dry-run", action="store_true",
-                     help="print the fully resolved config as YAML and exit, creating nothing")
-    run.add_argument("--init-from", type=Path, metavar="RUN_DIR",
-                     help="generation 0 from a saved run: its population, or its best driver and mutated copies")
-    run.add_argument("--view", action="store_true",
-                     help="a window showing each generation's cars as they drive (keys: space f + - q)")
+    run.add_argument(
+        "--dry-run", action="store_true", help="print the fully resolved config as YAML and exit, creating nothing"
+    )
+    run.add_argument(
+        "--init-from",
+        type=Path,
+        metavar="RUN_DIR",
+        help="generation 0 from a saved run: its population, or its best driver and mutated copies",
+    )
+    run.add_argument(
+        "--view",
+        action="store_true",
+        help="a window showing each generation's cars as they drive (keys: space f + - q)",
+    )
     run.add_argument("--view-realtime", action="store_true", help="with --view: simulated time at 1x")
     run.add_argument("--view-frames", type=Path, metavar="DIR", help="with --view: save each shown frame as PNG")
     _add_backend(run)
 
     ev = sub.add_parser("eval", help="drive a run's saved drivers on any scenarios and spawns; write a CSV")
     ev.add_argument("run_dir", type=Path)
-    ev.add_argument("--scenario", action="append", default=[], metavar="S",
-                    help="a scenario name, file or OSM path; repeatable (default: the run's own)")
-    ev.add_argument("--drivers", default="best", help="best (best.npz), all or top:K (the checkpoint's population), or follower "
-                    "(the reference driver, sim/follower.py)")
+    ev.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        metavar="S",
+        help="a scenario name, file or OSM path; repeatable (default: the run's own)",
+    )
+    ev.add_argument(
+        "--drivers",
+        default="best",
+        help="best (best.npz), all or top:K (the checkpoint's population), or follower "
+        "(the reference driver, sim/follower.py)",
+    )
     ev.add_argument("--spawns", type=int, default=1, help="start poses spread along each route (1-64)")
     ev.add_argument("--out", type=_file, help="CSV path (default RUN_DIR/eval.csv)")
     ev.add_argument("--plot", type=_file, metavar="FILE.png", help="draw route progress per driver and scenario")
-    ev.add_argument("--routes", type=_positive_int, default=None, metavar="K",
-                    help="drive the first K routes of each scenario (default: all it has)")
-    ev.add_argument("--no-follower", dest="follower", action="store_false",
-                    help="leave out the reference driver's rows (driver=follower), on by default")
+    ev.add_argument(
+        "--routes",
+        type=_positive_int,
+        default=None,
+        metavar="K",
+        help="drive the first K routes of each scenario (default: all it has)",
+    )
+    ev.add_argument(
+        "--no-follower",
+        dest="follower",
+        action="store_false",
+        help="leave out the reference driver's rows (driver=follower), on by default",
+    )
     _add_backend(ev)
 
     sweep = sub.add_parser("sweep", help="run many configurations and seeds, locally or on a Dask cluster")
     sweep.add_argument("sweep_file", type=Path)
-    sweep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a sweep key (replicates=1) or a base config key (base.generations=50)")
+    sweep.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a sweep key (replicates=1) or a base config key (base.generations=50)",
+    )
     sweep.add_argument("--out", type=_directory, help="sweep directory (default results/<sweep-name>-<timestamp>/)")
     sweep.add_argument("--executor", choices=("local", "dask"), default="local")
     sweep.add_argument("--workers", type=_positive_int, default=None, help="worker processes (default: cores)")
     sweep.add_argument("--scheduler", default=None, metavar="ADDRESS", help="dask scheduler, e.g. tcp://host:8786")
     sweep.add_argument("--dry-run", action="store_true", help="list the runs and start nothing")
     sweep.add_argument("--force", action="store_true", help="restart runs whose config the sweep changed")
-    sweep.add_argument("--batch", default="auto", metavar="auto|off|N",
-                       help="runs simulated together in one process: auto (default: as few batches as keep the "
-                            "workers busy), off (one run at a time) or N runs per batch; results are the same")
+    sweep.add_argument(
+        "--batch",
+        default="auto",
+        metavar="auto|off|N",
+        help="runs simulated together in one process: auto (default: as few batches as keep the "
+        "workers busy), off (one run at a time) or N runs per batch; results are the same",
+    )
     _add_backend(sweep)
 
-    analyze = sub.add_parser("analyze", help="tables, figures and tests from the run files of one sweep, or of "
-                                             "several pooled (the scenario then a factor)")
+    analyze = sub.add_parser(
+        "analyze",
+        help="tables, figures and tests from the run files of one sweep, or of "
+        "several pooled (the scenario then a factor)",
+    )
     analyze.add_argument("sweep_dir", type=Path, nargs="+", metavar="DIR", help="sweep directories")
-    analyze.add_argument("--out", type=_directory, help="analysis folder (default DIR/analysis; required with several DIRs)")
-    analyze.add_argument("--reference", type=Path, metavar="FILE",
-                         help="the thesis's reported numbers (default configs/thesis/reference.yaml)")
+    analyze.add_argument(
+        "--out", type=_directory, help="analysis folder (default DIR/analysis; required with several DIRs)"
+    )
+    analyze.add_argument(
+        "--reference",
+        type=Path,
+        metavar="FILE",
+        help="the thesis's reported numbers (default configs/thesis/reference.yaml)",
+    )
 
     keys = sub.add_parser("keys", help="list every config key with its meaning, unit and range")
     keys.add_argument("--grep", default="", help="only keys containing this text")
@@ -129,18 +178,31 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument("run_dir", type=Path)
     replay.add_argument("--generation", type=int, action="append", help="recorded generation(s) to show; repeatable")
     replay.add_argument("--out", type=_file, help="PNG path (default DIR/replay.png); with --animate FILE.gif|FILE.mp4")
-    replay.add_argument("--extent", choices=("route", "full"), default="route",
-                        help="frame the route and the paths (default) or the whole map")
+    replay.add_argument(
+        "--extent",
+        choices=("route", "full"),
+        default="route",
+        help="frame the route and the paths (default) or the whole map",
+    )
     replay.add_argument("--animate", action="store_true", help="the recorded cars driving, as a GIF or MP4 (--out)")
     replay.add_argument("--cars", default="best", help="--animate: best, top:K or all of the recorded cars")
-    replay.add_argument("--follow", choices=("best",), default=None,
-                        help="--animate: the camera follows the best car (with a whole-map inset)")
-    replay.add_argument("--fps", type=_positive_int, default=None,
-                        help="--animate: frames per second (default 25; a GIF of a long drive gets fewer, to stay small)")
+    replay.add_argument(
+        "--follow",
+        choices=("best",),
+        default=None,
+        help="--animate: the camera follows the best car (with a whole-map inset)",
+    )
+    replay.add_argument(
+        "--fps",
+        type=_positive_int,
+        default=None,
+        help="--animate: frames per second (default 25; a GIF of a long drive gets fewer, to stay small)",
+    )
     replay.add_argument("--speed", type=float, default=1.0, help="--animate: simulated seconds per second")
     replay.add_argument("--size", default="960x720", help="--animate: WIDTHxHEIGHT in pixels")
-    replay.add_argument("--glb", type=_file, metavar="FILE.glb",
-                        help="export the road surface and the recorded paths in 3D")
+    replay.add_argument(
+        "--glb", type=_file, metavar="FILE.glb", help="export the road surface and the recorded paths in 3D"
+    )
 
     scen = sub.add_parser("scenario", help="list, build or draw scenarios")
     ssub = scen.add_subparsers(dest="action", required=True, parser_class=_Parser)
@@ -158,26 +220,40 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", type=_file, required=True)
     build = ssub.add_parser("build", help="compile a scenario (and cache it); print its size")
     build.add_argument("name")
-    check = ssub.add_parser("check", help="is every route drivable? the route checks and the reference "
-                                          "driver's drive; exit 0 all drivable, 1 any route not, 2 bad input")
+    check = ssub.add_parser(
+        "check",
+        help="is every route drivable? the route checks and the reference "
+        "driver's drive; exit 0 all drivable, 1 any route not, 2 bad input",
+    )
     check.add_argument("name")
     check.add_argument("--out", type=_file, metavar="FILE.png", help="draw the failures on the map")
-    check.add_argument("--config", type=Path, default=None,
-                       help="run config whose car the follower drives (default: the default run's)")
+    check.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        help="run config whose car the follower drives (default: the default run's)",
+    )
     check.add_argument("--threads", type=_positive_int, default=None, help="cap Taichi's CPU threads")
 
-    bench = sub.add_parser("bench", help="simulator speed in car-steps per second (no GA), and where the "
-                                         "command's wall time goes")
+    bench = sub.add_parser(
+        "bench", help="simulator speed in car-steps per second (no GA), and where the command's wall time goes"
+    )
     bench.add_argument("--population", type=_positive_int, nargs="+", default=[20, 1024, 4096])
     bench.add_argument("--steps", type=_positive_int, default=2000, help="physics steps per population")
-    bench.add_argument("--scenario", action="append", default=None,
-                       help="scenario(s) every genome drives; repeatable (default: town)")
-    bench.add_argument("--spawns", type=_positive_int, default=1,
-                       help="episodes per scenario: cars = population x scenarios x spawns")
-    bench.add_argument("--json", action="store_true",
-                       help="print one JSON object (results, machine, scenarios, wall: the wall-time parts)")
-    bench.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a config key of the default config")
+    bench.add_argument(
+        "--scenario", action="append", default=None, help="scenario(s) every genome drives; repeatable (default: town)"
+    )
+    bench.add_argument(
+        "--spawns", type=_positive_int, default=1, help="episodes per scenario: cars = population x scenarios x spawns"
+    )
+    bench.add_argument(
+        "--json",
+        action="store_true",
+        help="print one JSON object (results, machine, scenarios, wall: the wall-time parts)",
+    )
+    bench.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key of the default config"
+    )
     _add_backend(bench)
     return top
 
@@ -188,6 +264,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _cmd_run(args) -> int:
     from . import config as config_mod
     from .files.rundir import RunDir, check_outside_running_sweeps
+
     if args.resume and args.config:
         raise UserError("give either CONFIG or --resume DIR, not both")
     if args.resume and args.init_from:
@@ -203,6 +280,7 @@ def _cmd_run(args) -> int:
     view = args.view or args.view_realtime or bool(args.view_frames)
     if view:
         from .view.liveview import check_display
+
         check_display()
     if args.resume:
         run = RunDir(args.resume)
@@ -218,40 +296,65 @@ def _cmd_run(args) -> int:
         check_outside_running_sweeps(run_dir)
         if cfg.init_from.run is not None:
             from .run.evaluate import initial_population
+
             init = initial_population(cfg, cfg.init_from.run)
             cfg = init.cfg
     from .scenario.store import load_scenario
-    scenarios = [load_scenario(ref, car_length_m=cfg.vehicle.length_m) for ref in cfg.scenarios]  # a bad scenario fails before Taichi starts
+
+    scenarios = [
+        load_scenario(ref, car_length_m=cfg.vehicle.length_m) for ref in cfg.scenarios
+    ]  # a bad scenario fails before Taichi starts
     from .run.memory import check as check_memory
+
     check_memory(cfg, scenarios)  # a run that cannot fit is refused before anything is written
 
     from .run.evolve import Interrupted, evolve
+
     if not args.resume:
         RunDir.create(run_dir, cfg, name)
     _start_taichi(args.arch, args.threads)
     from .run.reporters import ConsoleProgress
+
     reporters = [] if args.quiet else [ConsoleProgress()]
     if view:
         from .view.liveview import LiveView
-        reporters.append(LiveView(load_scenario(cfg.scenarios[0]), cfg, frames_dir=args.view_frames,
-                                  realtime=args.view_realtime))
+
+        reporters.append(
+            LiveView(load_scenario(cfg.scenarios[0]), cfg, frames_dir=args.view_frames, realtime=args.view_realtime)
+        )
     print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
     if init is not None:
         print(f"taichi-ads: {init.message}", file=sys.stderr)
     try:
-        summary = evolve(cfg, name, run_dir, resume=bool(args.resume), reporters=reporters,
-                         threads=args.threads, arch=args.arch,
-                         initial_genomes=init.genomes if init else None, initial_driver=init.best if init else None)
+        summary = evolve(
+            cfg,
+            name,
+            run_dir,
+            resume=bool(args.resume),
+            reporters=reporters,
+            threads=args.threads,
+            arch=args.arch,
+            initial_genomes=init.genomes if init else None,
+            initial_driver=init.best if init else None,
+        )
     except Interrupted:
-        print(f"taichi-ads: interrupted; checkpoint saved. Continue with: taichi-ads run --resume {run_dir}",
-              file=sys.stderr)
+        print(
+            f"taichi-ads: interrupted; checkpoint saved. Continue with: taichi-ads run --resume {run_dir}",
+            file=sys.stderr,
+        )
         return EXIT_INTERRUPTED
     first = summary["first_lap_generation"]
-    laps = (f"{summary['laps']} whole lap(s) or route(s) in one episode, the first in generation {first}"
-            if first is not None else f"no whole lap or route yet (at most {summary['max_route_fraction']:.2f} of one)")
-    print(f"taichi-ads: done: best fitness {summary['best_fitness']:.1f} (generation "
-          f"{summary['best_generation']}), {laps}, {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
-          f"{summary['wall_s']:.1f} s. Results in {run_dir}", file=sys.stderr)
+    laps = (
+        f"{summary['laps']} whole lap(s) or route(s) in one episode, the first in generation {first}"
+        if first is not None
+        else f"no whole lap or route yet (at most {summary['max_route_fraction']:.2f} of one)"
+    )
+    print(
+        f"taichi-ads: done: best fitness {summary['best_fitness']:.1f} (generation "
+        f"{summary['best_generation']}), {laps}, {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
+        f"{summary['wall_s']:.1f} s. Results in {run_dir}",
+        file=sys.stderr,
+    )
     print(f"taichi-ads: look at it: {_look_at_it(run_dir)}", file=sys.stderr)
     return EXIT_OK
 
@@ -259,10 +362,10 @@ def _cmd_run(args) -> int:
 def _look_at_it(run_dir: Path) -> str:
     """The commands that show a finished run: replays only where a generation was recorded."""
     from .files.rundir import RunDir
+
     hint = f"taichi-ads plot {run_dir}"
     if RunDir(run_dir).recorded():
-        return (hint + f" | taichi-ads replay {run_dir} | "
-                f"taichi-ads replay {run_dir} --animate --out {run_dir}/best.gif")
+        return hint + f" | taichi-ads replay {run_dir} | taichi-ads replay {run_dir} --animate --out {run_dir}/best.gif"
     return hint + " (no generation was recorded, so there is nothing to replay: record.every sets that)"
 
 
@@ -271,6 +374,7 @@ def _cmd_eval(args) -> int:
     from .files.rundir import RunDir, check_not_being_written
     from .run import evaluate
     from .scenario.store import load_scenario
+
     run = RunDir(args.run_dir)
     cfg = run.config()
     evaluate.check_spawns(args.spawns)
@@ -280,13 +384,20 @@ def _cmd_eval(args) -> int:
     refs = args.scenario or list(cfg.scenarios)
     twice = config_mod.shared_label(refs)
     if twice:
-        raise UserError(f"--scenario: two scenarios are both named {twice!r} in eval.csv (a path counts by "
-                        "its file stem)", key="--scenario")
+        raise UserError(
+            f"--scenario: two scenarios are both named {twice!r} in eval.csv (a path counts by its file stem)",
+            key="--scenario",
+        )
     loaded = [load_scenario(ref) for ref in refs]  # unknown scenario: one line before Taichi starts
     from .run.memory import check as check_memory
+
     routes = sum(min(sc.n_routes, args.routes or sc.n_routes) for sc in loaded)
-    check_memory(dataclasses.replace(cfg, population=len(genomes) + 1, record_best=False), loaded,
-                 n_episodes=routes * args.spawns, what="the evaluation")  # + 1: the follower's car
+    check_memory(
+        dataclasses.replace(cfg, population=len(genomes) + 1, record_best=False),
+        loaded,
+        n_episodes=routes * args.spawns,
+        what="the evaluation",
+    )  # + 1: the follower's car
     out = atomic.check_output_file(args.out if args.out is not None else run.file("eval.csv"))
     check_not_being_written(out.parent)
     if args.plot is not None:
@@ -295,22 +406,27 @@ def _cmd_eval(args) -> int:
     t0 = time.perf_counter()
     rows = evaluate.evaluate(cfg, genomes, refs, args.spawns, args.routes)
     if args.follower and args.drivers != "follower":  # the reference driver's rows: what the maps allow
-        rows += evaluate.evaluate(evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), refs,
-                                  args.spawns, args.routes)
+        rows += evaluate.evaluate(
+            evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), refs, args.spawns, args.routes
+        )
     atomic.write_atomic(out, evaluate.eval_csv(rows))
     print(evaluate.summary_table(rows), end="")
-    print(f"wrote {out} ({len(genomes)} drivers x {len(refs)} scenarios x {args.spawns} spawns"
-          f"{'' if args.routes is None else f' x up to {args.routes} routes'}"
-          f"{' and the follower' if args.follower and args.drivers != 'follower' else ''} in "
-          f"{time.perf_counter() - t0:.1f} s)")
+    print(
+        f"wrote {out} ({len(genomes)} drivers x {len(refs)} scenarios x {args.spawns} spawns"
+        f"{'' if args.routes is None else f' x up to {args.routes} routes'}"
+        f"{' and the follower' if args.follower and args.drivers != 'follower' else ''} in "
+        f"{time.perf_counter() - t0:.1f} s)"
+    )
     if args.plot:
         from .analysis.plots import plot_eval
+
         print(f"wrote {plot_eval(out, args.plot)}")
     return EXIT_OK
 
 
 def _cmd_keys(args) -> int:
     from . import config as config_mod
+
     for key, doc, default in config_mod.describe():
         if args.grep in key:
             print(f"{key:40s} {doc} [{default}]")
@@ -320,6 +436,7 @@ def _cmd_keys(args) -> int:
 def _cmd_plot(args) -> int:
     from .analysis.plots import plot_diversity, plot_fitness
     from .files.rundir import check_not_being_written
+
     check_not_being_written(args.run_dir)
     a = plot_fitness(args.run_dir)
     b = plot_diversity(args.run_dir)
@@ -330,22 +447,33 @@ def _cmd_plot(args) -> int:
 def _cmd_replay(args) -> int:
     from .files.rundir import RunDir
     from .scenario.store import load_scenario
+
     run = RunDir(args.run_dir)
     cfg = run.config()
     from .files.rundir import check_not_being_written
-    target = atomic.check_output_file(args.glb if args.glb is not None else args.out if args.out is not None
-                                       else run.file("replay.png"), key="--glb" if args.glb is not None else "--out")
+
+    target = atomic.check_output_file(
+        args.glb if args.glb is not None else args.out if args.out is not None else run.file("replay.png"),
+        key="--glb" if args.glb is not None else "--out",
+    )
     check_not_being_written(target.parent)
     if args.glb is not None:
         from .view.paths3d import export_paths
+
         out, what = export_paths(run, load_scenario(cfg.scenarios[0]), args.glb, args.generation or [])
         print(f"wrote {out}: {what}")
         return EXIT_OK
     if args.animate:
         return _animate(args, run, cfg)
     from .analysis.plots import plot_replay
-    out = plot_replay(run.path, load_scenario(cfg.scenarios[0]), args.out if args.out is not None else run.file("replay.png"),
-                      args.generation, extent=args.extent)
+
+    out = plot_replay(
+        run.path,
+        load_scenario(cfg.scenarios[0]),
+        args.out if args.out is not None else run.file("replay.png"),
+        args.generation,
+        extent=args.extent,
+    )
     print(f"wrote {out}")
     return EXIT_OK
 
@@ -355,6 +483,7 @@ def _animate(args, run, cfg) -> int:
     from .scenario.store import load_scenario
     from .view import animate
     from .view.render import RaySpec
+
     if args.out is None or args.out.suffix.lower() not in (".gif", ".mp4"):
         raise UserError("--animate needs --out FILE.gif or FILE.mp4", key="--out")
     size = animate.parse_size(args.size)
@@ -367,24 +496,46 @@ def _animate(args, run, cfg) -> int:
         pct = 100 * done // max(total, 1)
         if pct // 10 != shown["n"] or done == total:
             shown["n"] = pct // 10
-            print(f"\rrendering frame {done}/{total} ({pct} %)", end="" if done < total else "\n",
-                  file=sys.stderr, flush=True)
+            print(
+                f"\rrendering frame {done}/{total} ({pct} %)",
+                end="" if done < total else "\n",
+                file=sys.stderr,
+                flush=True,
+            )
 
-    info = animate.animate(recs, load_scenario(cfg.scenarios[0]), args.out, cars=args.cars, follow=args.follow,
-                           fps=args.fps, speed=args.speed, size=size, extent=args.extent,
-                           rays=RaySpec.of(cfg.sensors), title=run.name(), progress=progress,
-                           car_size_m=(cfg.vehicle.length_m, cfg.vehicle.width_m))
-    fewer = " (a long GIF: fewer frames per second to keep it small; --fps sets them)" \
-        if args.fps is None and info["fps"] < animate.DEFAULT_FPS else ""
-    print(f"wrote {info['path']}: {info['frames']} frames at {info['fps']:g} fps{fewer}, {len(recs)} generation(s), "
-          f"{info['bytes'] / 1e6:.2f} MB in {time.perf_counter() - t0:.1f} s")
+    info = animate.animate(
+        recs,
+        load_scenario(cfg.scenarios[0]),
+        args.out,
+        cars=args.cars,
+        follow=args.follow,
+        fps=args.fps,
+        speed=args.speed,
+        size=size,
+        extent=args.extent,
+        rays=RaySpec.of(cfg.sensors),
+        title=run.name(),
+        progress=progress,
+        car_size_m=(cfg.vehicle.length_m, cfg.vehicle.width_m),
+    )
+    fewer = (
+        " (a long GIF: fewer frames per second to keep it small; --fps sets them)"
+        if args.fps is None and info["fps"] < animate.DEFAULT_FPS
+        else ""
+    )
+    print(
+        f"wrote {info['path']}: {info['frames']} frames at {info['fps']:g} fps{fewer}, {len(recs)} generation(s), "
+        f"{info['bytes'] / 1e6:.2f} MB in {time.perf_counter() - t0:.1f} s"
+    )
     return EXIT_OK
 
 
 def _cmd_scenario(args) -> int:
     from .scenario import store
+
     if args.action == "list":
         from .scenario.cities import OSM_DIR_ENV
+
         rows = store.describe_scenarios()
         width = max([12] + [len(r["name"]) for r in rows])
         source_width = max([24] + [len(r["source"]) for r in rows])
@@ -393,13 +544,16 @@ def _cmd_scenario(args) -> int:
             data = "present " + r["where"] if r["present"] else "missing: looked in " + r["where"]
             print(f"{r['name']:{width}s} {r['source']:{source_width}s} {data}")
         if not all(r["present"] for r in rows):
-            print(f"missing data: point {OSM_DIR_ENV} at a folder of extracts (export {OSM_DIR_ENV}=/path/to/extracts) "
-                  "or download one with `taichi-ads scenario fetch NAME`")
+            print(
+                f"missing data: point {OSM_DIR_ENV} at a folder of extracts (export {OSM_DIR_ENV}=/path/to/extracts) "
+                "or download one with `taichi-ads scenario fetch NAME`"
+            )
         return EXIT_OK
     if args.action == "fetch":
         return _cmd_fetch(args)
     if args.action == "export":
         from .scenario.export import export_scenario
+
         out, what = export_scenario(args.name, args.out)
         print(f"wrote {out}: {what}")
         return EXIT_OK
@@ -413,6 +567,7 @@ def _cmd_scenario(args) -> int:
     if args.action == "show":
         from .scenario import cities
         from .scenario.draw import draw_scenario
+
         ways = None
         if not store.is_generated(args.name):
             path = store.resolve_scenario_path(args.name)
@@ -423,9 +578,11 @@ def _cmd_scenario(args) -> int:
     else:
         km = scenario.metadata.get("road_km")
         road = f"{km:.1f} km of road, " if isinstance(km, (int, float)) else ""
-        print(f"{scenario.name}: {road}{len(scenario.walls)} wall segments, {len(scenario.faces)} triangles, "
-              f"route {scenario.route_length_m:.0f} m ({len(scenario.route)} waypoints, "
-              f"{'loop' if scenario.route_closed else 'open'}), built in {took:.2f} s")
+        print(
+            f"{scenario.name}: {road}{len(scenario.walls)} wall segments, {len(scenario.faces)} triangles, "
+            f"route {scenario.route_length_m:.0f} m ({len(scenario.route)} waypoints, "
+            f"{'loop' if scenario.route_closed else 'open'}), built in {took:.2f} s"
+        )
         if scenario.metadata.get("route_note"):
             print(f"route: {scenario.metadata['route_note']}")
     return EXIT_OK
@@ -435,6 +592,7 @@ def _cmd_scenario_check(args) -> int:
     from . import config as config_mod
     from .run import scenario_check
     from .scenario import store
+
     if args.out is not None and args.out.suffix.lower() != ".png":
         raise UserError(f"--out {args.out}: expected a .png file", key="--out")
     if args.out is not None:
@@ -448,9 +606,14 @@ def _cmd_scenario_check(args) -> int:
         print(line)
     if args.out is not None:
         from .scenario.draw import draw_scenario
+
         bad = sum(not v.drivable for v in verdicts)
-        draw_scenario(scenario, args.out, marks=scenario_check.failure_marks(verdicts),
-                      title=f"{name}: route check, {len(verdicts) - bad} of {len(verdicts)} routes drivable")
+        draw_scenario(
+            scenario,
+            args.out,
+            marks=scenario_check.failure_marks(verdicts),
+            title=f"{name}: route check, {len(verdicts) - bad} of {len(verdicts)} routes drivable",
+        )
         print(f"wrote {args.out}")
     return EXIT_OK if all(v.drivable for v in verdicts) else EXIT_UNEXPECTED
 
@@ -459,6 +622,7 @@ def _cmd_fetch(args) -> int:
     """Download into the user cache (never a half-written file), then build to check it."""
     from .scenario import fetch, store
     from .scenario.paths import cache_dir
+
     endpoint = args.endpoint or fetch.DEFAULT_ENDPOINT
     if args.bbox:
         if not args.new_name:
@@ -479,28 +643,34 @@ def _cmd_fetch(args) -> int:
             raise UserError("is not an OSM scenario with a bbox to download", file=str(spec_path))
         extract = cache_dir() / Path(str(spec["source"])).name
         from .scenario.cities import spec_bbox
+
         info = fetch.fetch_bbox(spec_bbox(spec, spec_path), extract, endpoint=endpoint)
         name = args.name
     print(f"fetched {info['bytes']:,} bytes from {endpoint} in {info['tries']} tries -> {extract}")
     t0 = time.perf_counter()
     scenario = store.load_scenario(name)
-    print(f"built {name}: {len(scenario.walls)} wall segments, route {scenario.route_length_m:.0f} m, "
-          f"in {time.perf_counter() - t0:.1f} s ({spec_path})")
+    print(
+        f"built {name}: {len(scenario.walls)} wall segments, route {scenario.route_length_m:.0f} m, "
+        f"in {time.perf_counter() - t0:.1f} s ({spec_path})"
+    )
     return EXIT_OK
 
 
 def _cmd_bench(args) -> int:
     from . import config as config_mod
+
     started = time.perf_counter()
     cfg = config_mod.resolve({"scenario": args.scenario or ["town"]}, args.set)
     from .run.evaluate import check_spawns
     from .scenario.store import load_scenario
+
     check_spawns(args.spawns)
     if min(args.population) < 2:
         raise UserError("--population: each size must be at least 2")
     t0 = time.perf_counter()
     scenarios = [load_scenario(ref) for ref in cfg.scenarios]
     from .run.memory import check as check_memory
+
     biggest = dataclasses.replace(cfg, population=max(args.population), record_best=False)
     check_memory(biggest, scenarios, n_episodes=len(scenarios) * args.spawns, what="the benchmark")
     before = {"scenario_s": time.perf_counter() - t0}
@@ -509,14 +679,24 @@ def _cmd_bench(args) -> int:
     before["taichi_start_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     from .run.bench import account_wall, format_table, run_bench
+
     before["imports_s"] = time.perf_counter() - t0
-    report = run_bench(cfg, scenarios, args.population, args.steps, threads=args.threads, arch=args.arch,
-                       spawns=args.spawns, refs=list(cfg.scenarios))
+    report = run_bench(
+        cfg,
+        scenarios,
+        args.population,
+        args.steps,
+        threads=args.threads,
+        arch=args.arch,
+        spawns=args.spawns,
+        refs=list(cfg.scenarios),
+    )
     # the process's own start-up counts only when it was started as `taichi-ads bench`, not by a test
     own_process = Path(sys.argv[0]).name in ("taichi-ads", "__main__.py") and "bench" in sys.argv[1:]
     account_wall(report, started, before, from_process_start=own_process)
     if args.json:
         import json
+
         print(json.dumps(report))
     else:
         print(format_table(report))
@@ -525,27 +705,51 @@ def _cmd_bench(args) -> int:
 
 def _cmd_sweep(args) -> int:
     from .sweep.plan import run_sweep_command
-    return run_sweep_command(args.sweep_file, args.set, args.out, args.executor, args.workers, args.scheduler,
-                             args.dry_run, args.force, print, batch=args.batch, arch=args.arch, threads=args.threads)
+
+    return run_sweep_command(
+        args.sweep_file,
+        args.set,
+        args.out,
+        args.executor,
+        args.workers,
+        args.scheduler,
+        args.dry_run,
+        args.force,
+        print,
+        batch=args.batch,
+        arch=args.arch,
+        threads=args.threads,
+    )
 
 
 def _cmd_analyze(args) -> int:
     from .analysis import analyze
     from .files.rundir import check_not_being_written
+
     check_not_being_written(args.out if args.out is not None else args.sweep_dir[0] / "analysis")
     out = analyze(args.sweep_dir, out=args.out, reference_file=args.reference)
     print(f"wrote {out}")
     return EXIT_OK
 
 
-COMMANDS = {"run": _cmd_run, "eval": _cmd_eval, "sweep": _cmd_sweep, "analyze": _cmd_analyze, "keys": _cmd_keys, "plot": _cmd_plot, "replay": _cmd_replay,
-            "scenario": _cmd_scenario, "bench": _cmd_bench}
+COMMANDS = {
+    "run": _cmd_run,
+    "eval": _cmd_eval,
+    "sweep": _cmd_sweep,
+    "analyze": _cmd_analyze,
+    "keys": _cmd_keys,
+    "plot": _cmd_plot,
+    "replay": _cmd_replay,
+    "scenario": _cmd_scenario,
+    "bench": _cmd_bench,
+}
 
 
 def _start_taichi(arch: str, threads: int | None) -> None:
     """Import and start Taichi; an interrupt during its ~1.5 s of imports is honoured afterwards even
     where an imported library's catch-all handler swallowed the KeyboardInterrupt."""
     from . import runtime
+
     runtime.init(arch, threads)
     interrupts.check()
 
@@ -581,8 +785,7 @@ def _run_command(argv: list[str] | None) -> int:
             print("taichi-ads: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         traceback.print_exc()  # a bug: keep the traceback for the report
-        print("taichi-ads: unexpected error (a bug: please report it with the traceback above)",
-              file=sys.stderr)
+        print("taichi-ads: unexpected error (a bug: please report it with the traceback above)", file=sys.stderr)
         return EXIT_UNEXPECTED
 
 

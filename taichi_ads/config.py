@@ -34,8 +34,12 @@ def generated_ref(block: dict) -> str:
     """An inline `scenario: {kind: procedural, ...}` block as the reference the records keep:
     procedural:SEED for a bare seed, else procedural:{compact JSON, sorted keys}."""
     spec = {k: v for k, v in block.items() if k != "kind"}
-    if set(spec) == {"seed"} and isinstance(spec["seed"], int) and not isinstance(spec["seed"], bool) \
-            and spec["seed"] >= 0:
+    if (
+        set(spec) == {"seed"}
+        and isinstance(spec["seed"], int)
+        and not isinstance(spec["seed"], bool)
+        and spec["seed"] >= 0
+    ):
         return f"{GENERATED_PREFIX}{spec['seed']}"
     return GENERATED_PREFIX + json.dumps(spec, sort_keys=True, separators=(",", ":"))
 
@@ -61,7 +65,7 @@ def is_bare_extract(ref) -> bool:
 def inline_spec(ref, prefix: str) -> dict | None:
     """The JSON mapping after `prefix` in a procedural: or osm: reference, or None when there is none."""
     try:
-        spec = json.loads(str(ref)[len(prefix):])
+        spec = json.loads(str(ref)[len(prefix) :])
     except ValueError:
         return None
     return spec if isinstance(spec, dict) else None
@@ -71,7 +75,7 @@ def scenario_label(ref: str) -> str:
     """A scenario's name in records: a shipped or fetched name as given, a path's file stem, a generated
     map's `name` or procedural-SEED (a pool: procedural-SEED-poolM)."""
     if str(ref).startswith(GENERATED_PREFIX):
-        body = str(ref)[len(GENERATED_PREFIX):]
+        body = str(ref)[len(GENERATED_PREFIX) :]
         if body.isdigit():
             return f"procedural-{body}"
         spec = inline_spec(ref, GENERATED_PREFIX)
@@ -111,8 +115,9 @@ class NetworkConfig:
 
     hidden_layers: int = option(3, "number of hidden layers (0-10)", lo=0, hi=10)
     neurons_per_layer: int = option(6, "neurons in each hidden layer (1-64)", lo=1, hi=64)
-    activation: str = option("tanh", "hidden-layer activation; the output layer is always tanh",
-                             choices=("tanh", "relu"))
+    activation: str = option(
+        "tanh", "hidden-layer activation; the output layer is always tanh", choices=("tanh", "relu")
+    )
     bias: float = option(1.0, "the constant bias input fed to every neuron (-10 to 10)", lo=-10.0, hi=10.0)
     init_range: float = option(1.0, "initial weights are uniform in (-a, a) (0 to 100)", lo=0.0, hi=100.0)
 
@@ -133,18 +138,28 @@ class NavigatorConfig:
     """Route inputs: which way the route goes next, so a driver can learn to turn at junctions."""
 
     kind: str = option(
-        "none", "none: rays and speed only (the thesis); turns: the signed turn angles of the next 3 "
+        "none",
+        "none: rays and speed only (the thesis); turns: the signed turn angles of the next 3 "
         "route segments / pi; route: bearings to route points ahead and the offset from the route",
-        choices=("none", "turns", "route"))
+        choices=("none", "turns", "route"),
+    )
     lookahead_m: tuple = option(
-        (10.0, 25.0, 50.0), "route: distances ahead along the route [m] whose bearings (car frame, / pi) "
-        "are inputs; 1 to 8 values of 1-500 m")
+        (10.0, 25.0, 50.0),
+        "route: distances ahead along the route [m] whose bearings (car frame, / pi) "
+        "are inputs; 1 to 8 values of 1-500 m",
+    )
     offset_scale_m: float = option(
-        5.0, "route: the signed offset from the route (left positive) / this, clipped to [-1, 1], is an "
-        "input; 0 leaves it out (0-100 m)", lo=0.0, hi=100.0)
+        5.0,
+        "route: the signed offset from the route (left positive) / this, clipped to [-1, 1], is an "
+        "input; 0 leaves it out (0-100 m)",
+        lo=0.0,
+        hi=100.0,
+    )
     speed_limit: bool = option(
-        False, "two more inputs, with any kind: the speed limit on the car's stretch of route and its speed "
-        "minus that limit, both / 30 m/s (in m/s with normalize_inputs: false) (true|false)")
+        False,
+        "two more inputs, with any kind: the speed limit on the car's stretch of route and its speed "
+        "minus that limit, both / 30 m/s (in m/s with normalize_inputs: false) (true|false)",
+    )
 
     @property
     def n_inputs(self) -> int:
@@ -164,18 +179,26 @@ class RulesConfig:
     """Traffic rules: those that freeze a car, and those that cost fitness."""
 
     oneway: str = option(
-        "ignore", "one-way streets: ignore, or freeze a car heading more than 90 degrees against a one-way "
-        "way it is on (end reason wrong_way)", choices=("ignore", "freeze"))
+        "ignore",
+        "one-way streets: ignore, or freeze a car heading more than 90 degrees against a one-way "
+        "way it is on (end reason wrong_way)",
+        choices=("ignore", "freeze"),
+    )
     speeding: str = option(
-        "ignore", "speed limits: ignore, or penalty: the fitness loses speeding_penalty metres per metre "
+        "ignore",
+        "speed limits: ignore, or penalty: the fitness loses speeding_penalty metres per metre "
         "driven beyond the limit's pace (the time over the limit is measured either way)",
-        choices=("ignore", "penalty"))
+        choices=("ignore", "penalty"),
+    )
     speeding_penalty: float = option(
-        2.0, "speeding: penalty: fitness metres lost per metre driven faster than the limit (0-100)",
-        lo=0.0, hi=100.0)
+        2.0, "speeding: penalty: fitness metres lost per metre driven faster than the limit (0-100)", lo=0.0, hi=100.0
+    )
     crash_penalty: float = option(
-        0.0, "fitness metres lost by a car whose drive ends against a wall (end reason collided; 0-10000)",
-        lo=0.0, hi=10000.0)
+        0.0,
+        "fitness metres lost by a car whose drive ends against a wall (end reason collided; 0-10000)",
+        lo=0.0,
+        hi=10000.0,
+    )
 
 
 @dataclass(frozen=True)
@@ -183,11 +206,16 @@ class RecordConfig:
     """What replays can show: the chosen cars' poses per step, read from the population's own launch."""
 
     every: int = option(
-        1, "record every Nth generation (0, 10, 20, ...) and the last one; 0: only those in `generations` "
-        "(0-1000000)", lo=0, hi=1_000_000)
+        1,
+        "record every Nth generation (0, 10, 20, ...) and the last one; 0: only those in `generations` (0-1000000)",
+        lo=0,
+        hi=1_000_000,
+    )
     generations: tuple[int, ...] = option(
-        (), "generations recorded besides `every` (0-based), e.g. [0, 10, 40]; giving a list alone sets every "
-            "to 0. `generations: {every: N}` is the same as every: N")
+        (),
+        "generations recorded besides `every` (0-based), e.g. [0, 10, 40]; giving a list alone sets every "
+        "to 0. `generations: {every: N}` is the same as every: N",
+    )
     cars: str = option("best", "cars recorded per generation: best, top:K (the best K) or all")
 
     def records(self, generation: int, last: int) -> bool:
@@ -208,23 +236,35 @@ class EpisodeConfig:
     max_s: float = option(40.0, "longest drive in seconds (1-3600)", lo=1.0, hi=3600.0)
     stall_s: float = option(10.0, "length of the stall window in seconds (0.1-3600)", lo=0.1, hi=3600.0)
     stall_progress_m: float = option(
-        10.0, "a car gaining less than this in a stall window freezes: metres of route progress, or fitness "
+        10.0,
+        "a car gaining less than this in a stall window freezes: metres of route progress, or fitness "
         "under stall_measure: fitness (0-10000)",
-        lo=0.0, hi=10000.0)
+        lo=0.0,
+        hi=10000.0,
+    )
     chunk_steps: int = option(
-        250, "physics steps per kernel launch; the host checks 'all frozen' between launches (1-100000)",
-        lo=1, hi=100000)
+        250,
+        "physics steps per kernel launch; the host checks 'all frozen' between launches (1-100000)",
+        lo=1,
+        hi=100000,
+    )
     spawns: int = option(
-        1, "start poses per scenario spread evenly along its route; every genome drives each (1-64)",
-        lo=1, hi=64)
+        1, "start poses per scenario spread evenly along its route; every genome drives each (1-64)", lo=1, hi=64
+    )
     route_sample: int = option(
-        0, "0: every route of each scenario every generation; K: each generation drives K of each scenario's "
+        0,
+        "0: every route of each scenario every generation; K: each generation drives K of each scenario's "
         "routes (`route: {random: ...}`), drawn from (seed, generation), so a population cannot learn one "
-        "route by heart (0-1000)", lo=0, hi=1000)
+        "route by heart (0-1000)",
+        lo=0,
+        hi=1000,
+    )
     stall_measure: str = option(
-        "progress", "what the stall rule measures over each window: route progress [m], or fitness (the "
+        "progress",
+        "what the stall rule measures over each window: route progress [m], or fitness (the "
         "thesis's tool: a car off the route keeps gaining fitness, so it keeps driving)",
-        choices=("progress", "fitness"))
+        choices=("progress", "fitness"),
+    )
 
 
 @dataclass(frozen=True)
@@ -236,22 +276,26 @@ class VehicleConfig:
     width_m: float = option(1.8, "body width in metres (0.5-5)", lo=0.5, hi=5.0)
     mass_kg: float = option(1500.0, "mass in kg (100-50000)", lo=100.0, hi=50000.0)
     wheelbase_m: float = option(2.7, "axle-to-axle distance in metres (0.5-10)", lo=0.5, hi=10.0)
-    cg_to_front_m: float = option(1.2, "centre of gravity to front axle in metres, less than the wheelbase",
-                                  lo=0.1, hi=9.9)
+    cg_to_front_m: float = option(
+        1.2, "centre of gravity to front axle in metres, less than the wheelbase", lo=0.1, hi=9.9
+    )
     yaw_inertia_kgm2: float = option(2500.0, "yaw moment of inertia in kg m^2 (10-1e6)", lo=10.0, hi=1e6)
     max_steer_deg: float = option(35.0, "largest front-wheel steer angle in degrees (30-55)", lo=30.0, hi=55.0)
-    steer_rate_dps: float = option(120.0, "steering rate limit in degrees per second (1-100000; 100000: none)",
-                                   lo=1.0, hi=100000.0)
+    steer_rate_dps: float = option(
+        120.0, "steering rate limit in degrees per second (1-100000; 100000: none)", lo=1.0, hi=100000.0
+    )
     engine_force_n: float = option(6000.0, "drive force at full throttle in newtons (0-1e6)", lo=0.0, hi=1e6)
     brake_force_n: float = option(12000.0, "brake force at full brake in newtons (0-1e6)", lo=0.0, hi=1e6)
     reverse_speed_mps: float = option(3.0, "reverse speed cap in m/s (0-20)", lo=0.0, hi=20.0)
     drag_n_per_mps2: float = option(0.45, "aerodynamic drag force per (m/s)^2 in N s^2/m^2 (0-100)", lo=0.0, hi=100.0)
     rolling_resistance: float = option(0.015, "rolling resistance coefficient, force / (m g) (0-1)", lo=0.0, hi=1.0)
     cornering_stiffness_n_per_rad: float = option(
-        80000.0, "cornering stiffness of each axle in N/rad (100-1e7)", lo=100.0, hi=1e7)
+        80000.0, "cornering stiffness of each axle in N/rad (100-1e7)", lo=100.0, hi=1e7
+    )
     mu: float = option(0.9, "tyre-road friction coefficient (0.05-3)", lo=0.05, hi=3.0)
     kinematic_below_mps: float = option(
-        2.0, "the dynamic model blends into the kinematic one below this speed in m/s (0.1-10)", lo=0.1, hi=10.0)
+        2.0, "the dynamic model blends into the kinematic one below this speed in m/s (0.1-10)", lo=0.1, hi=10.0
+    )
 
 
 @dataclass(frozen=True)
@@ -260,7 +304,8 @@ class InitFromConfig:
 
     run: str | None = option(None, "run directory whose drivers start this run (null: random genomes)")
     genomes_sha256: str | None = option(
-        None, "digest of the source's genomes, checked before use so a changed source is refused")
+        None, "digest of the source's genomes, checked before use so a changed source is refused"
+    )
 
 
 @dataclass(frozen=True)
@@ -269,7 +314,8 @@ class RunConfig:
 
     preset: str | None = option(None, "apply a named preset before the file's own keys", choices=(None, "thesis"))
     scenario: str | list = option(
-        "town", "scenario name or path, or a list of them: every genome drives each (at most 16)")
+        "town", "scenario name or path, or a list of them: every genome drives each (at most 16)"
+    )
     seed: int = option(0, "random seed (0 to 2^31-1)", lo=0, hi=2**31 - 1)
     generations: int = option(50, "generations to evolve (1-1000000)", lo=1, hi=1_000_000)
     population: int = option(100, "cars per generation (2-100000)", lo=2, hi=100_000)
@@ -277,37 +323,56 @@ class RunConfig:
     tournament_size: int = option(3, "cars per tournament (2-1000)", lo=2, hi=1000)
     elitist_fraction: float = option(0.5, "elitist: parents come from this best fraction (0-1)", lo=0.0, hi=1.0)
     random_fraction: float = option(
-        0.2, "tournament_random: this worst fraction by rank gets fresh random genomes (0-1)", lo=0.0, hi=1.0)
+        0.2, "tournament_random: this worst fraction by rank gets fresh random genomes (0-1)", lo=0.0, hi=1.0
+    )
     elites: int = option(1, "best genomes copied unchanged into the next generation (0-100000)", lo=0, hi=100_000)
-    mutation: str = option("multiplicative", "mutation kind: " + ", or ".join(m.formula for m in MUTATIONS.values()),
-                           choices=tuple(MUTATIONS))
+    mutation: str = option(
+        "multiplicative",
+        "mutation kind: " + ", or ".join(m.formula for m in MUTATIONS.values()),
+        choices=tuple(MUTATIONS),
+    )
     mutation_chance: float = option(50.0, "chance in percent that each weight mutates (0-100)", lo=0.0, hi=100.0)
     mutation_rate: float = option(3.0, "mutation size r in percent (0-1000)", lo=0.0, hi=1000.0)
     network: NetworkConfig = section(NetworkConfig)
     policy: str = option(
-        "network", "who drives: network (each genome's MLP), or follower (the path-tracking reference driver of "
-        "sim/follower.py on the same car, sensors and route; it ignores the genome)", choices=("network", "follower"))
+        "network",
+        "who drives: network (each genome's MLP), or follower (the path-tracking reference driver of "
+        "sim/follower.py on the same car, sensors and route; it ignores the genome)",
+        choices=("network", "follower"),
+    )
     sensors: SensorConfig = section(SensorConfig)
     normalize_inputs: bool = option(True, "inputs scaled: distances / ray length, speed / 30 m/s (true|false)")
     navigator: NavigatorConfig = section(NavigatorConfig)
     episode: EpisodeConfig = section(EpisodeConfig)
     vehicle: VehicleConfig = section(VehicleConfig)
-    fitness: str = option("route", "fitness: metres of route progress, or the thesis's waypoint formula",
-                          choices=("route", "seed"))
+    fitness: str = option(
+        "route", "fitness: metres of route progress, or the thesis's waypoint formula", choices=("route", "seed")
+    )
     fitness_aggregate: str = option(
-        "mean", "a genome's fitness over its (scenario, spawn) episodes", choices=("mean", "min"))
+        "mean", "a genome's fitness over its (scenario, spawn) episodes", choices=("mean", "min")
+    )
     fitness_scale: str = option(
-        "metres", "each episode's fitness in metres (route progress less the rules' penalties), or route_fraction: "
+        "metres",
+        "each episode's fitness in metres (route progress less the rules' penalties), or route_fraction: "
         "divided by the metres of route ahead of the episode's start (a loop's lap), so every route weighs the "
-        "same whatever its length (needs fitness: route)", choices=("metres", "route_fraction"))
+        "same whatever its length (needs fitness: route)",
+        choices=("metres", "route_fraction"),
+    )
     init_from: InitFromConfig = section(InitFromConfig)
     rules: RulesConfig = section(RulesConfig)
     thesis_quirks: bool = option(
-        False, "reproduce the thesis tool's known defects for exact comparison (ga/select.py, ga/vary.py): "
+        False,
+        "reproduce the thesis tool's known defects for exact comparison (ga/select.py, ga/vary.py): "
         "roulette's second parent is slot 0, tournament_random resets the last slots by index, mutation "
-        "chance is (MC + 1) / 101")
-    checkpoint_every: int = option(1, "write the records and checkpoint only at multiples of N generations (1-1000000); "
-                                   "they are written at most every 2 s, and at the end", lo=1, hi=1_000_000)
+        "chance is (MC + 1) / 101",
+    )
+    checkpoint_every: int = option(
+        1,
+        "write the records and checkpoint only at multiples of N generations (1-1000000); "
+        "they are written at most every 2 s, and at the end",
+        lo=1,
+        hi=1_000_000,
+    )
     record: RecordConfig = section(RecordConfig)
     record_best: bool = option(True, "false records nothing (the older switch; `record` says what is recorded)")
 
@@ -364,7 +429,6 @@ class RunConfig:
             d["navigator"] = nav["kind"] == "turns"
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
-
     def results_digests(self) -> set[str]:
         """The digests that mean this config's results: its own with either `record_best`. What is
         recorded never changes the results; `record.*` is outside the digest, but `record_best` was
@@ -386,18 +450,42 @@ class RunConfig:
 
 
 # Keys that only the GA, the run's length or its records read: runs that differ only in them batch together.
-GA_ONLY_KEYS = ("seed", "generations", "selection", "tournament_size", "elitist_fraction", "random_fraction",
-                "elites", "mutation", "mutation_chance", "mutation_rate", "init_from", "thesis_quirks",
-                "checkpoint_every", "record", "record_best")
+GA_ONLY_KEYS = (
+    "seed",
+    "generations",
+    "selection",
+    "tournament_size",
+    "elitist_fraction",
+    "random_fraction",
+    "elites",
+    "mutation",
+    "mutation_chance",
+    "mutation_rate",
+    "init_from",
+    "thesis_quirks",
+    "checkpoint_every",
+    "record",
+    "record_best",
+)
 
 
 # Keys added after runs were first recorded, with their defaults: left out of the digest at the default.
-LATER_DEFAULTS = {"episode.spawns": 1, "fitness_aggregate": "mean", "init_from.run": None,
-                  "init_from.genomes_sha256": None, "episode.stall_measure": "progress",
-                  "rules.oneway": "ignore", "thesis_quirks": False, "policy": "network",
-                  "episode.route_sample": 0, "navigator.speed_limit": False, "rules.speeding": "ignore",
-                  "rules.speeding_penalty": 2.0, "rules.crash_penalty": 0.0,
-                  "fitness_scale": "metres"}
+LATER_DEFAULTS = {
+    "episode.spawns": 1,
+    "fitness_aggregate": "mean",
+    "init_from.run": None,
+    "init_from.genomes_sha256": None,
+    "episode.stall_measure": "progress",
+    "rules.oneway": "ignore",
+    "thesis_quirks": False,
+    "policy": "network",
+    "episode.route_sample": 0,
+    "navigator.speed_limit": False,
+    "rules.speeding": "ignore",
+    "rules.speeding_penalty": 2.0,
+    "rules.crash_penalty": 0.0,
+    "fitness_scale": "metres",
+}
 MAX_SCENARIOS = 16
 NAV_TURNS = 3  # navigator kind 'turns': the next 3 route segments' turn angles
 MAX_LOOKAHEADS = 8
@@ -417,10 +505,20 @@ PRESETS: dict[str, dict] = {
         "mutation_chance": 50.0,  # MutationChance, 30-70 % in its runs (Fig. 40; tables 1-3)
         "mutation_rate": 3.0,  # MutationRate, 2-4 % in its runs (Fig. 40; tables 1-3)
         "elites": 1,  # "copies its weights unchanged to preserve the current best" (Fig. 41)
-        "network": {"hidden_layers": 3, "neurons_per_layer": 6, "activation": "tanh", "bias": 1.0,
-                    "init_range": 1.0},  # m_Bias and tanh layers (ch. 4, Figs. 35-38); U(-1, 1) weights
-        "sensors": {"count": 5, "length_m": 25.0, "spread_deg": 180.0,  # WallSensor rays (Fig. 20, 31)
-                    "origin_ahead_m": 1.5, "height_m": 0.5},  # at the car's front (ch. 4); heights not stated
+        "network": {
+            "hidden_layers": 3,
+            "neurons_per_layer": 6,
+            "activation": "tanh",
+            "bias": 1.0,
+            "init_range": 1.0,
+        },  # m_Bias and tanh layers (ch. 4, Figs. 35-38); U(-1, 1) weights
+        "sensors": {
+            "count": 5,
+            "length_m": 25.0,
+            "spread_deg": 180.0,  # WallSensor rays (Fig. 20, 31)
+            "origin_ahead_m": 1.5,
+            "height_m": 0.5,
+        },  # at the car's front (ch. 4); heights not stated
         "normalize_inputs": False,  # raw ray distances and speed (ch. 4: m_CarInputs)
         "navigator": {"kind": "none"},  # CarSensorCount + 1 inputs (ch. 4, the NeuralNetwork listing)
         "fitness": "seed",  # its waypoint formula (ch. 4)
@@ -463,6 +561,7 @@ PRESETS: dict[str, dict] = {
 
 # ---------------------------------------------------------------- reading and validation
 
+
 def _fields(cls) -> dict[str, dataclasses.Field]:
     return {f.name: f for f in dataclasses.fields(cls)}
 
@@ -494,12 +593,20 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
         names = value if isinstance(value, list) else [value]
         if not names or len(names) > MAX_SCENARIOS:
             bad(f"expected a name or a list of 1 to {MAX_SCENARIOS} names, got {len(names)} entries")
-        names = [generated_ref(v) if isinstance(v, dict) and v.get("kind") == "procedural"
-                 else osm_ref(v) if isinstance(v, dict) and v.get("kind") == "osm" else v for v in names]
+        names = [
+            generated_ref(v)
+            if isinstance(v, dict) and v.get("kind") == "procedural"
+            else osm_ref(v)
+            if isinstance(v, dict) and v.get("kind") == "osm"
+            else v
+            for v in names
+        ]
         for v in names:
             if not isinstance(v, str) or not v:
-                bad(f"expected a non-empty string, a {{kind: procedural, ...}} or a {{kind: osm, source: FILE, "
-                    f"route: ...}} block, got {_short(v)}")
+                bad(
+                    f"expected a non-empty string, a {{kind: procedural, ...}} or a {{kind: osm, source: FILE, "
+                    f"route: ...}} block, got {_short(v)}"
+                )
         twice = shared_label(names)
         if twice:
             bad(f"two entries are both named {_short(twice)} in the records (a path counts by its file stem)")
@@ -514,8 +621,9 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
             out.append(float(v))
         return tuple(out)
     if kind == "tuple[int, ...]":  # a list of 0-based generations
-        if not isinstance(value, (list, tuple)) or any(isinstance(v, bool) or not isinstance(v, int) or v < 0
-                                                        for v in value):
+        if not isinstance(value, (list, tuple)) or any(
+            isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in value
+        ):
             bad(f"expected a list of generations (whole numbers from 0), got {_short(value)}")
         return tuple(sorted(set(value)))
     if key.endswith("record.cars"):
@@ -550,8 +658,9 @@ def _check_value(f: dataclasses.Field, value: Any, key: str, file: str | None) -
 def _build(cls, data: Any, prefix: str, file: str | None):
     """Build dataclass `cls` from a mapping, rejecting unknown keys with a hint."""
     if not isinstance(data, dict):
-        raise ConfigError(f"expected a mapping of keys, got {type(data).__name__}", file=file,
-                          key=prefix.rstrip(".") or None)
+        raise ConfigError(
+            f"expected a mapping of keys, got {type(data).__name__}", file=file, key=prefix.rstrip(".") or None
+        )
     fields = _fields(cls)
     kwargs = {}
     for name, value in data.items():
@@ -578,11 +687,15 @@ def _record_forms(value: dict, key: str, file: str | None) -> dict:
     gens = value.get("generations")
     if isinstance(gens, dict):
         if set(gens) != {"every"}:
-            raise ConfigError(f"expected a list of generations or {{every: N}}, got {_short(gens)}", file=file,
-                              key=f"{key}.generations")
+            raise ConfigError(
+                f"expected a list of generations or {{every: N}}, got {_short(gens)}",
+                file=file,
+                key=f"{key}.generations",
+            )
         if "every" in value:
-            raise ConfigError("give every once: as record.every or as generations: {every: N}", file=file,
-                              key=f"{key}.generations")
+            raise ConfigError(
+                "give every once: as record.every or as generations: {every: N}", file=file, key=f"{key}.generations"
+            )
         value["every"] = gens["every"]
         value.pop("generations")
     elif gens is not None and "every" not in value:
@@ -604,18 +717,23 @@ def merge(base: dict, over: dict) -> dict:
 def _cross_checks(cfg: RunConfig, file: str | None) -> None:
     """Rules that involve more than one key."""
     if cfg.vehicle.cg_to_front_m >= cfg.vehicle.wheelbase_m:
-        raise ConfigError(f"must be less than vehicle.wheelbase_m ({cfg.vehicle.wheelbase_m})",
-                          file=file, key="vehicle.cg_to_front_m")
+        raise ConfigError(
+            f"must be less than vehicle.wheelbase_m ({cfg.vehicle.wheelbase_m})", file=file, key="vehicle.cg_to_front_m"
+        )
     if cfg.fitness_scale == "route_fraction" and cfg.fitness != "route":
-        raise ConfigError("route_fraction divides route progress by the route's length; it needs fitness: route",
-                          file=file, key="fitness_scale")
+        raise ConfigError(
+            "route_fraction divides route progress by the route's length; it needs fitness: route",
+            file=file,
+            key="fitness_scale",
+        )
     if cfg.elites >= cfg.population:
         raise ConfigError(f"must be less than population ({cfg.population})", file=file, key="elites")
     if SELECTIONS[cfg.selection].tournament and cfg.tournament_size > cfg.population:
         raise ConfigError(f"must not exceed population ({cfg.population})", file=file, key="tournament_size")
     if cfg.selection == "elitist" and round(cfg.elitist_fraction * cfg.population) < 2:
-        raise ConfigError(f"must leave at least 2 parents out of population {cfg.population}",
-                          file=file, key="elitist_fraction")
+        raise ConfigError(
+            f"must leave at least 2 parents out of population {cfg.population}", file=file, key="elitist_fraction"
+        )
 
 
 def parse_set(item: str) -> tuple[str, Any]:
@@ -671,8 +789,11 @@ def _mapping_without_duplicates(loader, node, deep=False):
         try:
             if key in first:
                 raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {_short(key)} (first given on line {first[key] + 1})",
-                    key_node.start_mark)
+                    None,
+                    None,
+                    f"duplicate key {_short(key)} (first given on line {first[key] + 1})",
+                    key_node.start_mark,
+                )
             first[key] = key_node.start_mark.line
         except TypeError:  # an unhashable key: the base constructor reports it
             pass
@@ -736,15 +857,14 @@ def read_yaml_mapping(path: Path) -> dict:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ConfigError(f"is not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x}); save it as UTF-8",
-                          file=str(path)) from None
+        raise ConfigError(
+            f"is not UTF-8 text (byte {exc.start} is 0x{raw[exc.start]:02x}); save it as UTF-8", file=str(path)
+        ) from None
     if not text.strip():
-        raise ConfigError("the file is empty; use configs/default.yaml when you mean the defaults",
-                          file=str(path))
+        raise ConfigError("the file is empty; use configs/default.yaml when you mean the defaults", file=str(path))
     data = load_yaml_text(text, file=str(path))
     if data is None:
-        raise ConfigError("the file holds no keys; use configs/default.yaml when you mean the defaults",
-                          file=str(path))
+        raise ConfigError("the file holds no keys; use configs/default.yaml when you mean the defaults", file=str(path))
     if not isinstance(data, dict):
         raise ConfigError(f"expected a mapping of keys at the top, got {type(data).__name__}", file=str(path))
     return data
@@ -803,8 +923,11 @@ def _with_route(cfg: RunConfig, route_sets: list[str], file: str) -> RunConfig:
         node[parts[-1]] = value
     bare = [r for r in cfg.scenarios if is_bare_extract(r)]
     if not bare:
-        raise ConfigError(f"--set {route_sets[0].split('=', 1)[0].strip()}: gives a route to a scenario that is an "
-                          "extract path (--set scenario=FILE.osm); a scenario file sets its own `route:`", key="route")
+        raise ConfigError(
+            f"--set {route_sets[0].split('=', 1)[0].strip()}: gives a route to a scenario that is an "
+            "extract path (--set scenario=FILE.osm); a scenario file sets its own `route:`",
+            key="route",
+        )
     refs = [osm_ref({"kind": "osm", "source": r, "route": route}) if is_bare_extract(r) else r for r in cfg.scenarios]
     return resolve({**cfg.to_dict(), "scenario": refs[0] if len(refs) == 1 else refs}, file=file)
 

@@ -7,5 +7,15 @@ END_NAMES = ("driving", "collided", "stalled", "timed_out", "route_end", "wrong_
 RECORDED_END_NAMES = END_NAMES[:IDLE]  # a recording's `end_names` (idle cars are never recorded)
 STILL_GOING = (DRIVING, TIMED_OUT, ROUTE_END)  # the ends a drive's alive_at_end counts
 
-__all__ = ["DRIVING", "COLLIDED", "STALLED", "TIMED_OUT", "ROUTE_END", "WRONG_WAY", "IDLE", "END_NAMES",
-           "RECORDED_END_NAMES", "STILL_GOING"]
+__all__ = [
+    "DRIVING",
+    "COLLIDED",
+    "STALLED",
+    "TIMED_OUT",
+    "ROUTE_END",
+    "WRONG_WAY",
+    "IDLE",
+    "END_NAMES",
+    "RECORDED_END_NAMES",
+    "STILL_GOING",
+]

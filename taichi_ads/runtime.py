@@ -33,8 +33,15 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         return _started
     if arch not in ARCHES:
         raise ConfigError(f"unknown --arch {arch!r}; allowed: cpu, cuda, vulkan")
-    kwargs = dict(arch=getattr(ti, ARCHES[arch]), default_fp=ti.f32, default_ip=ti.i32,
-                  random_seed=0, debug=debug, log_level=ti.ERROR, offline_cache=True)
+    kwargs = dict(
+        arch=getattr(ti, ARCHES[arch]),
+        default_fp=ti.f32,
+        default_ip=ti.i32,
+        random_seed=0,
+        debug=debug,
+        log_level=ti.ERROR,
+        offline_cache=True,
+    )
     if not os.environ.get("TI_OFFLINE_CACHE_MAX_SIZE_OF_FILES"):
         kwargs["offline_cache_max_size_of_files"] = OFFLINE_CACHE_BYTES
     if threads is not None:
@@ -108,6 +115,7 @@ def _attach_cheap_source_positions() -> None:
     the Quadrants fork). Each node now carries just 'File "...", line N, in fn:'; a compile error
     still names its file, line and function. The kernels compiled are the same."""
     from taichi.lang.ast import ast_transformer_utils as atu
+
     ctx = getattr(atu, "ASTTransformerContext", None)
     if ctx is None or not hasattr(ctx, "get_pos_info") or getattr(ctx, "_cheap_positions", False):
         return
@@ -117,4 +125,3 @@ def _attach_cheap_source_positions() -> None:
 
     ctx.get_pos_info = position_header
     ctx._cheap_positions = True
-

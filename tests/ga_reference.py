@@ -26,7 +26,7 @@ def ranking(fitness):
 def uniform_genomes(seed, gen, n, w, a, purpose):
     """Weights U(-a, a): (2u - 1 + 2^-24) * a in float32, keyed (seed, gen, i, j, purpose)."""
     u = rng.np_uniform(seed, gen, np.arange(n)[:, None], np.arange(w)[None, :], purpose)
-    return ((u * F32(2) - F32(1) + F32(2.0 ** -24)) * F32(a)).astype(np.float32)
+    return ((u * F32(2) - F32(1) + F32(2.0**-24)) * F32(a)).astype(np.float32)
 
 
 def diversity(genomes):

@@ -3,7 +3,6 @@
 Built straight from NumPy arrays so the sim tests never depend on the scenario builders.
 """
 
-
 import numpy as np
 import taichi as ti
 
@@ -27,16 +26,17 @@ def corridor(length_m=100.0, half_width_m=4.0, end_wall=True, wall_z=(-1.0, 3.0)
     walls = np.array([s + list(wall_z) for s in walls])
     v, f = rect_faces(-10.0, -w, length_m, w)
     route = np.array([[x, 0.0, 0.0] for x in np.linspace(0.0, length_m - 5.0, 8)])
-    return Scenario("corridor", walls, v, f.astype(np.int32), route, False,
-                    np.array([[0.0, 0.0, 0.0, 0.0]]))
+    return Scenario("corridor", walls, v, f.astype(np.int32), route, False, np.array([[0.0, 0.0, 0.0, 0.0]]))
 
 
 def ring(half_m=45.0, half_width_m=5.0) -> Scenario:
     """A square ring road centred on the origin, driven counter-clockwise from (0, -half)."""
     o, i = half_m + half_width_m, half_m - half_width_m
+
     def square(h):
         c = [(-h, -h), (h, -h), (h, h), (-h, h)]
         return [[*c[k], *c[(k + 1) % 4], -1.0, 3.0] for k in range(4)]
+
     walls = np.array(square(o) + square(i))
     outer = [(-o, -o), (o, -o), (o, o), (-o, o)]
     inner = [(-i, -i), (i, -i), (i, i), (-i, i)]
@@ -45,18 +45,17 @@ def ring(half_m=45.0, half_width_m=5.0) -> Scenario:
     for k in range(4):
         a, b = k, (k + 1) % 4
         faces += [[a, b, 4 + b], [a, 4 + b, 4 + a]]
-    route = np.array([[-half_m, -half_m, 0], [half_m, -half_m, 0], [half_m, half_m, 0], [-half_m, half_m, 0]],
-                     dtype=float)
-    return Scenario("ring", walls, verts, np.array(faces, np.int32), route, True,
-                    np.array([[0.0, -half_m, 0.0, 0.0]]))
+    route = np.array(
+        [[-half_m, -half_m, 0], [half_m, -half_m, 0], [half_m, half_m, 0], [-half_m, half_m, 0]], dtype=float
+    )
+    return Scenario("ring", walls, verts, np.array(faces, np.int32), route, True, np.array([[0.0, -half_m, 0.0, 0.0]]))
 
 
 def tilted_plane(grade=0.05, length_m=600.0) -> Scenario:
     """A wall-less plane z = grade * x; the route runs up the slope along +x."""
     v, f = rect_faces(-20.0, -50.0, length_m, 50.0, z=lambda x, y: grade * x)
     route = np.array([[0.0, 0.0, 0.0], [length_m - 50.0, 0.0, grade * (length_m - 50.0)]])
-    return Scenario("tilted", np.zeros((0, 6)), v, f.astype(np.int32), route, False,
-                    np.array([[0.0, 0.0, 0.0, 0.0]]))
+    return Scenario("tilted", np.zeros((0, 6)), v, f.astype(np.int32), route, False, np.array([[0.0, 0.0, 0.0, 0.0]]))
 
 
 def cfg(**over):

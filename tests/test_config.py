@@ -113,8 +113,9 @@ def test_cross_key_rule_names_the_key(tmp_path, capsys):
 
 def test_console_script_exits_2_without_traceback(tmp_path):
     p = write(tmp_path, "mutation: bitflip\n")
-    proc = subprocess.run([sys.executable, "-m", "taichi_ads", "run", str(p)], capture_output=True, text=True,
-                          cwd=REPO, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "taichi_ads", "run", str(p)], capture_output=True, text=True, cwd=REPO, timeout=120
+    )
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
@@ -170,14 +171,41 @@ def test_every_option_has_a_doc_and_shows_its_default():
 
 
 # The keys `preset: thesis` must pin (issue 11): a later change of a code default must not change them.
-THESIS_PINNED = ("population", "selection", "elitist_fraction", "tournament_size", "random_fraction", "elites",
-                 "mutation", "mutation_chance", "mutation_rate", "fitness", "normalize_inputs",
-                 "episode.dt_s", "episode.max_s", "episode.stall_s", "episode.stall_progress_m",
-                 "episode.stall_measure", "sensors.count", "sensors.length_m", "sensors.spread_deg",
-                 "sensors.origin_ahead_m", "sensors.height_m", "network.activation", "network.bias",
-                 "network.init_range", "navigator.kind", "rules.oneway", "vehicle.max_steer_deg",
-                 "vehicle.mass_kg", "vehicle.wheelbase_m", "vehicle.length_m", "vehicle.width_m",
-                 "vehicle.steer_rate_dps", "vehicle.engine_force_n")
+THESIS_PINNED = (
+    "population",
+    "selection",
+    "elitist_fraction",
+    "tournament_size",
+    "random_fraction",
+    "elites",
+    "mutation",
+    "mutation_chance",
+    "mutation_rate",
+    "fitness",
+    "normalize_inputs",
+    "episode.dt_s",
+    "episode.max_s",
+    "episode.stall_s",
+    "episode.stall_progress_m",
+    "episode.stall_measure",
+    "sensors.count",
+    "sensors.length_m",
+    "sensors.spread_deg",
+    "sensors.origin_ahead_m",
+    "sensors.height_m",
+    "network.activation",
+    "network.bias",
+    "network.init_range",
+    "navigator.kind",
+    "rules.oneway",
+    "vehicle.max_steer_deg",
+    "vehicle.mass_kg",
+    "vehicle.wheelbase_m",
+    "vehicle.length_m",
+    "vehicle.width_m",
+    "vehicle.steer_rate_dps",
+    "vehicle.engine_force_n",
+)
 
 
 def test_the_thesis_preset_pins_every_key_it_relies_on():
@@ -207,6 +235,7 @@ def test_int_given_for_float_is_accepted_but_bool_is_not():
 def test_all_shipped_configs_are_valid():
     """Every run config loads, and every sweep file (configs/ and configs/thesis/) resolves all its runs."""
     from taichi_ads.sweep.plan import load_sweep
+
     sweeps = 0
     for p in sorted([*(REPO / "configs").glob("*.yaml"), *(REPO / "configs" / "thesis").glob("*.yaml")]):
         data = yaml.safe_load(p.read_text())
@@ -222,9 +251,24 @@ def test_all_shipped_configs_are_valid():
 
 
 def test_run_dry_run_prints_the_resolved_preset_and_creates_nothing(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "taichi_ads", "run", str(REPO / "configs" / "thesis.yaml"),
-                           "--dry-run", "--set", "seed=7", "--out", str(tmp_path / "never")],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "run",
+            str(REPO / "configs" / "thesis.yaml"),
+            "--dry-run",
+            "--set",
+            "seed=7",
+            "--out",
+            str(tmp_path / "never"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     shown = yaml.safe_load(proc.stdout)
     assert shown["seed"] == 7 and shown["preset"] is None

@@ -31,17 +31,26 @@ def limited_memory():
 def run_cli(tmp_path, name, content: bytes, *extra):
     path = tmp_path / name
     path.write_bytes(content)
-    return subprocess.run([sys.executable, "-m", "taichi_ads", "run", str(path), "--dry-run", *extra],
-                          capture_output=True, text=True, cwd=REPO, timeout=60, preexec_fn=limited_memory)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", "run", str(path), "--dry-run", *extra],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=60,
+        preexec_fn=limited_memory,
+    )
 
 
-@pytest.mark.parametrize("name, content, says", [
-    ("dup.yaml", b"seed: 1\npopulation: 20\nseed: 2\n", "duplicate key 'seed' (first given on line 1)"),
-    ("dup_nested.yaml", b"network:\n  hidden_layers: 2\n  hidden_layers: 3\n", "duplicate key 'hidden_layers'"),
-    ("bomb.yaml", BOMB.encode(), "more than 100,000 values once its aliases are expanded"),
-    ("deep.yaml", b"seed: " + b"[" * 5000 + b"]" * 5000 + b"\n", "nested more than 32 levels deep"),
-    ("latin1.yaml", "scenario: m\xfcnchen\n".encode("latin-1"), "is not UTF-8 text (byte 11 is 0xfc)"),
-])
+@pytest.mark.parametrize(
+    "name, content, says",
+    [
+        ("dup.yaml", b"seed: 1\npopulation: 20\nseed: 2\n", "duplicate key 'seed' (first given on line 1)"),
+        ("dup_nested.yaml", b"network:\n  hidden_layers: 2\n  hidden_layers: 3\n", "duplicate key 'hidden_layers'"),
+        ("bomb.yaml", BOMB.encode(), "more than 100,000 values once its aliases are expanded"),
+        ("deep.yaml", b"seed: " + b"[" * 5000 + b"]" * 5000 + b"\n", "nested more than 32 levels deep"),
+        ("latin1.yaml", "scenario: m\xfcnchen\n".encode("latin-1"), "is not UTF-8 text (byte 11 is 0xfc)"),
+    ],
+)
 def test_hostile_config_files_are_one_line_and_exit_2(tmp_path, name, content, says):
     proc = run_cli(tmp_path, name, content)
     assert proc.returncode == 2, proc.stderr[-2000:]

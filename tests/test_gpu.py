@@ -53,8 +53,9 @@ def _env() -> dict:
 def cuda_missing() -> str | None:
     """None when Taichi starts on a CUDA device here, else why not (asked in a child process)."""
     try:
-        out = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, cwd=REPO, env=_env(),
-                             timeout=120)
+        out = subprocess.run(
+            [sys.executable, "-c", PROBE], capture_output=True, text=True, cwd=REPO, env=_env(), timeout=120
+        )
     except subprocess.TimeoutExpired:
         return "starting Taichi on CUDA took over 120 s"
     if out.returncode == 0:
@@ -75,15 +76,27 @@ def cuda():
 
 def on_cuda(check: str) -> str:
     """Run CHECKS[check] in a child process on CUDA; its stdout."""
-    out = subprocess.run([sys.executable, "-m", "tests.test_gpu", check], capture_output=True, text=True,
-                         cwd=REPO, env=_env(), timeout=900)
+    out = subprocess.run(
+        [sys.executable, "-m", "tests.test_gpu", check],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=_env(),
+        timeout=900,
+    )
     assert out.returncode == 0, f"{check} on CUDA failed:\n{out.stdout[-4000:]}\n{out.stderr[-4000:]}"
     return out.stdout
 
 
 def cli(*args: str, timeout: int = 900) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True,
-                          cwd=REPO, env=_env(), timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", *args],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=_env(),
+        timeout=timeout,
+    )
 
 
 def history(run_dir: Path) -> list[dict]:
@@ -163,9 +176,15 @@ def test_bench_on_cuda_reports_the_device(cuda):
 @gpu
 def test_small_sweep_on_cuda_completes(cuda, tmp_path):
     sweep = tmp_path / "sweep.yaml"
-    sweep.write_text(yaml.safe_dump({"base": {"population": 20, "generations": 3, "episode": {"max_s": 6},
-                                              "record_best": False},
-                                     "grid": {"selection": ["elitist", "roulette"]}, "replicates": 2}))
+    sweep.write_text(
+        yaml.safe_dump(
+            {
+                "base": {"population": 20, "generations": 3, "episode": {"max_s": 6}, "record_best": False},
+                "grid": {"selection": ["elitist", "roulette"]},
+                "replicates": 2,
+            }
+        )
+    )
     out = tmp_path / "out"
     proc = cli("sweep", str(sweep), "--arch", "cuda", "--out", str(out), "--workers", "1")
     assert proc.returncode == 0, proc.stderr
@@ -180,8 +199,9 @@ def test_arch_cuda_without_a_device_is_one_line_and_exit_2():
         pytest.skip("this machine has a CUDA device; the gpu tests cover it")
     proc = cli("bench", "--arch", "cuda", "--population", "2", "--steps", "1", timeout=120)
     assert proc.returncode == 2
-    assert proc.stderr.strip().splitlines() == ["taichi-ads: error: --arch cuda: Taichi has no cuda device "
-                                                "here; use --arch cpu"]
+    assert proc.stderr.strip().splitlines() == [
+        "taichi-ads: error: --arch cuda: Taichi has no cuda device here; use --arch cpu"
+    ]
 
 
 # ---------------------------------------------------------------- the child process
@@ -194,6 +214,7 @@ def _maps():
     from taichi_ads.sim.track import TrackFields
 
     from .sim import test_sensors as S
+
     rng = np.random.default_rng(7)
     return [(sc, S.RayProbe(TrackFields(sc))) for sc in (S.random_map(rng, cell_m=c) for c in (4.0, 10.0, 25.0))]
 
@@ -223,7 +244,8 @@ def run_module_tests(name: str) -> int:
     """Call every test_* of tests/FOLDER/test_NAME.py for NAME "FOLDER.NAME" (each parametrized case),
     fixtures from FIXTURES."""
     import importlib
-    module = importlib.import_module(module_path(name)[:-len(".py")].replace("/", "."))
+
+    module = importlib.import_module(module_path(name)[: -len(".py")].replace("/", "."))
     made = {k: make() for k, make in FIXTURES.get(name, {}).items()}
     n = 0
     for fname, fn in inspect.getmembers(module, inspect.isfunction):

@@ -14,12 +14,32 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "taichi_ads"
 
-FLOOR = {"__init__", "atomic", "config", "ends", "errors", "methods", "rng", "runtime", "interrupts"}  # top-level modules
+FLOOR = {
+    "__init__",
+    "atomic",
+    "config",
+    "ends",
+    "errors",
+    "methods",
+    "rng",
+    "runtime",
+    "interrupts",
+}  # top-level modules
 TOP = {"cli", "entry", "__main__"}  # the command line: `entry` imports `cli`, which imports every layer
 SHIMS = {"evolve": "run.evolve", "reporters": "run.reporters", "rundir": "files.rundir"}  # the README's paths
 SUBPACKAGES = {"files", "scenario", "sim", "ga", "run", "sweep", "view", "analysis"}
-RANK = {"floor": 0, "files": 1, "scenario": 2, "sim": 3, "ga": 3, "run": 4, "sweep": 5, "view": 5, "analysis": 5,
-        "top": 6}
+RANK = {
+    "floor": 0,
+    "files": 1,
+    "scenario": 2,
+    "sim": 3,
+    "ga": 3,
+    "run": 4,
+    "sweep": 5,
+    "view": 5,
+    "analysis": 5,
+    "top": 6,
+}
 SIDEWAYS = {  # imports between layers of one rank, each with its reason; sim/ and ga/ never import each other
     ("sweep", "analysis"): "the sweep command analyses its runs when they are done",
     ("view", "analysis"): "replay's background frame is analysis.figures.replay_frame",
@@ -84,15 +104,21 @@ def upward_imports(sources: dict[str, str]) -> list[str]:
             if not in_package(name):
                 continue
             there = layer(name)
-            if RANK[there] > RANK[here] or (RANK[there] == RANK[here] and there != here
-                                            and (here, there) not in SIDEWAYS):
+            if RANK[there] > RANK[here] or (
+                RANK[there] == RANK[here] and there != here and (here, there) not in SIDEWAYS
+            ):
                 bad.append(f"{module}:{line} ({here}) imports {name} ({there})")
     return bad
 
 
 def floor_imports(sources: dict[str, str]) -> list[str]:
-    return [f"{module}:{line} imports {name}" for module, found in imports(sources).items() if layer(module) == "floor"
-            for name, line in found if in_package(name) and layer(name) != "floor"]
+    return [
+        f"{module}:{line} imports {name}"
+        for module, found in imports(sources).items()
+        if layer(module) == "floor"
+        for name, line in found
+        if in_package(name) and layer(name) != "floor"
+    ]
 
 
 def joins(sources: dict[str, str]) -> dict[str, str]:
@@ -173,8 +199,12 @@ def test_the_checks_catch_each_violation():
 
 def test_nothing_in_the_package_imports_through_the_readme_shims():
     shims = {f"taichi_ads.{name}" for name in SHIMS}
-    assert [f"{module}:{line} imports {name}" for module, found in imports(package_sources()).items()
-            for name, line in found if name in shims] == []
+    assert [
+        f"{module}:{line} imports {name}"
+        for module, found in imports(package_sources()).items()
+        for name, line in found
+        if name in shims
+    ] == []
 
 
 def test_the_readme_shims_only_re_export():
@@ -190,7 +220,7 @@ def test_the_readme_shims_only_re_export():
 
 def test_the_readme_python_example_imports_the_package_objects():
     readme = (PACKAGE.parent / "README.md").read_text()
-    example = re.search(r"```python\n(.*?)```", readme[readme.index("Your own, from Python"):], re.S).group(1)
+    example = re.search(r"```python\n(.*?)```", readme[readme.index("Your own, from Python") :], re.S).group(1)
     lines = [ln for ln in example.splitlines() if ln.startswith(("from ", "import "))]
     assert "from taichi_ads.evolve import evolve" in lines and "from taichi_ads.rundir import RunDir" in lines
     names: dict = {}
@@ -198,4 +228,5 @@ def test_the_readme_python_example_imports_the_package_objects():
     from taichi_ads.files.rundir import RunDir
     from taichi_ads.run.evolve import evolve
     from taichi_ads.run.reporters import Reporter
+
     assert (names["evolve"], names["Reporter"], names["RunDir"]) == (evolve, Reporter, RunDir)

@@ -26,19 +26,45 @@ import importlib
 
 _WHERE = {
     "analyze": "report",
-    "load_sweep": "load", "load_sweeps": "load", "Run": "load", "Sweep": "load", "METRICS": "load",
-    "bootstrap_ci": "resample", "bootstrap_band": "resample", "BOOT_SEED": "resample", "N_BOOT": "resample",
-    "holm": "stats", "r_squared": "stats",
-    "Finding": "hypotheses", "h1_network_size": "hypotheses", "h2_mutation": "hypotheses",
-    "h3_selection_diversity": "hypotheses", "PARAM_LABELS": "hypotheses", "SELECTIONS": "hypotheses",
-    "factor_tests": "effects", "THESIS_PARAMS": "tables",
+    "load_sweep": "load",
+    "load_sweeps": "load",
+    "Run": "load",
+    "Sweep": "load",
+    "METRICS": "load",
+    "bootstrap_ci": "resample",
+    "bootstrap_band": "resample",
+    "BOOT_SEED": "resample",
+    "N_BOOT": "resample",
+    "holm": "stats",
+    "r_squared": "stats",
+    "Finding": "hypotheses",
+    "h1_network_size": "hypotheses",
+    "h2_mutation": "hypotheses",
+    "h3_selection_diversity": "hypotheses",
+    "PARAM_LABELS": "hypotheses",
+    "SELECTIONS": "hypotheses",
+    "factor_tests": "effects",
+    "THESIS_PARAMS": "tables",
 }
 
 __all__ = sorted(_WHERE)
 
 
-_MODULES = ("effects", "figures", "forked", "generalisation", "hypotheses", "load", "places", "plateaus", "reference",
-            "report", "resample", "stats", "tables")
+_MODULES = (
+    "effects",
+    "figures",
+    "forked",
+    "generalisation",
+    "hypotheses",
+    "load",
+    "places",
+    "plateaus",
+    "reference",
+    "report",
+    "resample",
+    "stats",
+    "tables",
+)
 
 
 def __getattr__(name: str):

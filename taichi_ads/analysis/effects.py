@@ -19,8 +19,12 @@ from . import stats
 
 ALPHA = 0.05
 MIN_RUNS_PER_LEVEL = 2  # a level with one run cannot be told from noise (and 1 vs 1 cannot go below p = 1)
-OUTCOMES = {"best_max_fitness": "best max fitness", "final_median_fitness": "final median fitness",
-            "final_mean_fitness": "final mean fitness", "final_diversity": "final diversity"}
+OUTCOMES = {
+    "best_max_fitness": "best max fitness",
+    "final_median_fitness": "final median fitness",
+    "final_mean_fitness": "final mean fitness",
+    "final_diversity": "final diversity",
+}
 
 
 def factor_kind(values) -> str:
@@ -146,8 +150,9 @@ def factor_tests(rows: list[dict], factors: list[str], outcomes=tuple(OUTCOMES))
         sizes = [sum(1 for r in rows if level_key(r[rep]) == lv) for lv in levels]
         floors[label] = _floor(sizes)
         if min(sizes) < MIN_RUNS_PER_LEVEL:
-            skipped.append(f"`{label}`: not tested, a level has fewer than {MIN_RUNS_PER_LEVEL} runs "
-                           f"({_floor(sizes)[1]})")
+            skipped.append(
+                f"`{label}`: not tested, a level has fewer than {MIN_RUNS_PER_LEVEL} runs ({_floor(sizes)[1]})"
+            )
             continue
         for outcome in outcomes:
             have = [r for r in rows if not np.isnan(float(r[outcome]))]
@@ -156,8 +161,7 @@ def factor_tests(rows: list[dict], factors: list[str], outcomes=tuple(OUTCOMES))
                 skipped.append(f"`{label}` vs {OUTCOMES.get(outcome, outcome)}: the outcome is the same in every run")
                 continue
             groups_y = [np.array([float(r[outcome]) for r in have if level_key(r[rep]) == lv]) for lv in levels]
-            summary = [(nm, len(g), float(np.median(g)) if len(g) else float("nan"))
-                       for nm, g in zip(names, groups_y)]
+            summary = [(nm, len(g), float(np.median(g)) if len(g) else float("nan")) for nm, g in zip(names, groups_y)]
             groups_y = [g for g in groups_y if len(g)]
             if len(groups_y) < 2:
                 continue
@@ -168,8 +172,14 @@ def factor_tests(rows: list[dict], factors: list[str], outcomes=tuple(OUTCOMES))
                 if factor_kind(values) == "numeric" and len(levels_of(values)) >= 3:
                     x = np.array([float(v) for v in values])
                     fl = levels_of(values)
-                    tests.append(Effect(f, outcome, [(level_text(v), int((x == v).sum()), float(np.median(y[x == v])))
-                                                     for v in fl], stats.spearman(x, y)))
+                    tests.append(
+                        Effect(
+                            f,
+                            outcome,
+                            [(level_text(v), int((x == v).sum()), float(np.median(y[x == v]))) for v in fl],
+                            stats.spearman(x, y),
+                        )
+                    )
     for t, p in zip(tests, stats.holm([t.result.p for t in tests])):
         t.p_holm = float(p)
     reps = [g[0] for g in groups]

@@ -37,8 +37,12 @@ BAND_WORDS = f"band: 95 % percentile bootstrap CI of the mean over seeds, {N_BOO
 BAND_RUNS = f"band: 95 % percentile bootstrap CI of the mean over runs, {N_BOOT:,} resamples"
 CONFIGS_ONE_PANEL = 8  # up to this many configurations share one panel, one colour each
 CONFIGS_PER_FIGURE = 16  # more: small multiples on shared axes, this many per figure
-SELECTION_COLORS = dict(zip(SELECTIONS, ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple",
-                                         "tab:brown", "tab:pink", "tab:olive")))
+SELECTION_COLORS = dict(
+    zip(
+        SELECTIONS,
+        ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive"),
+    )
+)
 
 
 def fitness_unit(kinds) -> str:
@@ -126,8 +130,9 @@ def replay_frame(scenario, paths: list[np.ndarray], extent: str) -> tuple[np.nda
     return pts.min(axis=0) - REPLAY_MARGIN_M, pts.max(axis=0) + REPLAY_MARGIN_M
 
 
-def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | None = None,
-                extent: str = "route") -> Path:
+def plot_replay(
+    run_dir: Path, scenario, out: Path, generations: list[int] | None = None, extent: str = "route"
+) -> Path:
     """The best recorded car's path of chosen generations drawn over the scenario's roads.
 
     extent "route" frames the route and the drawn paths (a city's extract is kilometres wider than
@@ -144,15 +149,21 @@ def plot_replay(run_dir: Path, scenario, out: Path, generations: list[int] | Non
         routes.setdefault(rec.route, []).append(g)  # the route each recorded generation drove
     lo, hi = replay_frame(scenario, list(paths.values()), extent)
     tall = float(np.clip((hi[1] - lo[1]) / max(hi[0] - lo[0], 1.0), 0.5, 2.0))  # the frame's shape
-    fig, ax = plt.subplots(figsize=(8.0 / tall ** 0.5 + 2.6, 8.0 * tall ** 0.5), dpi=120)
+    fig, ax = plt.subplots(figsize=(8.0 / tall**0.5 + 2.6, 8.0 * tall**0.5), dpi=120)
     w = scenario.walls
     # one collection, not a line per wall: a city has 30,000 walls
     ax.add_collection(LineCollection(w[:, :4].reshape(-1, 2, 2), colors="0.25", linewidths=0.8))
     for n, route in enumerate(sorted(routes)):
         sc = scenario.with_route(route) if route < scenario.n_routes else scenario
         r = np.vstack([sc.route, sc.route[:1]]) if sc.route_closed else sc.route  # a loop drawn closed
-        ax.plot(r[:, 0], r[:, 1], color="tab:blue", alpha=0.35, lw=3,
-                label=("route" if len(routes) == 1 else "the routes driven") if n == 0 else None)
+        ax.plot(
+            r[:, 0],
+            r[:, 1],
+            color="tab:blue",
+            alpha=0.35,
+            lw=3,
+            label=("route" if len(routes) == 1 else "the routes driven") if n == 0 else None,
+        )
     cmap = plt.get_cmap("viridis")
     for n, (g, t) in enumerate(paths.items()):
         ax.plot(t[:, 0], t[:, 1], color=cmap(n / max(1, len(chosen) - 1)), lw=1.8, label=f"best of gen {g}")
@@ -183,12 +194,14 @@ def plot_eval(eval_csv: Path, out: Path) -> Path:
     scen = list(dict.fromkeys(r["scenario"] for r in rows))
     ranks = {r["driver"] for r in rows}
     drivers = sorted(d for d in ranks if d != records.FOLLOWER_DRIVER) + (
-        [records.FOLLOWER_DRIVER] if records.FOLLOWER_DRIVER in ranks else [])  # the reference driver last
+        [records.FOLLOWER_DRIVER] if records.FOLLOWER_DRIVER in ranks else []
+    )  # the reference driver last
     spawns = sorted({(r["route"], r["spawn"]) for r in rows})  # each (route, spawn) episode
     prog = np.full((len(drivers), len(scen), len(spawns)), np.nan)
     for r in rows:
-        prog[drivers.index(r["driver"]), scen.index(r["scenario"]), spawns.index((r["route"], r["spawn"]))] = \
-            r["progress_m"]
+        prog[drivers.index(r["driver"]), scen.index(r["scenario"]), spawns.index((r["route"], r["spawn"]))] = r[
+            "progress_m"
+        ]
     several_routes = len({rs[0] for rs in spawns}) > 1
     out = Path(out)
     if len(drivers) == 1:
@@ -197,8 +210,12 @@ def plot_eval(eval_csv: Path, out: Path) -> Path:
         for k in range(len(spawns)):
             x = np.arange(len(scen)) + (k - (len(spawns) - 1) / 2) * width
             route, spawn = spawns[k]
-            ax.bar(x, prog[0, :, k], width * 0.95,
-                   label=f"route {route}, spawn {spawn}" if several_routes else f"spawn {spawn}")
+            ax.bar(
+                x,
+                prog[0, :, k],
+                width * 0.95,
+                label=f"route {route}, spawn {spawn}" if several_routes else f"spawn {spawn}",
+            )
         ax.set_xticks(np.arange(len(scen)), scen)
         ax.set_ylabel("route progress [m]")
         ax.set_title("the best driver on each scenario and spawn")
@@ -219,8 +236,9 @@ def plot_eval(eval_csv: Path, out: Path) -> Path:
         if len(drivers) * len(scen) <= 200:
             hi = np.nanmax(mean)
             for (d, c), v in np.ndenumerate(mean):
-                ax.text(c, d, f"{v:.0f}", ha="center", va="center", fontsize=7,
-                        color="black" if v > 0.6 * hi else "white")
+                ax.text(
+                    c, d, f"{v:.0f}", ha="center", va="center", fontsize=7, color="black" if v > 0.6 * hi else "white"
+                )
         fig.colorbar(im, ax=ax, label="m")
     return save(fig, out)
 
@@ -231,7 +249,7 @@ def plot_eval(eval_csv: Path, out: Path) -> Path:
 def _stack(arrays: list[np.ndarray]) -> np.ndarray:
     out = np.full((len(arrays), max(len(a) for a in arrays)), np.nan)
     for i, a in enumerate(arrays):
-        out[i, :len(a)] = a
+        out[i, : len(a)] = a
     return out
 
 
@@ -268,11 +286,12 @@ def fig_fitness_curves(configs: dict[str, list], kinds, out: Path) -> list[Path]
     n_gen = max(len(r.history["max_fitness"]) for _, rs in items for r in rs)
     paths = []
     for page in range(0, len(items), CONFIGS_PER_FIGURE):
-        chunk = items[page:page + CONFIGS_PER_FIGURE]
+        chunk = items[page : page + CONFIGS_PER_FIGURE]
         ncol = 4
         nrow = -(-len(chunk) // ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(3.4 * ncol, 2.5 * nrow + 0.8), dpi=90, squeeze=False,
-                                 sharex=True, sharey=True)
+        fig, axes = plt.subplots(
+            nrow, ncol, figsize=(3.4 * ncol, 2.5 * nrow + 0.8), dpi=90, squeeze=False, sharex=True, sharey=True
+        )
         for ax, (name, rs) in zip(axes.flat, chunk):
             _curve(ax, [r.history["max_fitness"] for r in rs], "tab:red", "max")
             _curve(ax, [r.history["median_fitness"] for r in rs], "tab:blue", "median")
@@ -290,8 +309,11 @@ def fig_fitness_curves(configs: dict[str, list], kinds, out: Path) -> list[Path]
             ax.set_ylabel(fitness_axis("fitness", kinds), fontsize=7)
         axes.flat[0].legend(fontsize=7, loc="upper left")
         suffix = "" if page == 0 else f"_{page // CONFIGS_PER_FIGURE + 1}"
-        fig.suptitle(f"Max (red) and median (blue) fitness per generation, every panel on the same axes\n"
-                     f"mean over seeds; {BAND_WORDS}", fontsize=10)
+        fig.suptitle(
+            f"Max (red) and median (blue) fitness per generation, every panel on the same axes\n"
+            f"mean over seeds; {BAND_WORDS}",
+            fontsize=10,
+        )
         paths.append(save(fig, out / f"fitness_curves{suffix}.png"))
     return paths
 
@@ -312,26 +334,42 @@ def fig_diversity(runs: list, out: Path) -> Path:
     return save(fig, out / "diversity_by_selection.png")
 
 
-OUTCOME_AXES = (("best_max_fitness", "best max fitness"), ("final_median_fitness", "final median fitness"),
-                ("final_mean_fitness", "final mean fitness"), ("final_diversity", None))
+OUTCOME_AXES = (
+    ("best_max_fitness", "best max fitness"),
+    ("final_median_fitness", "final median fitness"),
+    ("final_mean_fitness", "final mean fitness"),
+    ("final_diversity", None),
+)
 
 
-def fig_boxplots(rows: list[dict], factor: str, levels: list, label, kinds, out: Path,
-                 title: str | None = None) -> Path:
+def fig_boxplots(
+    rows: list[dict], factor: str, levels: list, label, kinds, out: Path, title: str | None = None
+) -> Path:
     """Each outcome by the factor's levels: a box per level with every run drawn over it as a point.
     `label(value)` names a run's level as `levels` does; `title` names the factor (or aliased factors)."""
     long = max(len(str(lv)) for lv in levels) > 12 or len(levels) > 6
     fig, axes = plt.subplots(2, 2, figsize=(min(16.0, max(10.0, 1.3 * len(levels) + 5)), 7.5 + 0.8 * long), dpi=90)
     for ax, (metric, what) in zip(axes.flat, OUTCOME_AXES):
         data = [np.array([r[metric] for r in rows if label(r[factor]) == lv], float) for lv in levels]
-        ax.boxplot([d if len(d) else [np.nan] for d in data], widths=0.5, showfliers=False,
-                   medianprops={"color": "black"}, boxprops={"color": "0.5"}, whiskerprops={"color": "0.5"},
-                   capprops={"color": "0.5"})
+        ax.boxplot(
+            [d if len(d) else [np.nan] for d in data],
+            widths=0.5,
+            showfliers=False,
+            medianprops={"color": "black"},
+            boxprops={"color": "0.5"},
+            whiskerprops={"color": "0.5"},
+            capprops={"color": "0.5"},
+        )
         for i, d in enumerate(data):
             offs = np.linspace(-0.12, 0.12, len(d)) if len(d) > 1 else np.zeros(len(d))  # spread, not random
             ax.scatter(i + 1 + offs, d, s=22, color="tab:blue", alpha=0.8, zorder=3, edgecolor="white", lw=0.5)
-        ax.set_xticks(range(1, len(levels) + 1), [f"{lv}\n(n = {len(d)})" for lv, d in zip(levels, data)],
-                      fontsize=8, rotation=25 if long else 0, ha="right" if long else "center")
+        ax.set_xticks(
+            range(1, len(levels) + 1),
+            [f"{lv}\n(n = {len(d)})" for lv, d in zip(levels, data)],
+            fontsize=8,
+            rotation=25 if long else 0,
+            ha="right" if long else "center",
+        )
         ax.set_ylabel(fitness_axis(what, kinds) if what else f"final {DIVERSITY_AXIS}", fontsize=8)
         ax.set_title((what or "final diversity").capitalize(), fontsize=9)
         ax.grid(alpha=0.3, axis="y")
@@ -354,8 +392,11 @@ def fig_correlation(factors: list[str], outcomes: list[str], pear, spear, n: int
         ax.set_yticks(range(k), factors if ax is axes[0] else [""] * k, fontsize=8)
         ax.set_title(f"{name} (n = {n} runs)", fontsize=9)
     fig.colorbar(im, ax=axes, fraction=0.03, label="correlation [-1 to 1]")
-    fig.suptitle("Swept factors against outcomes; a two-level factor counts 1 for the level named "
-                 "(true for a boolean), 0 for the other" + (f"\n{note}" if note else ""), fontsize=9)
+    fig.suptitle(
+        "Swept factors against outcomes; a two-level factor counts 1 for the level named "
+        "(true for a boolean), 0 for the other" + (f"\n{note}" if note else ""),
+        fontsize=9,
+    )
     return save(fig, out / "correlation.png", tight=False)
 
 
@@ -378,10 +419,13 @@ def fig_regression(rows: list[dict], key: str, axis_label: str, kinds, fits: dic
 
 def fig_exploration(rows: list[dict], factors: list[str], labels: dict, out: Path) -> Path:
     """H2's exploration measures against each varied mutation parameter, one dot per run."""
-    outcomes = (("final_diversity", f"final {DIVERSITY_AXIS}"),
-                ("final_distinct_progress", f"final distinct route progress [{records.PROGRESS_BIN_M:g} m stretches]"))
-    fig, axes = plt.subplots(len(outcomes), len(factors), figsize=(max(7.0, 5.5 * len(factors)), 7.5), dpi=100,
-                             squeeze=False)
+    outcomes = (
+        ("final_diversity", f"final {DIVERSITY_AXIS}"),
+        ("final_distinct_progress", f"final distinct route progress [{records.PROGRESS_BIN_M:g} m stretches]"),
+    )
+    fig, axes = plt.subplots(
+        len(outcomes), len(factors), figsize=(max(7.0, 5.5 * len(factors)), 7.5), dpi=100, squeeze=False
+    )
     for col, factor in enumerate(factors):
         for row, (metric, ylabel) in enumerate(outcomes):
             ax = axes[row][col]
@@ -398,8 +442,19 @@ def fig_exploration(rows: list[dict], factors: list[str], labels: dict, out: Pat
     return save(fig, out / "exploration_by_mutation.png")
 
 
-ABBREVIATIONS = {"Avenue": "Ave", "Street": "St", "Boulevard": "Blvd", "Drive": "Dr", "Road": "Rd", "Lane": "Ln",
-                 "Court": "Ct", "North": "N", "South": "S", "East": "E", "West": "W"}
+ABBREVIATIONS = {
+    "Avenue": "Ave",
+    "Street": "St",
+    "Boulevard": "Blvd",
+    "Drive": "Dr",
+    "Road": "Rd",
+    "Lane": "Ln",
+    "Court": "Ct",
+    "North": "N",
+    "South": "S",
+    "East": "E",
+    "West": "W",
+}
 
 
 def _abbreviate(name: str) -> str:
@@ -432,9 +487,17 @@ def label_levels(xs, gap: float) -> list[int]:
     return out
 
 
-def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs: dict[str, list],
-              stops: dict, junctions: list[tuple[float, str]], shaded: list[tuple[float, float, str]],
-              out: Path, off_route_m: float = 10.0) -> Path:
+def fig_stops(
+    scenario_label: str,
+    route_length_m: float,
+    closed: bool,
+    configs: dict[str, list],
+    stops: dict,
+    junctions: list[tuple[float, str]],
+    shaded: list[tuple[float, float, str]],
+    out: Path,
+    off_route_m: float = 10.0,
+) -> Path:
     """Where along the route each run's best car stopped: one row per configuration, a large marker per
     seed (its best generation) and small grey dots for other recorded generations' best cars; the
     route's named junctions as dotted lines; plateaus shaded."""
@@ -460,15 +523,30 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
             st = stops[r.label]
             y = row + offs[k]
             every = np.array([s.s for s in st.stops])
-            ax.scatter(every % route_length_m if closed else every, np.full(len(every), y), s=6, color="0.6",
-                       alpha=0.5, lw=0, zorder=2)
+            ax.scatter(
+                every % route_length_m if closed else every,
+                np.full(len(every), y),
+                s=6,
+                color="0.6",
+                alpha=0.5,
+                lw=0,
+                zorder=2,
+            )
             b = st.best.s % route_length_m if closed else st.best.s
             marker = "^" if st.best.off_route_m > off_route_m else "o" if st.best_is_exact else "s"
             ax.scatter([b], [y], s=60, color=color, edgecolor="black", lw=0.6, zorder=4, marker=marker)
     for (lo, hi, text), level in zip(shaded, levels):
         ax.axvspan(lo - 2, hi + 2, color="tab:red", alpha=0.15, lw=0, zorder=1)
-        ax.annotate(text, ((lo + hi) / 2, len(names) - 0.45), xytext=(0, 9 * level), textcoords="offset points",
-                    color="tab:red", fontsize=7, ha="center", va="bottom")
+        ax.annotate(
+            text,
+            ((lo + hi) / 2, len(names) - 0.45),
+            xytext=(0, 9 * level),
+            textcoords="offset points",
+            color="tab:red",
+            fontsize=7,
+            ha="center",
+            va="bottom",
+        )
     shown = [(s, n) for s, n in junctions if "unnamed" not in n]
     ticks, labels = [], []
     for s, n in shown:
@@ -484,18 +562,38 @@ def fig_stops(scenario_label: str, route_length_m: float, closed: bool, configs:
     ax.set_xlim(0, route_length_m)
     ax.set_xlabel("position along the route where the best car stopped [m]" + (" (within the lap)" if closed else ""))
     ax.grid(alpha=0.25, axis="x")
-    fig.suptitle(f"{scenario_label}: where each run's best car stopped, one row per configuration", fontsize=10,
-                 y=1 - 0.08 / height)
-    handles = [Line2D([], [], ls="", marker="o", color="0.5", mec="black", label="a seed's best car (best generation)"),
-               Line2D([], [], ls="", marker="s", color="0.5", mec="black",
-                      label="the same, its best generation not recorded: best recorded one"),
-               Line2D([], [], ls="", marker="^", color="0.5", mec="black",
-                      label=f"it had left the route (> {off_route_m:g} m off): drawn at the nearest route point"),
-               Line2D([], [], ls="", marker=".", color="0.6", label="other recorded generations' best cars (up to 60)"),
-               Line2D([], [], ls=":", color="0.35", label="the route's named junctions"),
-               matplotlib.patches.Patch(color="tab:red", alpha=0.15, label="plateau")]
-    fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.02 / height), ncol=3, fontsize=7,
-               frameon=False)
+    fig.suptitle(
+        f"{scenario_label}: where each run's best car stopped, one row per configuration",
+        fontsize=10,
+        y=1 - 0.08 / height,
+    )
+    handles = [
+        Line2D([], [], ls="", marker="o", color="0.5", mec="black", label="a seed's best car (best generation)"),
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="s",
+            color="0.5",
+            mec="black",
+            label="the same, its best generation not recorded: best recorded one",
+        ),
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="^",
+            color="0.5",
+            mec="black",
+            label=f"it had left the route (> {off_route_m:g} m off): drawn at the nearest route point",
+        ),
+        Line2D([], [], ls="", marker=".", color="0.6", label="other recorded generations' best cars (up to 60)"),
+        Line2D([], [], ls=":", color="0.35", label="the route's named junctions"),
+        matplotlib.patches.Patch(color="tab:red", alpha=0.15, label="plateau"),
+    ]
+    fig.legend(
+        handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.02 / height), ncol=3, fontsize=7, frameon=False
+    )
     # the left margin from the widest configuration label as it will be drawn, so none is cut at the edge
     # (measured with the canvas's renderer: drawing the whole figure for it would draw it twice)
     renderer = fig.canvas.get_renderer()

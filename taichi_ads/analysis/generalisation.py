@@ -59,8 +59,16 @@ def table_rows(m: Matrix) -> list[dict]:
     for train in m.trained:
         for test in m.tested:
             mean, lo, hi, n = m.cell(train, test)
-            out.append({"trained_on": train, "tested_on": test, "seeds": n, "mean_progress_m": mean,
-                        "ci_low_m": lo, "ci_high_m": hi})
+            out.append(
+                {
+                    "trained_on": train,
+                    "tested_on": test,
+                    "seeds": n,
+                    "mean_progress_m": mean,
+                    "ci_low_m": lo,
+                    "ci_high_m": hi,
+                }
+            )
     return out
 
 
@@ -87,6 +95,7 @@ LABEL_CHARS = 18  # a tick label longer than this wraps onto lines of about this
 def _wrapped(name: str) -> str:
     """Broken after underscores and spaces, never inside a word, so the whole name stays readable."""
     from .figures import wrap_label
+
     return "\n".join(wrap_label(part, LABEL_CHARS) for part in name.replace(" + ", " +\n").split("\n"))
 
 
@@ -98,8 +107,9 @@ def figure(m: Matrix, out: Path, save: Callable) -> Path:
     lines = max([_wrapped(t).count("\n") + 1 for t in m.trained] + [1])  # a row holds its wrapped label
     chars = max([len(line) for t in m.tested for line in _wrapped(t).split("\n")] + [1])
     column_in = max(1.5, 0.09 * chars + 0.2)  # a column as wide as its widest label line (10 pt: ~0.09 in a character)
-    fig, ax = plt.subplots(figsize=(2.5 + column_in * len(m.tested),
-                                    1.6 + 0.55 * len(m.trained) * max(1.0, 0.6 * lines)), dpi=120)
+    fig, ax = plt.subplots(
+        figsize=(2.5 + column_in * len(m.tested), 1.6 + 0.55 * len(m.trained) * max(1.0, 0.6 * lines)), dpi=120
+    )
     im = ax.imshow(grid, aspect="auto", cmap="viridis")
     ax.set_xticks(np.arange(len(m.tested)), [_wrapped(t) for t in m.tested])
     ax.set_yticks(np.arange(len(m.trained)), [_wrapped(t) for t in m.trained])
@@ -109,7 +119,6 @@ def figure(m: Matrix, out: Path, save: Callable) -> Path:
     hi = np.nanmax(grid) if np.isfinite(grid).any() else 1.0
     for (i, j), v in np.ndenumerate(grid):
         if np.isfinite(v):
-            ax.text(j, i, f"{v:.0f}", ha="center", va="center", fontsize=8,
-                    color="black" if v > 0.6 * hi else "white")
+            ax.text(j, i, f"{v:.0f}", ha="center", va="center", fontsize=8, color="black" if v > 0.6 * hi else "white")
     fig.colorbar(im, ax=ax, label="m")
     return save(fig, out)

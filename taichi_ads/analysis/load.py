@@ -23,8 +23,17 @@ from ..files.rundir import RunDir
 
 # the selection methods, from the one table of GA methods
 SELECTIONS: tuple[str, ...] = tuple(methods.SELECTIONS)
-METRICS = ("final_max_fitness", "best_max_fitness", "final_median_fitness", "final_mean_fitness",
-           "final_diversity", "final_distinct_progress", "best_generation", "car_steps", "wall_s")
+METRICS = (
+    "final_max_fitness",
+    "best_max_fitness",
+    "final_median_fitness",
+    "final_mean_fitness",
+    "final_diversity",
+    "final_distinct_progress",
+    "best_generation",
+    "car_steps",
+    "wall_s",
+)
 
 
 @dataclass
@@ -111,8 +120,12 @@ def _listed_run(entry: dict) -> tuple[str, dict]:
         base, suffix_seed = _split_name(name)
         label = base if suffix_seed == seed else name
     rel = Path(str(entry.get("dir") or f"runs/{label}-s{seed}")).as_posix()
-    return rel, {"name": str(label), "seed": seed, "overrides": entry.get("overrides") or {},
-                 "config_digest": entry.get("config_digest")}
+    return rel, {
+        "name": str(label),
+        "seed": seed,
+        "overrides": entry.get("overrides") or {},
+        "config_digest": entry.get("config_digest"),
+    }
 
 
 def _read_run(d: Path) -> tuple[config.RunConfig, dict[str, np.ndarray]]:
@@ -142,8 +155,9 @@ def _sweep_file(root: Path) -> dict:
     return data
 
 
-def _finish(root: Path, runs: list[Run], skipped, override_keys: list[str], order: list[str], name: str,
-            roots: list[Path]) -> Sweep:
+def _finish(
+    root: Path, runs: list[Run], skipped, override_keys: list[str], order: list[str], name: str, roots: list[Path]
+) -> Sweep:
     keys = list(runs[0].params)
     varying = [k for k in keys if k != "seed" and len({repr(r.params.get(k)) for r in runs}) > 1]
     swept = [k for k in override_keys if k in runs[0].params and k != "seed"]
@@ -163,8 +177,11 @@ def load_sweep(sweep_dir: Path) -> Sweep:
     for entry in data.get("runs", []) or []:
         listed.update([_listed_run(entry)])
     name = str(data.get("name") or root.resolve().name)
-    dirs = sorted((p for p in (root / "runs").glob("*") if p.is_dir()), key=lambda p: natural(p.name)) \
-        if (root / "runs").is_dir() else []
+    dirs = (
+        sorted((p for p in (root / "runs").glob("*") if p.is_dir()), key=lambda p: natural(p.name))
+        if (root / "runs").is_dir()
+        else []
+    )
     runs, skipped = [], []
     for d in dirs:
         rel = d.relative_to(root).as_posix()
@@ -185,14 +202,18 @@ def load_sweep(sweep_dir: Path) -> Sweep:
         for k in config.flatten(entry.get("overrides") or {}):
             if k not in override_keys:
                 override_keys.append(k)
-        runs.append(Run(str(entry.get("name", cname)), seed, d, cfg, config.flatten(cfg.to_dict()), history,
-                        rel=rel, sweep=name))
+        runs.append(
+            Run(
+                str(entry.get("name", cname)), seed, d, cfg, config.flatten(cfg.to_dict()), history, rel=rel, sweep=name
+            )
+        )
     present = {d.relative_to(root).as_posix() for d in dirs}
     skipped += [(rel, "not started (listed in sweep.yaml)") for rel in listed if rel not in present]
     if not runs:
         what = f"; skipped {len(skipped)} incomplete run(s)" if skipped else ""
-        hint = " (it looks like a single run; analyze takes a sweep directory)" \
-            if (root / "history.csv").exists() else ""
+        hint = (
+            " (it looks like a single run; analyze takes a sweep directory)" if (root / "history.csv").exists() else ""
+        )
         raise ConfigError(f"no complete runs under runs/<name>-s<seed>/{what}{hint}", file=str(root))
     order = []
     for entry in listed.values():

@@ -79,23 +79,34 @@ def outcome_cells(runs: list[tuple[str, list[dict]]]) -> list[Cell]:
 
 def markdown_table(cells: list[Cell]) -> str:
     """The table of the benchmark: rates in percent with their CIs, the follower's row per test city."""
+
     def pct(v):
         m, lo, hi = v
         return f"{100 * m:.0f}" + (f" ({100 * lo:.0f}-{100 * hi:.0f})" if np.isfinite(lo) else "")
-    head = ("| trained on | tested on | runs | success % | crash % | stalled % | timeout % | wrong way % | "
-            "route fraction | time over limit % | |\n|---|---|---|---|---|---|---|---|---|---|---|\n")
+
+    head = (
+        "| trained on | tested on | runs | success % | crash % | stalled % | timeout % | wrong way % | "
+        "route fraction | time over limit % | |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+    )
     lines = []
     for c in cells:
         frac = c.values["route_fraction"]
         flag = "the map's: every driver and the follower alike" if c.map_bound else ""
-        lines.append(f"| {c.train} | {c.test} | {c.n_runs} | " + " | ".join(pct(c.values[k]) for k in RATES)
-                     + f" | {frac[0]:.2f}" + (f" ({frac[1]:.2f}-{frac[2]:.2f})" if np.isfinite(frac[1]) else "")
-                     + f" | {pct(c.values['speeding'])} | {flag} |")
+        lines.append(
+            f"| {c.train} | {c.test} | {c.n_runs} | "
+            + " | ".join(pct(c.values[k]) for k in RATES)
+            + f" | {frac[0]:.2f}"
+            + (f" ({frac[1]:.2f}-{frac[2]:.2f})" if np.isfinite(frac[1]) else "")
+            + f" | {pct(c.values['speeding'])} | {flag} |"
+        )
     for test in dict.fromkeys(c.test for c in cells):
         ref = next((c.follower for c in cells if c.test == test and c.follower), None)
         if ref:
-            lines.append(f"| *follower (reference)* | {test} | - | " + " | ".join(f"{100 * ref[k]:.0f}" for k in RATES)
-                         + f" | {ref['route_fraction']:.2f} | {100 * ref['speeding']:.0f} | |")
+            lines.append(
+                f"| *follower (reference)* | {test} | - | "
+                + " | ".join(f"{100 * ref[k]:.0f}" for k in RATES)
+                + f" | {ref['route_fraction']:.2f} | {100 * ref['speeding']:.0f} | |"
+            )
     return head + "\n".join(lines) + "\n"
 
 

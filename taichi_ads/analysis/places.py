@@ -122,19 +122,29 @@ def _named_lines(sc: Scenario, ref: str) -> tuple[list[tuple[str, LineString, np
             osm = None
         if spec.get("kind", "roads") == "roads" and osm is None:
             from ..scenario.town import read_roads
+
             roads = read_roads(path)
-            return [(r.name, LineString(np.asarray(r.points)[:, :2]), None) for r in roads], \
-                f"road names from {path.name}"
+            return [
+                (r.name, LineString(np.asarray(r.points)[:, :2]), None) for r in roads
+            ], f"road names from {path.name}"
         source = osm or cities.find_source(spec, path)
         if source is None:
             return [], f"no street names: the extract {spec.get('source')!r} was not found"
         from ..scenario.osm import read_osm
+
         kw = {"classes": spec["highway_classes"]} if spec.get("highway_classes") else {}
         origin = (sc.metadata.get("origin_lat"), sc.metadata.get("origin_lon"))
-        roadmap = read_osm(source, bbox=None if osm else cities.spec_bbox(spec, path),
-                           origin=origin if None not in origin else None, **kw)
-        lines = [(w.name or f"{UNNAMED}{w.highway} road", LineString(w.xy), np.asarray(w.node_ids))
-                 for w in roadmap.ways if len(w.xy) >= 2]
+        roadmap = read_osm(
+            source,
+            bbox=None if osm else cities.spec_bbox(spec, path),
+            origin=origin if None not in origin else None,
+            **kw,
+        )
+        lines = [
+            (w.name or f"{UNNAMED}{w.highway} road", LineString(w.xy), np.asarray(w.node_ids))
+            for w in roadmap.ways
+            if len(w.xy) >= 2
+        ]
         return lines, f"street names from OpenStreetMap ({Path(source).name})"
     except (ScenarioError, OSError, ValueError) as exc:
         return [], f"no street names: {getattr(exc, 'message', exc)}"

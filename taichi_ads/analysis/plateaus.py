@@ -85,8 +85,7 @@ def _stop(rec, sc, generation: int) -> Stop:
     a, vec, length = sc.route_segments
     t = float(np.clip((s - sc.route_s[seg]) / max(length[seg], 1e-12), 0.0, 1.0))
     px, py = a[seg, :2] + t * vec[seg, :2]
-    return Stop(generation, float(rec.fitness[car]), x, y, float(s), float(np.hypot(x - px, y - py)),
-                rec.end_name(car))
+    return Stop(generation, float(rec.fitness[car]), x, y, float(s), float(np.hypot(x - px, y - py)), rec.end_name(car))
 
 
 def _start_matches(rec, sc) -> bool:
@@ -128,8 +127,9 @@ def run_stops(run: Run, scenario_cache: dict) -> tuple[RunStops | None, str]:
         except ConfigError:
             continue  # a damaged recording: the others still say where the run went
         if not _start_matches(rec, sc):
-            return None, (f"scenario `{ref}` has changed since the run (its cars started elsewhere or heading "
-                          "another way)")
+            return None, (
+                f"scenario `{ref}` has changed since the run (its cars started elsewhere or heading another way)"
+            )
         stops.append(_stop(rec, sc, g))
     if not stops:
         return None, "no readable recordings"
@@ -151,13 +151,20 @@ def sweep_stops(sweep: Sweep) -> tuple[dict[str, RunStops], dict[str, Places], s
             why.setdefault(reason, []).append(r.label)
     used = {rs.scenario for rs in out.values()}
     places = {ref: route_places(sc, ref) for ref, sc in cache.items() if sc is not None and ref in used}
-    note = " ".join(f"Where the best car stopped is not known for {len(labels)} of {len(sweep.runs)} runs: {reason}."
-                    for reason, labels in why.items())
+    note = " ".join(
+        f"Where the best car stopped is not known for {len(labels)} of {len(sweep.runs)} runs: {reason}."
+        for reason, labels in why.items()
+    )
     return out, places, note
 
 
-def find_plateaus(sweep: Sweep, stops: dict[str, RunStops], places: dict[str, Places],
-                  tol_max: float = SHARED_MAX_TOL, tol_stop_m: float = SHARED_STOP_M) -> list[Plateau]:
+def find_plateaus(
+    sweep: Sweep,
+    stops: dict[str, RunStops],
+    places: dict[str, Places],
+    tol_max: float = SHARED_MAX_TOL,
+    tol_stop_m: float = SHARED_STOP_M,
+) -> list[Plateau]:
     """Groups of runs (per scenario) sharing a best max within tol_max, and groups whose best cars stopped
     within tol_stop_m of each other along the route."""
     out = []
@@ -170,8 +177,18 @@ def find_plateaus(sweep: Sweep, stops: dict[str, RunStops], places: dict[str, Pl
             members = [runs[i] for i in group]
             where, left = _where_members(members, stops, places)
             vals = [best[i] for i in group]
-            out.append(Plateau("max", [m.label for m in members], float(np.mean(vals)), float(np.ptp(vals)), where,
-                               _whole_configs(members, by_config), scen, left))
+            out.append(
+                Plateau(
+                    "max",
+                    [m.label for m in members],
+                    float(np.mean(vals)),
+                    float(np.ptp(vals)),
+                    where,
+                    _whole_configs(members, by_config),
+                    scen,
+                    left,
+                )
+            )
         have = [r for r in runs if r.label in stops]
         pos = [stops[r.label].best.s for r in have]
         for group in clusters(pos, tol_stop_m):
@@ -181,8 +198,18 @@ def find_plateaus(sweep: Sweep, stops: dict[str, RunStops], places: dict[str, Pl
                 continue  # already said: the same runs share their max
             vals = [pos[i] for i in group]
             where, left = _where_members(members, stops, places)
-            out.append(Plateau("stop", labels, float(np.mean(vals)), float(np.ptp(vals)), where,
-                               _whole_configs(members, by_config), scen, left))
+            out.append(
+                Plateau(
+                    "stop",
+                    labels,
+                    float(np.mean(vals)),
+                    float(np.ptp(vals)),
+                    where,
+                    _whole_configs(members, by_config),
+                    scen,
+                    left,
+                )
+            )
     return out
 
 
@@ -206,7 +233,11 @@ def _where_members(members: list[Run], stops: dict[str, RunStops], places: dict[
         text += f"; stops within {spread:.1f} m of each other along the route"
     off = np.array([k.best.off_route_m for k in known])
     if off.max() > OFF_ROUTE_M:
-        text += (f"; {int((off > OFF_ROUTE_M).sum())} of these cars ended {off.min():.0f} to {off.max():.0f} m off the "
-                 "route, so they left it there (a car off the route projects onto its nearest point)")
-    return (f"{text} (best cars' end: {', '.join(ends)}; {len(known)} of {len(members)} runs recorded)",
-            int((off > OFF_ROUTE_M).sum()))
+        text += (
+            f"; {int((off > OFF_ROUTE_M).sum())} of these cars ended {off.min():.0f} to {off.max():.0f} m off the "
+            "route, so they left it there (a car off the route projects onto its nearest point)"
+        )
+    return (
+        f"{text} (best cars' end: {', '.join(ends)}; {len(known)} of {len(members)} runs recorded)",
+        int((off > OFF_ROUTE_M).sum()),
+    )

@@ -41,8 +41,9 @@ def load_reference(path: Path | None = None) -> dict[str, Reported]:
         raise ConfigError(f"malformed YAML: {' '.join(str(exc).split())}", file=str(path)) from None
     runs = data.get("runs") if isinstance(data, dict) else None
     if not isinstance(runs, dict) or not runs:
-        raise ConfigError("expected runs: {NAME: {scenario, table, max_fitness, median_fitness}}", file=str(path),
-                          key="runs")
+        raise ConfigError(
+            "expected runs: {NAME: {scenario, table, max_fitness, median_fitness}}", file=str(path), key="runs"
+        )
     out = {}
     for name, entry in runs.items():
         key = f"runs.{name}"
@@ -58,8 +59,13 @@ def load_reference(path: Path | None = None) -> dict[str, Reported]:
             v = entry[k]
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ConfigError(f"expected a number, got {v!r}", file=str(path), key=f"{key}.{k}")
-        out[str(name)] = Reported(str(name), str(entry["scenario"]), str(entry["table"]),
-                                  float(entry["max_fitness"]), float(entry["median_fitness"]))
+        out[str(name)] = Reported(
+            str(name),
+            str(entry["scenario"]),
+            str(entry["table"]),
+            float(entry["max_fitness"]),
+            float(entry["median_fitness"]),
+        )
     return out
 
 
@@ -91,8 +97,18 @@ def compare(configs: dict[str, list], reference: dict[str, Reported]) -> list[Ci
             theirs = [getattr(reference[n], col) for n in names]
             ok = len(names) >= 3 and len(set(ours)) > 1 and len(set(theirs)) > 1
             taus.append(stats.kendall(ours, theirs) if ok else None)
-        out.append(CityComparison(city, sorted({reference[n].table for n in names}), names, ours_max, ours_med,
-                                  [reference[n].max_fitness for n in names],
-                                  [reference[n].median_fitness for n in names],
-                                  taus[0], taus[1], [len(configs[n]) for n in names]))
+        out.append(
+            CityComparison(
+                city,
+                sorted({reference[n].table for n in names}),
+                names,
+                ours_max,
+                ours_med,
+                [reference[n].max_fitness for n in names],
+                [reference[n].median_fitness for n in names],
+                taus[0],
+                taus[1],
+                [len(configs[n]) for n in names],
+            )
+        )
     return out

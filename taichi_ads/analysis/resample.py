@@ -31,8 +31,9 @@ def bootstrap_ci(values, *, level: float = LEVEL, n_boot: int = N_BOOT, seed: in
     return float(lo), float(hi)
 
 
-def bootstrap_band(runs: np.ndarray, *, level: float = LEVEL, n_boot: int = N_BOOT,
-                   seed: int = BOOT_SEED) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def bootstrap_band(
+    runs: np.ndarray, *, level: float = LEVEL, n_boot: int = N_BOOT, seed: int = BOOT_SEED
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per column (generation) of `runs` (n_runs, n_gen): the mean and the same percentile bootstrap CI
     as `bootstrap_ci`, the resampled runs shared by every column. NaN cells (a run shorter than the
     others) are left out of a resample's mean; the band is NaN with fewer than 2 runs."""
@@ -54,4 +55,3 @@ def bootstrap_band(runs: np.ndarray, *, level: float = LEVEL, n_boot: int = N_BO
     lo[few] = np.nan
     hi[few] = np.nan
     return mean, lo, hi
-

@@ -24,8 +24,11 @@ EXACT_LIMIT = 50_000  # at most this many arrangements: enumerate them all (abou
 MIN_ASYMPTOTIC = 5  # runs per group (Spearman: 2x this many runs) from which the asymptotic p is used
 N_PERM = 9_999  # Monte Carlo resamples otherwise; the p-value cannot go below 1 / (N_PERM + 1)
 
-METHOD_WORDS = {"exact": "exact permutation", "asymptotic": "asymptotic",
-                "monte_carlo": f"Monte Carlo permutation ({N_PERM:,} resamples, seed {BOOT_SEED})"}
+METHOD_WORDS = {
+    "exact": "exact permutation",
+    "asymptotic": "asymptotic",
+    "monte_carlo": f"Monte Carlo permutation ({N_PERM:,} resamples, seed {BOOT_SEED})",
+}
 
 
 @dataclass
@@ -69,8 +72,9 @@ def polynomial_fits(x, y) -> tuple[dict, list[str]]:
         if values <= deg:
             skipped.append(f"no {name} fit ({values} distinct value{'s' if values != 1 else ''})")
         elif df < MIN_RESIDUAL_DF:
-            skipped.append(f"no {name} fit ({n} points leave {df} residual degrees of freedom; it needs "
-                           f"{MIN_RESIDUAL_DF})")
+            skipped.append(
+                f"no {name} fit ({n} points leave {df} residual degrees of freedom; it needs {MIN_RESIDUAL_DF})"
+            )
         else:
             coef, r2 = r_squared(x, y, deg)
             fits[name] = {"coef": coef.tolist(), "r2": r2, "n": n, "values": values, "df": df}
@@ -91,6 +95,7 @@ def r_squared(x, y, degree: int) -> tuple[np.ndarray, float]:
 
 
 # ---------------------------------------------------------------- the smallest reachable p
+
 
 def arrangements(sizes) -> int:
     """Ways to split sum(sizes) distinct runs into groups of these sizes (the multinomial coefficient)."""
@@ -155,17 +160,26 @@ def _perm(method: str) -> stats.PermutationMethod:
 
 # ---------------------------------------------------------------- tests
 
+
 def mann_whitney(a, b) -> RankTest:
     """Two-sided Mann-Whitney U of a against b; effect size the rank-biserial r = 2U / (n1 n2) - 1
     (positive: a tends to be larger)."""
     a, b = np.asarray(a, float), np.asarray(b, float)
     method = _method(math.comb(len(a) + len(b), len(a)), min(len(a), len(b)))
-    res = stats.mannwhitneyu(a, b, alternative="two-sided",
-                             method="asymptotic" if method == "asymptotic" else _perm(method))
+    res = stats.mannwhitneyu(
+        a, b, alternative="two-sided", method="asymptotic" if method == "asymptotic" else _perm(method)
+    )
     u = float(res.statistic)
-    return RankTest("Mann-Whitney U", u, float(res.pvalue), method,
-                    max(min_p_two_groups(len(a), len(b)), _floor(method)), len(a) + len(b),
-                    "rank-biserial r", 2.0 * u / (len(a) * len(b)) - 1.0)
+    return RankTest(
+        "Mann-Whitney U",
+        u,
+        float(res.pvalue),
+        method,
+        max(min_p_two_groups(len(a), len(b)), _floor(method)),
+        len(a) + len(b),
+        "rank-biserial r",
+        2.0 * u / (len(a) * len(b)) - 1.0,
+    )
 
 
 def _rank_sums_statistic(*samples, axis=-1):
@@ -185,19 +199,26 @@ def kruskal(groups) -> RankTest:
     else:
         ranks = stats.rankdata(np.concatenate(groups))
         split = np.split(ranks, np.cumsum(sizes)[:-1])
-        res = stats.permutation_test(split, _rank_sums_statistic, permutation_type="independent",
-                                     vectorized=True, n_resamples=np.inf if method == "exact" else N_PERM,
-                                     alternative="greater", rng=np.random.default_rng(BOOT_SEED))
+        res = stats.permutation_test(
+            split,
+            _rank_sums_statistic,
+            permutation_type="independent",
+            vectorized=True,
+            n_resamples=np.inf if method == "exact" else N_PERM,
+            alternative="greater",
+            rng=np.random.default_rng(BOOT_SEED),
+        )
         p = float(res.pvalue)
-    return RankTest("Kruskal-Wallis H", h, p, method, max(min_p_kruskal(sizes), _floor(method, False)), n,
-                    "epsilon^2", h / (n - 1))
+    return RankTest(
+        "Kruskal-Wallis H", h, p, method, max(min_p_kruskal(sizes), _floor(method, False)), n, "epsilon^2", h / (n - 1)
+    )
 
 
 def _rho(x, y, axis=-1):
     x = np.broadcast_to(x, np.shape(y))
     xc = x - x.mean(axis=axis, keepdims=True)
     yc = y - y.mean(axis=axis, keepdims=True)
-    return (xc * yc).sum(axis=axis) / np.sqrt((xc ** 2).sum(axis=axis) * (yc ** 2).sum(axis=axis))
+    return (xc * yc).sum(axis=axis) / np.sqrt((xc**2).sum(axis=axis) * (yc**2).sum(axis=axis))
 
 
 def spearman(x, y) -> RankTest:
@@ -211,10 +232,16 @@ def spearman(x, y) -> RankTest:
     else:
         rx = stats.rankdata(x)
         # one sample: SciPy permutes it n! ways; given both samples it would permute both, (n!)^2 ways
-        res = stats.permutation_test((stats.rankdata(y),), lambda ry, axis=-1: _rho(rx, ry, axis),
-                                     permutation_type="pairings", vectorized=True, batch=10_000,
-                                     n_resamples=np.inf if method == "exact" else N_PERM,
-                                     alternative="two-sided", rng=np.random.default_rng(BOOT_SEED))
+        res = stats.permutation_test(
+            (stats.rankdata(y),),
+            lambda ry, axis=-1: _rho(rx, ry, axis),
+            permutation_type="pairings",
+            vectorized=True,
+            batch=10_000,
+            n_resamples=np.inf if method == "exact" else N_PERM,
+            alternative="two-sided",
+            rng=np.random.default_rng(BOOT_SEED),
+        )
         p = float(min(1.0, res.pvalue))
     levels = np.unique(x, return_counts=True)[1]
     return RankTest("Spearman rho", rho, p, method, max(min_p_spearman(levels), _floor(method)), n, "rho", rho)
@@ -225,8 +252,9 @@ def kendall(x, y) -> RankTest:
     res = stats.kendalltau(x, y)
     n = len(x)
     method = "exact" if n <= 50 and len(set(x)) == n and len(set(y)) == n else "asymptotic"
-    return RankTest("Kendall tau", float(res.statistic), float(res.pvalue), method, min_p_kendall(n), n,
-                    "tau", float(res.statistic))
+    return RankTest(
+        "Kendall tau", float(res.statistic), float(res.pvalue), method, min_p_kendall(n), n, "tau", float(res.statistic)
+    )
 
 
 def fmt_p(p: float) -> str:

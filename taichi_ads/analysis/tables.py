@@ -48,13 +48,22 @@ def config_table(sweep: Sweep, reference: dict | None = None) -> list[dict]:
             row.update({f"{col}_mean": float(v.mean()), f"{col}_ci_lo": lo, f"{col}_ci_hi": hi})
         if reference is not None:
             rep = reference.get(name)
-            row.update(thesis_max_fitness=rep.max_fitness if rep else None,
-                       thesis_median_fitness=rep.median_fitness if rep else None)
+            row.update(
+                thesis_max_fitness=rep.max_fitness if rep else None,
+                thesis_median_fitness=rep.median_fitness if rep else None,
+            )
         if sweep.pooled:
             row["scenario"] = rs[0].scenario
-        row.update({"mutation_possibility_pct": p["mutation_chance"], "mutation_rate_pct": p["mutation_rate"],
-                    "layers": p["network.hidden_layers"], "neurons": p["network.neurons_per_layer"],
-                    "selection": p["selection"], "random_fraction": p["random_fraction"]})
+        row.update(
+            {
+                "mutation_possibility_pct": p["mutation_chance"],
+                "mutation_rate_pct": p["mutation_rate"],
+                "layers": p["network.hidden_layers"],
+                "neurons": p["network.neurons_per_layer"],
+                "selection": p["selection"],
+                "random_fraction": p["random_fraction"],
+            }
+        )
         for k in sweep.swept:
             if k not in THESIS_PARAMS and k not in ("selection", "scenario"):
                 row[k] = p[k]
@@ -62,8 +71,19 @@ def config_table(sweep: Sweep, reference: dict | None = None) -> list[dict]:
     return out
 
 
-STANDARD = ("configuration", "seeds", "mutation_possibility_pct", "mutation_rate_pct", "layers", "neurons",
-            "selection", "random_fraction", "thesis_max_fitness", "thesis_median_fitness", "scenario")
+STANDARD = (
+    "configuration",
+    "seeds",
+    "mutation_possibility_pct",
+    "mutation_rate_pct",
+    "layers",
+    "neurons",
+    "selection",
+    "random_fraction",
+    "thesis_max_fitness",
+    "thesis_median_fitness",
+    "scenario",
+)
 
 
 def extra_columns(table: list[dict]) -> list[str]:
@@ -91,6 +111,7 @@ def table_md(table: list[dict], on_plateau: dict[str, int] | None = None) -> str
     """The thesis's table layout; a configuration with seeds on a shared plateau is marked with how many
     (`on_plateau`: configuration -> seeds whose best max another run shares)."""
     on_plateau = on_plateau or {}
+
     def cell(row, col):
         m, lo, hi = row[f"{col}_mean"], row[f"{col}_ci_lo"], row[f"{col}_ci_hi"]
         return f"{m:.1f}" if lo is None else f"{m:.1f} [{lo:.1f}, {hi:.1f}]"
@@ -98,23 +119,46 @@ def table_md(table: list[dict], on_plateau: dict[str, int] | None = None) -> str
     thesis = "thesis_max_fitness" in table[0]
     pooled = "scenario" in table[0]
     extra = extra_columns(table)
-    head = ["Simulation", *(["Scenario"] if pooled else []), "Seeds", "Max fitness", "Median fitness",
-            *(["Thesis max", "Thesis median"] if thesis else []), "Mutation possibility [%]", "Mutation rate [%]",
-            "Layers", "Neurons per layer", "Selection", *extra]
+    head = [
+        "Simulation",
+        *(["Scenario"] if pooled else []),
+        "Seeds",
+        "Max fitness",
+        "Median fitness",
+        *(["Thesis max", "Thesis median"] if thesis else []),
+        "Mutation possibility [%]",
+        "Mutation rate [%]",
+        "Layers",
+        "Neurons per layer",
+        "Selection",
+        *extra,
+    ]
     lines = ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
     for r in table:
         k = on_plateau.get(r["configuration"], 0)
         mark = f" {PLATEAU_MARK} {k}/{r['seeds']}" if k else ""
-        cells = [r["configuration"], *([r["scenario"]] if pooled else []), r["seeds"], cell(r, "max_fitness") + mark,
-                 cell(r, "median_fitness"),
-                 *([_num(r["thesis_max_fitness"]), _num(r["thesis_median_fitness"])] if thesis else []),
-                 f"{r['mutation_possibility_pct']:g}", f"{r['mutation_rate_pct']:g}", r["layers"], r["neurons"],
-                 selection_label(r["selection"], r["random_fraction"]), *(r[k] for k in extra)]
+        cells = [
+            r["configuration"],
+            *([r["scenario"]] if pooled else []),
+            r["seeds"],
+            cell(r, "max_fitness") + mark,
+            cell(r, "median_fitness"),
+            *([_num(r["thesis_max_fitness"]), _num(r["thesis_median_fitness"])] if thesis else []),
+            f"{r['mutation_possibility_pct']:g}",
+            f"{r['mutation_rate_pct']:g}",
+            r["layers"],
+            r["neurons"],
+            selection_label(r["selection"], r["random_fraction"]),
+            *(r[k] for k in extra),
+        ]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     if on_plateau:
-        lines += ["", f"{PLATEAU_MARK} k/n: k of the configuration's n seeds share their best max fitness with "
-                      "other runs (a plateau, see Plateaus). Where all seeds do, the CI is the plateau's width, not "
-                      "precision, and configurations stuck on the same plateau cannot be ranked by it."]
+        lines += [
+            "",
+            f"{PLATEAU_MARK} k/n: k of the configuration's n seeds share their best max fitness with "
+            "other runs (a plateau, see Plateaus). Where all seeds do, the CI is the plateau's width, not "
+            "precision, and configurations stuck on the same plateau cannot be ranked by it.",
+        ]
     return "\n".join(lines) + "\n"
 
 

@@ -92,12 +92,19 @@ class Recording:
             start[r] = q[0]
             wide[r] = delta.T
         small = np.int8 if biggest <= 127 else np.int16
-        return {"generation": np.int64(self.generation), "dt_s": np.float64(self.dt_s),
-                "genome": np.asarray(self.genome, np.int32), "rank": np.asarray(self.rank, np.int32),
-                "fitness": np.asarray(self.fitness, np.float32), "end": np.asarray(self.end, np.int8),
-                "end_names": np.array(END_NAMES), "steps": np.asarray(self.steps, np.int32),
-                "start": start, "delta": wide.astype(small, copy=False),
-                "route": np.int64(self.route)}
+        return {
+            "generation": np.int64(self.generation),
+            "dt_s": np.float64(self.dt_s),
+            "genome": np.asarray(self.genome, np.int32),
+            "rank": np.asarray(self.rank, np.int32),
+            "fitness": np.asarray(self.fitness, np.float32),
+            "end": np.asarray(self.end, np.int8),
+            "end_names": np.array(END_NAMES),
+            "steps": np.asarray(self.steps, np.int32),
+            "start": start,
+            "delta": wide.astype(small, copy=False),
+            "route": np.int64(self.route),
+        }
 
     @classmethod
     def decode(cls, z: dict) -> "Recording":
@@ -107,9 +114,17 @@ class Recording:
         half = HEADING_TURN // 2
         q[..., 3] = (q[..., 3] + half) % HEADING_TURN - half  # heading back in [-pi, pi)
         poses = (q / _SCALE).astype(np.float32)
-        return cls(generation=int(z["generation"]), dt_s=float(z["dt_s"]), genome=np.asarray(z["genome"]),
-                   rank=np.asarray(z["rank"]), fitness=np.asarray(z["fitness"]), end=np.asarray(z["end"]),
-                   steps=np.asarray(z["steps"]), poses=poses, route=int(z["route"]) if "route" in z else 0)
+        return cls(
+            generation=int(z["generation"]),
+            dt_s=float(z["dt_s"]),
+            genome=np.asarray(z["genome"]),
+            rank=np.asarray(z["rank"]),
+            fitness=np.asarray(z["fitness"]),
+            end=np.asarray(z["end"]),
+            steps=np.asarray(z["steps"]),
+            poses=poses,
+            route=int(z["route"]) if "route" in z else 0,
+        )
 
     def save(self, run_dir: Path) -> Path:
         out = file_for(run_dir, self.generation)
@@ -158,9 +173,16 @@ def from_trajectory(generation: int, path: np.ndarray, dt_s: float) -> Recording
     t = np.asarray(path, np.float32)
     poses = np.zeros((1, len(t), 5), np.float32)
     poses[0, :, : t.shape[1]] = t[:, :5]
-    return Recording(generation=generation, dt_s=dt_s, genome=np.zeros(1, np.int32), rank=np.zeros(1, np.int32),
-                     fitness=np.full(1, np.nan, np.float32), end=np.zeros(1, np.int8),
-                     steps=np.array([len(t) - 1], np.int32), poses=poses)
+    return Recording(
+        generation=generation,
+        dt_s=dt_s,
+        genome=np.zeros(1, np.int32),
+        rank=np.zeros(1, np.int32),
+        fitness=np.full(1, np.nan, np.float32),
+        end=np.zeros(1, np.int8),
+        steps=np.array([len(t) - 1], np.int32),
+        poses=poses,
+    )
 
 
 def ranking(fitness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -20,8 +20,19 @@ import numpy as np
 from ..atomic import write_atomic
 
 HISTORY_COLUMNS = (
-    "generation", "max_fitness", "median_fitness", "mean_fitness", "min_fitness", "std_fitness",
-    "alive_at_end", "diversity", "sim_steps", "car_steps", "wall_s", "distinct_progress", "speeding_share",
+    "generation",
+    "max_fitness",
+    "median_fitness",
+    "mean_fitness",
+    "min_fitness",
+    "std_fitness",
+    "alive_at_end",
+    "diversity",
+    "sim_steps",
+    "car_steps",
+    "wall_s",
+    "distinct_progress",
+    "speeding_share",
     "max_route_fraction",
 )
 # Columns added after the first release: runs written before them read as NaN there.
@@ -43,9 +54,18 @@ def distinct_progress(progress: np.ndarray) -> int:
     return int(len(np.unique(np.floor(p / PROGRESS_BIN_M))))
 
 
-def generation_row(generation: int, fitness: np.ndarray, progress: np.ndarray, alive_at_end: int,
-                   diversity: float, sim_steps: int, car_steps: int, wall_s: float,
-                   speeding_share: float, max_route_fraction: float) -> dict:
+def generation_row(
+    generation: int,
+    fitness: np.ndarray,
+    progress: np.ndarray,
+    alive_at_end: int,
+    diversity: float,
+    sim_steps: int,
+    car_steps: int,
+    wall_s: float,
+    speeding_share: float,
+    max_route_fraction: float,
+) -> dict:
     """One history row from the generation's fitness array (median is the true median), the
     cars' final route progress in metres (not the fitness: the 'seed' formula differs from it),
     the share of the generation's car-steps driven faster than the speed limit and the most of its
@@ -97,7 +117,7 @@ class HistoryLog:
 
     @classmethod
     def _line(cls, row: dict) -> str:
-        return rows_csv([row], HISTORY_COLUMNS)[len(cls._HEADER):]
+        return rows_csv([row], HISTORY_COLUMNS)[len(cls._HEADER) :]
 
     def append(self, row: dict) -> None:
         self.rows.append(row)
@@ -133,8 +153,13 @@ def read_history(path: Path) -> list[dict]:
         unknown = [c for c in header if c not in HISTORY_COLUMNS]
         missing = [c for c in HISTORY_COLUMNS if c not in header and c not in LATER_COLUMNS]
         if unknown or missing or len(set(header)) != len(header):
-            what = (f"unknown column {unknown[0]!r}" if unknown else f"no column {missing[0]}" if missing
-                    else "a column twice")
+            what = (
+                f"unknown column {unknown[0]!r}"
+                if unknown
+                else f"no column {missing[0]}"
+                if missing
+                else "a column twice"
+            )
             raise ValueError(f"line 1: the header has {what}")
         rows = []
         for cells in reader:
@@ -178,30 +203,55 @@ class Checkpoint:
     evaluated_genomes: np.ndarray | None = None
     episode_history: list[dict] | None = None  # rows of history_by_episode.csv, runs of several episodes
 
-    KEYS = ("generation", "genomes", "fitness", "config_digest", "history", "best_genome", "best_fitness",
-            "best_generation", "wall_s")  # evaluated_genomes is optional: checkpoints before it lack it
+    KEYS = (
+        "generation",
+        "genomes",
+        "fitness",
+        "config_digest",
+        "history",
+        "best_genome",
+        "best_fitness",
+        "best_generation",
+        "wall_s",
+    )  # evaluated_genomes is optional: checkpoints before it lack it
 
     def save(self, run_dir: Path, history_json: str | None = None) -> None:
         """history_json: json.dumps(self.history) when the caller keeps it already (`HistoryLog`)."""
         extra = {} if self.evaluated_genomes is None else {"evaluated_genomes": self.evaluated_genomes}
         if self.episode_history is not None:
             extra["episode_history"] = np.array(json.dumps(self.episode_history))
-        write_atomic(Path(run_dir) / "checkpoint.npz", npz_bytes(
-            generation=np.int64(self.generation), genomes=self.genomes, fitness=self.fitness,
-            config_digest=np.array(self.config_digest),
-            history=np.array(json.dumps(self.history) if history_json is None else history_json),
-            best_genome=self.best_genome, best_fitness=np.float64(self.best_fitness),
-            best_generation=np.int64(self.best_generation), wall_s=np.float64(self.wall_s), **extra))
+        write_atomic(
+            Path(run_dir) / "checkpoint.npz",
+            npz_bytes(
+                generation=np.int64(self.generation),
+                genomes=self.genomes,
+                fitness=self.fitness,
+                config_digest=np.array(self.config_digest),
+                history=np.array(json.dumps(self.history) if history_json is None else history_json),
+                best_genome=self.best_genome,
+                best_fitness=np.float64(self.best_fitness),
+                best_generation=np.int64(self.best_generation),
+                wall_s=np.float64(self.wall_s),
+                **extra,
+            ),
+        )
 
     @classmethod
     def load(cls, run_dir: Path) -> "Checkpoint":
         z = read_npz(Path(run_dir) / "checkpoint.npz", cls.KEYS)
-        return cls(generation=int(z["generation"]), genomes=z["genomes"], fitness=z["fitness"],
-                   config_digest=str(z["config_digest"]), history=json.loads(str(z["history"])),
-                   best_genome=z["best_genome"], best_fitness=float(z["best_fitness"]),
-                   best_generation=int(z["best_generation"]), wall_s=float(z["wall_s"]),
-                   evaluated_genomes=z.get("evaluated_genomes"),
-                   episode_history=json.loads(str(z["episode_history"])) if "episode_history" in z else None)
+        return cls(
+            generation=int(z["generation"]),
+            genomes=z["genomes"],
+            fitness=z["fitness"],
+            config_digest=str(z["config_digest"]),
+            history=json.loads(str(z["history"])),
+            best_genome=z["best_genome"],
+            best_fitness=float(z["best_fitness"]),
+            best_generation=int(z["best_generation"]),
+            wall_s=float(z["wall_s"]),
+            evaluated_genomes=z.get("evaluated_genomes"),
+            episode_history=json.loads(str(z["episode_history"])) if "episode_history" in z else None,
+        )
 
 
 @dataclass
@@ -219,15 +269,24 @@ class Best:
     def load(cls, run_dir: Path) -> "Best":
         """The inverse of `save_best`."""
         z = read_npz(Path(run_dir) / "best.npz", cls.KEYS)
-        return cls(genome=np.asarray(z["genome"], dtype=np.float32), fitness=float(z["fitness"]),
-                   generation=int(z["generation"]), layer_sizes=tuple(int(n) for n in z["layer_sizes"]))
+        return cls(
+            genome=np.asarray(z["genome"], dtype=np.float32),
+            fitness=float(z["fitness"]),
+            generation=int(z["generation"]),
+            layer_sizes=tuple(int(n) for n in z["layer_sizes"]),
+        )
 
 
-def save_best(run_dir: Path, genome: np.ndarray, fitness: float, generation: int,
-              layer_sizes: tuple[int, ...]) -> None:
-    write_atomic(Path(run_dir) / "best.npz", npz_bytes(
-        genome=genome, fitness=np.float64(fitness), generation=np.int64(generation),
-        layer_sizes=np.array(layer_sizes, dtype=np.int64)))
+def save_best(run_dir: Path, genome: np.ndarray, fitness: float, generation: int, layer_sizes: tuple[int, ...]) -> None:
+    write_atomic(
+        Path(run_dir) / "best.npz",
+        npz_bytes(
+            genome=genome,
+            fitness=np.float64(fitness),
+            generation=np.int64(generation),
+            layer_sizes=np.array(layer_sizes, dtype=np.int64),
+        ),
+    )
 
 
 def trajectory_paths(run_dir: Path) -> dict[int, Path]:
@@ -247,27 +306,46 @@ def route_summary(history: list[dict]) -> dict:
     fractions = np.where(np.isfinite(fractions), fractions, 0.0)
     done = np.flatnonzero(fractions >= 1.0)
     best = float(fractions.max(initial=0.0))
-    return {"max_route_fraction": best, "laps": int(np.floor(best + 1e-9)),
-            "first_lap_generation": int(history[done[0]]["generation"]) if len(done) else None}
+    return {
+        "max_route_fraction": best,
+        "laps": int(np.floor(best + 1e-9)),
+        "first_lap_generation": int(history[done[0]]["generation"]) if len(done) else None,
+    }
 
 
 def write_summary(run_dir: Path, summary: dict) -> None:
     write_atomic(Path(run_dir) / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
-EPISODE_COLUMNS = ("generation", "scenario", "route", "spawn", "max_fitness", "mean_fitness", "max_progress_m",
-                   "mean_progress_m")
+EPISODE_COLUMNS = (
+    "generation",
+    "scenario",
+    "route",
+    "spawn",
+    "max_fitness",
+    "mean_fitness",
+    "max_progress_m",
+    "mean_progress_m",
+)
 
 
-def episode_rows(generation: int, labels: list[tuple], fitness: np.ndarray,
-                 progress: np.ndarray) -> list[dict]:
+def episode_rows(generation: int, labels: list[tuple], fitness: np.ndarray, progress: np.ndarray) -> list[dict]:
     """history_by_episode.csv rows of one generation: per (scenario, route, spawn), from (n, E) arrays."""
     f = np.asarray(fitness, dtype=np.float64)
     p = np.asarray(progress, dtype=np.float64)
-    return [{"generation": int(generation), "scenario": name, "route": int(r), "spawn": int(k),
-             "max_fitness": float(f[:, e].max()), "mean_fitness": float(f[:, e].mean()),
-             "max_progress_m": float(p[:, e].max()), "mean_progress_m": float(p[:, e].mean())}
-            for e, (name, r, k) in enumerate(labels)]
+    return [
+        {
+            "generation": int(generation),
+            "scenario": name,
+            "route": int(r),
+            "spawn": int(k),
+            "max_fitness": float(f[:, e].max()),
+            "mean_fitness": float(f[:, e].mean()),
+            "max_progress_m": float(p[:, e].max()),
+            "mean_progress_m": float(p[:, e].mean()),
+        }
+        for e, (name, r, k) in enumerate(labels)
+    ]
 
 
 def episode_history_csv(rows: list[dict]) -> str:
@@ -275,8 +353,20 @@ def episode_history_csv(rows: list[dict]) -> str:
     return rows_csv([r if "route" in r else {**r, "route": 0} for r in rows], EPISODE_COLUMNS)
 
 
-EVAL_COLUMNS = ("driver", "scenario", "route", "spawn", "fitness", "progress_m", "distance_m", "time_s", "end",
-                "collisions", "route_fraction", "speeding_share")
+EVAL_COLUMNS = (
+    "driver",
+    "scenario",
+    "route",
+    "spawn",
+    "fitness",
+    "progress_m",
+    "distance_m",
+    "time_s",
+    "end",
+    "collisions",
+    "route_fraction",
+    "speeding_share",
+)
 # eval.csv files written before speed limits, routes and route_fraction: read as route 0, NaN fraction and share
 EVAL_COLUMNS_BEFORE_SPEEDING = EVAL_COLUMNS[:-1]
 EVAL_COLUMNS_BEFORE_FRACTION = EVAL_COLUMNS_BEFORE_SPEEDING[:-1]
@@ -296,8 +386,12 @@ def read_eval(path: Path) -> list[dict]:
     with open(path, newline="") as f:
         reader = csv.DictReader(f)
         columns = tuple(reader.fieldnames or ())
-        if columns not in (EVAL_COLUMNS, EVAL_COLUMNS_BEFORE_SPEEDING, EVAL_COLUMNS_BEFORE_FRACTION,
-                           EVAL_COLUMNS_BEFORE_ROUTES):
+        if columns not in (
+            EVAL_COLUMNS,
+            EVAL_COLUMNS_BEFORE_SPEEDING,
+            EVAL_COLUMNS_BEFORE_FRACTION,
+            EVAL_COLUMNS_BEFORE_ROUTES,
+        ):
             raise ValueError(f"expected the columns {','.join(EVAL_COLUMNS)}")
         try:
             rows = []
@@ -306,9 +400,16 @@ def read_eval(path: Path) -> list[dict]:
                 fraction = r.get("route_fraction") or "nan"
                 speeding = r.get("speeding_share") or "nan"
                 driver = r["driver"] if r["driver"] == FOLLOWER_DRIVER else int(r["driver"])
-                rows.append({**r, "driver": driver, **{k: int(r[k]) for k in ints},
-                             **{k: float(r[k]) for k in floats}, "route_fraction": float(fraction),
-                             "speeding_share": float(speeding)})
+                rows.append(
+                    {
+                        **r,
+                        "driver": driver,
+                        **{k: int(r[k]) for k in ints},
+                        **{k: float(r[k]) for k in floats},
+                        "route_fraction": float(fraction),
+                        "speeding_share": float(speeding),
+                    }
+                )
             return rows
         except (TypeError, ValueError) as exc:
             raise ValueError(f"line {reader.line_num}: {exc}") from None

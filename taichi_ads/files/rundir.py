@@ -24,8 +24,7 @@ from . import records, recordings
 
 # What reading a damaged record can raise: a bad cell or JSON (ValueError, UnicodeDecodeError too), a
 # value of the wrong shape (TypeError), a truncated or overwritten .npz/.npy, a folder where a file belongs.
-_DAMAGED = (ValueError, TypeError, KeyError, EOFError, csv.Error, zipfile.BadZipFile, zlib.error,
-            IsADirectoryError)
+_DAMAGED = (ValueError, TypeError, KeyError, EOFError, csv.Error, zipfile.BadZipFile, zlib.error, IsADirectoryError)
 
 
 FIGURES = ("fitness.png", "diversity.png", "replay.png", "best.gif")  # what plot and replay write by default
@@ -105,13 +104,16 @@ class RunDir:
         try:
             rows = records.read_history(path)
         except _DAMAGED as exc:
-            raise ConfigError(f"unreadable: {_one_line(exc)}; --resume rebuilds it from checkpoint.npz",
-                              file=str(path)) from None
+            raise ConfigError(
+                f"unreadable: {_one_line(exc)}; --resume rebuilds it from checkpoint.npz", file=str(path)
+            ) from None
         if self.has("checkpoint.npz"):
             done = self.checkpoint().generation
             if len(rows) != done:
-                raise ConfigError(f"holds {len(rows)} generations, checkpoint.npz {done}; --resume rebuilds it "
-                                  "from the checkpoint", file=str(path))
+                raise ConfigError(
+                    f"holds {len(rows)} generations, checkpoint.npz {done}; --resume rebuilds it from the checkpoint",
+                    file=str(path),
+                )
         return rows
 
     def records_problem(self) -> str | None:
@@ -142,8 +144,9 @@ class RunDir:
         except _DAMAGED as exc:
             raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(path)) from None
         if best.genome.ndim != 1 or len(best.layer_sizes) < 2 or min(best.layer_sizes) < 1:
-            raise ConfigError(f"unusable: genome of shape {best.genome.shape}, layer sizes {best.layer_sizes}",
-                              file=str(path))
+            raise ConfigError(
+                f"unusable: genome of shape {best.genome.shape}, layer sizes {best.layer_sizes}", file=str(path)
+            )
         return best
 
     def summary(self) -> dict:
@@ -175,16 +178,19 @@ class RunDir:
             except (*_DAMAGED, OSError) as exc:
                 raise ConfigError(f"unreadable: {_one_line(exc)}", file=str(old[generation])) from None
             if t.ndim != 2 or t.shape[0] < 1 or t.shape[1] < 2:
-                raise ConfigError(f"unusable: expected (steps, 5) positions, got shape {t.shape}",
-                                  file=str(old[generation]))
+                raise ConfigError(
+                    f"unusable: expected (steps, 5) positions, got shape {t.shape}", file=str(old[generation])
+                )
             return recordings.from_trajectory(generation, t, self.config().episode.dt_s)
         have = self.recorded()
         if not have:
-            raise ConfigError("no generation was recorded (record.every: 0 and no record.generations, or "
-                              "record_best: false); record from now on with: taichi-ads run --resume "
-                              f"{self.path} --set record_best=true --set record.every=10", file=str(self.path))
-        raise ConfigError(f"generation {generation} was not recorded; recorded: {_ranges(have)}",
-                          file=str(self.path))
+            raise ConfigError(
+                "no generation was recorded (record.every: 0 and no record.generations, or "
+                "record_best: false); record from now on with: taichi-ads run --resume "
+                f"{self.path} --set record_best=true --set record.every=10",
+                file=str(self.path),
+            )
+        raise ConfigError(f"generation {generation} was not recorded; recorded: {_ranges(have)}", file=str(self.path))
 
     # ------------------------------------------------------------ resuming and creating
 
@@ -193,20 +199,30 @@ class RunDir:
         differently, nothing else (the checkpoint's genomes belong to the rest), and never shorter
         than the generations already done (they cannot be undone)."""
         if not self.has("checkpoint.npz"):
-            raise ConfigError(f"no checkpoint.npz to resume from: the run stopped before its first generation "
-                              f"finished; start it again with: taichi-ads run {self.path / 'config.yaml'} "
-                              f"--out {self.path}", file=str(self.path))
+            raise ConfigError(
+                f"no checkpoint.npz to resume from: the run stopped before its first generation "
+                f"finished; start it again with: taichi-ads run {self.path / 'config.yaml'} "
+                f"--out {self.path}",
+                file=str(self.path),
+            )
         path = self.file("config.yaml")
         saved = self.config()
         cfg = self._resolve(overrides)
         if saved.digest() not in cfg.results_digests():
-            raise ConfigError(f"--resume accepts only {', '.join(self._RESUMABLE[:-1])} and {self._RESUMABLE[-1]} "
-                              "overrides (recording changes what is written from then on); start a new run to "
-                              "change anything else", file=str(path))
+            raise ConfigError(
+                f"--resume accepts only {', '.join(self._RESUMABLE[:-1])} and {self._RESUMABLE[-1]} "
+                "overrides (recording changes what is written from then on); start a new run to "
+                "change anything else",
+                file=str(path),
+            )
         done = self.checkpoint().generation
         if cfg.generations < done:
-            raise ConfigError(f"{cfg.generations} is fewer than the {done} generations already done; "
-                              f"resume with generations={done} or more", file=str(path), key="generations")
+            raise ConfigError(
+                f"{cfg.generations} is fewer than the {done} generations already done; "
+                f"resume with generations={done} or more",
+                file=str(path),
+                key="generations",
+            )
         atomic.write_atomic(path, config_mod.dump(cfg))
         self._config = cfg
         return cfg
@@ -228,8 +244,7 @@ class RunDir:
         lock_directory(path)
         if (path / "checkpoint.npz").exists() or (path / "history.csv").exists():
             refuse_directory(path)
-            raise ConfigError("already holds a run; use --resume DIR to continue it, or another --out",
-                              file=str(path))
+            raise ConfigError("already holds a run; use --resume DIR to continue it, or another --out", file=str(path))
         # a start killed before its first complete generation leaves only files of ours, name.txt among
         # them, beside the lock it took; the same names without that lock are someone else's
         own = {name.rstrip("/") for name in cls.FILES} | set(FIGURES)
@@ -237,8 +252,9 @@ class RunDir:
         if others and not (_had_lock(path) and set(others) <= own and "name.txt" in others):
             refuse_directory(path)
             shown = ", ".join(others[:3]) + (", ..." if len(others) > 3 else "")
-            raise ConfigError(f"holds files taichi-ads did not write ({shown}); choose an empty or new --out",
-                              file=str(path))
+            raise ConfigError(
+                f"holds files taichi-ads did not write ({shown}); choose an empty or new --out", file=str(path)
+            )
         atomic.write_atomic(path / "config.yaml", config_mod.dump(cfg))
         atomic.write_atomic(path / "name.txt", name + "\n")
         return cls(path)
@@ -270,8 +286,11 @@ def lock_directory(path: Path) -> None:
     except BlockingIOError:
         holder = _pid_in(fd)
         os.close(fd)
-        raise ConfigError(f"another taichi-ads process (PID {holder}) is writing this directory; wait for it "
-                          "to finish or choose another --out", file=str(path)) from None
+        raise ConfigError(
+            f"another taichi-ads process (PID {holder}) is writing this directory; wait for it "
+            "to finish or choose another --out",
+            file=str(path),
+        ) from None
     os.ftruncate(fd, 0)
     os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
     _HELD[key] = fd
@@ -315,8 +334,11 @@ def check_not_being_written(path: Path) -> None:
         if folder.is_dir() and str(folder.resolve()) not in _HELD:
             pid = holder_of(folder)
             if pid is not None:
-                raise ConfigError(f"another taichi-ads process (PID {pid}) is writing this directory; wait for it "
-                                  "to finish, or write elsewhere with --out", file=str(folder))
+                raise ConfigError(
+                    f"another taichi-ads process (PID {pid}) is writing this directory; wait for it "
+                    "to finish, or write elsewhere with --out",
+                    file=str(folder),
+                )
 
 
 def check_outside_running_sweeps(path: Path) -> None:
@@ -326,8 +348,11 @@ def check_outside_running_sweeps(path: Path) -> None:
         if (folder / "sweep.yaml").exists() and str(folder) not in _HELD:
             pid = holder_of(folder)
             if pid is not None:
-                raise ConfigError(f"is inside the sweep directory {folder}, which a running sweep (PID {pid}) "
-                                  "writes; choose another --out", file=str(path))
+                raise ConfigError(
+                    f"is inside the sweep directory {folder}, which a running sweep (PID {pid}) "
+                    "writes; choose another --out",
+                    file=str(path),
+                )
 
 
 def unlock_directory(path: Path) -> None:

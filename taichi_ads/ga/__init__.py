@@ -29,12 +29,19 @@ def run_settings(cfg: RunConfig, n_pop: int) -> dict:
     method = SELECTIONS[cfg.selection]
     if method.tournament and not 1 <= cfg.tournament_size <= n_pop:
         raise ValueError(f"tournament_size {cfg.tournament_size} must be 1 to n_pop ({n_pop})")
-    return {"seed": int(cfg.seed), "selection": method.code,
-            "tournament_size": int(cfg.tournament_size), "elitist_m": elitist_pool_size(cfg.elitist_fraction, n_pop),
-            "elites": min(int(cfg.elites), n_pop), "n_reset": reset_count(cfg, n_pop),
-            "mutation": MUTATIONS[cfg.mutation].code, "quirks": int(cfg.thesis_quirks),
-            "chance": float(cfg.mutation_chance), "rate": cfg.mutation_rate / 100.0,
-            "init_range": float(cfg.network.init_range)}
+    return {
+        "seed": int(cfg.seed),
+        "selection": method.code,
+        "tournament_size": int(cfg.tournament_size),
+        "elitist_m": elitist_pool_size(cfg.elitist_fraction, n_pop),
+        "elites": min(int(cfg.elites), n_pop),
+        "n_reset": reset_count(cfg, n_pop),
+        "mutation": MUTATIONS[cfg.mutation].code,
+        "quirks": int(cfg.thesis_quirks),
+        "chance": float(cfg.mutation_chance),
+        "rate": cfg.mutation_rate / 100.0,
+        "init_range": float(cfg.network.init_range),
+    }
 
 
 def configure(pop: PopulationFields, cfgs: RunConfig | Sequence[RunConfig], gens: int | Sequence[int]) -> None:
@@ -77,5 +84,13 @@ def seed_from_driver(pop: PopulationFields, cfg: RunConfig, genome: np.ndarray) 
     pop.swap()
 
 
-__all__ = ["PopulationFields", "breed", "configure", "reset_count", "run_settings", "seed_from_driver",
-           "select_parents", "write_offspring"]
+__all__ = [
+    "PopulationFields",
+    "breed",
+    "configure",
+    "reset_count",
+    "run_settings",
+    "seed_from_driver",
+    "select_parents",
+    "write_offspring",
+]

@@ -11,7 +11,7 @@ from .. import rng
 
 # Offset that centres the 2^24 grid of `rng.uniform` values: 2u - 1 + 2^-24 lies in the open
 # interval (-1, 1), symmetric about 0, and is exact in f32, so init and reset equal the NumPy twin.
-HALF_STEP = 2.0 ** -24
+HALF_STEP = 2.0**-24
 
 
 @ti.func
@@ -86,8 +86,18 @@ def ranking_per_run(fitness: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # Each run's GA settings, one struct per run (uploaded when they change), and its generation (uploaded
 # before every breeding), so runs of different methods, rates, seeds and ages breed in the same launches.
 RunSettings = ti.types.struct(
-    seed=ti.i32, selection=ti.i32, tournament_size=ti.i32, elitist_m=ti.i32, elites=ti.i32,
-    n_reset=ti.i32, mutation=ti.i32, quirks=ti.i32, chance=ti.f32, rate=ti.f32, init_range=ti.f32)
+    seed=ti.i32,
+    selection=ti.i32,
+    tournament_size=ti.i32,
+    elitist_m=ti.i32,
+    elites=ti.i32,
+    n_reset=ti.i32,
+    mutation=ti.i32,
+    quirks=ti.i32,
+    chance=ti.f32,
+    rate=ti.f32,
+    init_range=ti.f32,
+)
 
 
 _INT_MEMBERS = tuple(k for k, kind in RunSettings.members.items() if kind != ti.f32)
@@ -95,8 +105,9 @@ _FLOAT_MEMBERS = tuple(k for k, kind in RunSettings.members.items() if kind == t
 
 
 @ti.kernel
-def _write_settings(runs: ti.template(), ints: ti.types.ndarray(dtype=ti.i32, ndim=2),
-                    floats: ti.types.ndarray(dtype=ti.f32, ndim=2)):
+def _write_settings(
+    runs: ti.template(), ints: ti.types.ndarray(dtype=ti.i32, ndim=2), floats: ti.types.ndarray(dtype=ti.f32, ndim=2)
+):
     """runs[r]'s members from row r of ints (the i32 members in order) and floats (the f32 ones): one
     kernel for the whole struct, where its from_numpy compiles one per member (11, about 0.6 s cold)."""
     for r in range(runs.shape[0]):
@@ -123,18 +134,17 @@ class PopulationFields:
         self.n_runs = n_runs
         rows = n_runs * n_pop
         # two (rows, n_weights) f32 network weights [1]: one read by the simulator, one bred into
-        self.buffers = (ti.field(ti.f32, shape=(rows, n_weights)),
-                        ti.field(ti.f32, shape=(rows, n_weights)))
-        self.fitness = ti.field(ti.f32, shape=rows)     # (rows,) f32 fitness, larger is better
-        self.order = ti.field(ti.i32, shape=rows)       # (rows,) i32 car index in its run, best first
-        self.rank = ti.field(ti.i32, shape=rows)        # (rows,) i32 position in its run's `order`, 0 = best
+        self.buffers = (ti.field(ti.f32, shape=(rows, n_weights)), ti.field(ti.f32, shape=(rows, n_weights)))
+        self.fitness = ti.field(ti.f32, shape=rows)  # (rows,) f32 fitness, larger is better
+        self.order = ti.field(ti.i32, shape=rows)  # (rows,) i32 car index in its run, best first
+        self.rank = ti.field(ti.i32, shape=rows)  # (rows,) i32 position in its run's `order`, 0 = best
         self.parents = ti.field(ti.i32, shape=(rows, 2))  # (rows, 2) i32 parent car indices (in the run) of slot i
-        self.pool = ti.field(ti.i32, shape=rows)        # (rows,) i32 scratch: tournament pool
+        self.pool = ti.field(ti.i32, shape=rows)  # (rows,) i32 scratch: tournament pool
         self.cum_weight = ti.field(ti.f64, shape=rows)  # (rows,) f64 scratch: roulette prefix sums
         self.gene_std = ti.field(ti.f64, shape=(n_runs, n_weights))  # (n_runs, n_weights) f64 scratch: per-gene std
         self.run_diversity = ti.field(ti.f64, shape=n_runs)  # (n_runs,) f64 mean gene std of each run
-        self.runs = RunSettings.field(shape=n_runs)      # (n_runs,) each run's GA settings
-        self.run_gen = ti.field(ti.i32, shape=n_runs)    # (n_runs,) i32 the generation each run breeds from
+        self.runs = RunSettings.field(shape=n_runs)  # (n_runs,) each run's GA settings
+        self.run_gen = ti.field(ti.i32, shape=n_runs)  # (n_runs,) i32 the generation each run breeds from
         self._active = 0
         self._uploaded: list | None = None
 
@@ -160,8 +170,11 @@ class PopulationFields:
         if len(settings) != self.n_runs or len(gens) != self.n_runs:
             raise ValueError(f"need settings and generations for {self.n_runs} runs, got {len(settings)}, {len(gens)}")
         if settings != self._uploaded:
-            _write_settings(self.runs, np.array([[st[k] for k in _INT_MEMBERS] for st in settings], np.int32),
-                            np.array([[st[k] for k in _FLOAT_MEMBERS] for st in settings], np.float32))
+            _write_settings(
+                self.runs,
+                np.array([[st[k] for k in _INT_MEMBERS] for st in settings], np.int32),
+                np.array([[st[k] for k in _FLOAT_MEMBERS] for st in settings], np.float32),
+            )
             self._uploaded = [dict(st) for st in settings]
         self.run_gen.from_numpy(np.asarray(gens, np.int32))
 
@@ -172,8 +185,9 @@ class PopulationFields:
         are one value, or one per run."""
         seeds = np.broadcast_to(np.asarray(seed, np.int64), (self.n_runs,))
         ranges = np.broadcast_to(np.asarray(init_range, np.float64), (self.n_runs,))
-        self.set_runs([{**_NO_GA, "seed": int(s), "init_range": float(a)} for s, a in zip(seeds, ranges)],
-                      [0] * self.n_runs)
+        self.set_runs(
+            [{**_NO_GA, "seed": int(s), "init_range": float(a)} for s, a in zip(seeds, ranges)], [0] * self.n_runs
+        )
         _fill_uniform(self.current, self.runs, 0, rng.INIT)
 
     def set_fitness(self, fitness_np: np.ndarray) -> None:

@@ -51,8 +51,15 @@ def _roulette_prefix(fitness, cum, r, n):
 
 
 @ti.kernel
-def _per_run(fitness: ti.template(), rank: ti.template(), parents: ti.template(), pool: ti.template(),
-             cum: ti.template(), runs: ti.template(), run_gen: ti.template()):
+def _per_run(
+    fitness: ti.template(),
+    rank: ti.template(),
+    parents: ti.template(),
+    pool: ti.template(),
+    cum: ti.template(),
+    runs: ti.template(),
+    run_gen: ti.template(),
+):
     n = fitness.shape[0] // runs.shape[0]
     for r in range(runs.shape[0]):
         s = runs[r]
@@ -83,8 +90,9 @@ def _spin(cum, base, n, seed, gen, i, purpose):
 
 
 @ti.kernel
-def _per_car(order: ti.template(), parents: ti.template(), cum: ti.template(), runs: ti.template(),
-             run_gen: ti.template()):
+def _per_car(
+    order: ti.template(), parents: ti.template(), cum: ti.template(), runs: ti.template(), run_gen: ti.template()
+):
     n = order.shape[0] // runs.shape[0]
     for row in range(order.shape[0]):
         r, i = row // n, row % n
@@ -136,4 +144,6 @@ def select_parents(pop: PopulationFields) -> None:
     _per_car(pop.order, pop.parents, pop.cum_weight, pop.runs, pop.run_gen)
 
 
-assert set(SELECTIONS) == {"tournament", "tournament_random", "elitist", "roulette"}, "a new method needs a branch above"
+assert set(SELECTIONS) == {"tournament", "tournament_random", "elitist", "roulette"}, (
+    "a new method needs a branch above"
+)

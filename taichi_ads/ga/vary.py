@@ -55,8 +55,14 @@ def _offspring_gene(src, parents, base, i, j, p, n, s, gen):
 
 
 @ti.kernel
-def _write_offspring(src: ti.template(), dst: ti.template(), parents: ti.template(),
-                     rank: ti.template(), runs: ti.template(), run_gen: ti.template()):
+def _write_offspring(
+    src: ti.template(),
+    dst: ti.template(),
+    parents: ti.template(),
+    rank: ti.template(),
+    runs: ti.template(),
+    run_gen: ti.template(),
+):
     n_w = src.shape[1]
     n = src.shape[0] // runs.shape[0]
     for row, b in ti.ndrange(src.shape[0], (n_w + GENE_BLOCK - 1) // GENE_BLOCK):

@@ -26,6 +26,7 @@ END_ORDER = ("route_end", "timed_out", "stalled", "collided", "wrong_way")
 
 # ---------------------------------------------------------------- choosing drivers
 
+
 def parse_drivers(text: str) -> tuple[str, int | None]:
     """'best' | 'all' | 'top:K' | 'follower' -> (kind, K); bad text is a one-line error."""
     if text in ("best", "all", "follower"):
@@ -48,17 +49,22 @@ def saved_drivers(run: RunDir, which: str) -> np.ndarray:
     cfg = run.config()
     if kind == "follower":  # the reference driver ignores the genome it is given
         from ..sim.policy import genome_size
+
         return np.zeros((1, genome_size(cfg.layer_sizes)), np.float32)
     if kind == "best":
         best = run.best()
         if tuple(best.layer_sizes) != tuple(cfg.layer_sizes):
-            raise ConfigError(f"holds a network of layer sizes {best.layer_sizes}, config.yaml says "
-                              f"{cfg.layer_sizes}", file=str(run.file("best.npz")))
+            raise ConfigError(
+                f"holds a network of layer sizes {best.layer_sizes}, config.yaml says {cfg.layer_sizes}",
+                file=str(run.file("best.npz")),
+            )
         return best.genome.reshape(1, -1)
     ckpt = run.checkpoint()
     if ckpt.evaluated_genomes is None:
-        raise ConfigError("holds no evaluated population (written before `eval` existed); use --drivers best",
-                          file=str(run.file("checkpoint.npz")))
+        raise ConfigError(
+            "holds no evaluated population (written before `eval` existed); use --drivers best",
+            file=str(run.file("checkpoint.npz")),
+        )
     n = len(ckpt.fitness)
     if kind == "top" and k > n:
         raise UserError(f"--drivers top:{k}: the run's population is {n}", key="--drivers")
@@ -88,9 +94,15 @@ def _eval_fields(cfg: RunConfig, scenarios, n_drivers: int, n_weights: int, spaw
     from ..sim.episodes import EpisodeSet
 
     key = (cfg.batch_key(), tuple(sc.digest for _, sc in scenarios), n_drivers, n_weights, spawns, max_routes)
-    return runtime.kept(_EVAL_FIELDS, key, lambda: (
-        EpisodeSet(cfg, scenarios, n_drivers, spawns, max_routes=max_routes, sample=False),
-        ti.field(ti.f32, shape=(n_drivers, n_weights))), EVAL_SETS_KEPT)  # (D, n_weights) f32 the drivers' weights
+    return runtime.kept(
+        _EVAL_FIELDS,
+        key,
+        lambda: (
+            EpisodeSet(cfg, scenarios, n_drivers, spawns, max_routes=max_routes, sample=False),
+            ti.field(ti.f32, shape=(n_drivers, n_weights)),
+        ),
+        EVAL_SETS_KEPT,
+    )  # (D, n_weights) f32 the drivers' weights
 
 
 def follower_config(cfg: RunConfig) -> RunConfig:
@@ -98,19 +110,22 @@ def follower_config(cfg: RunConfig) -> RunConfig:
     return dataclasses.replace(cfg, policy="follower")
 
 
-def evaluate(cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spawns: int,
-             max_routes: int | None = None) -> list[dict]:
+def evaluate(
+    cfg: RunConfig, genomes: np.ndarray, scenario_refs: list[str], spawns: int, max_routes: int | None = None
+) -> list[dict]:
     """One row per (driver, scenario, route, spawn), in that order; needs Taichi initialised. Under
     `policy: follower` the rows' driver is "follower"."""
     from ..config import scenario_label
     from ..scenario.store import load_scenario
 
-    return evaluate_loaded(cfg, genomes, [(scenario_label(ref), load_scenario(ref)) for ref in scenario_refs],
-                           spawns, max_routes)
+    return evaluate_loaded(
+        cfg, genomes, [(scenario_label(ref), load_scenario(ref)) for ref in scenario_refs], spawns, max_routes
+    )
 
 
-def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns: int,
-                    max_routes: int | None = None) -> list[dict]:
+def evaluate_loaded(
+    cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns: int, max_routes: int | None = None
+) -> list[dict]:
     """`evaluate` on scenarios already loaded: [(name, Scenario)]; max_routes: the first this many
     routes of each (default all)."""
     from ..ends import END_NAMES
@@ -125,13 +140,22 @@ def evaluate_loaded(cfg: RunConfig, genomes: np.ndarray, scenarios: list, spawns
     rows = []
     for d in range(n):
         for e, (name, r, k) in enumerate(sim.labels):
-            rows.append({"driver": records.FOLLOWER_DRIVER if cfg.policy == "follower" else d, "scenario": name, "route": r, "spawn": k, "fitness": float(res["fitness"][d, e]),
-                         "progress_m": float(res["progress_m"][d, e]),
-                         "distance_m": float(res["distance_m"][d, e]),
-                         "time_s": float(res["steps"][d, e] * cfg.episode.dt_s),
-                         "end": END_NAMES[int(res["end"][d, e])], "collisions": int(res["collisions"][d, e]),
-                         "route_fraction": float(float(res["progress_m"][d, e]) / ahead[e]),
-                         "speeding_share": float(res["over_steps"][d, e] / max(int(res["steps"][d, e]), 1))})
+            rows.append(
+                {
+                    "driver": records.FOLLOWER_DRIVER if cfg.policy == "follower" else d,
+                    "scenario": name,
+                    "route": r,
+                    "spawn": k,
+                    "fitness": float(res["fitness"][d, e]),
+                    "progress_m": float(res["progress_m"][d, e]),
+                    "distance_m": float(res["distance_m"][d, e]),
+                    "time_s": float(res["steps"][d, e] * cfg.episode.dt_s),
+                    "end": END_NAMES[int(res["end"][d, e])],
+                    "collisions": int(res["collisions"][d, e]),
+                    "route_fraction": float(float(res["progress_m"][d, e]) / ahead[e]),
+                    "speeding_share": float(res["over_steps"][d, e] / max(int(res["steps"][d, e]), 1)),
+                }
+            )
     return rows
 
 
@@ -146,28 +170,34 @@ def summary_table(rows: list[dict]) -> str:
     the reference driver's episodes on a line of their own."""
     out = io.StringIO()
     w = max([16] + [len(str(r["scenario"])) for r in rows])  # a long scenario name widens the column
-    out.write(f"{'scenario':{w}s} {'drivers':>8s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s} "
-              f"{'done %':>6s} {'crash %':>7s} {'route':>5s} {'speed %':>7s}  ends\n")
+    out.write(
+        f"{'scenario':{w}s} {'drivers':>8s} {'episodes':>8s} {'mean m':>8s} {'median m':>8s} {'max m':>8s} "
+        f"{'done %':>6s} {'crash %':>7s} {'route':>5s} {'speed %':>7s}  ends\n"
+    )
     for name in dict.fromkeys(r["scenario"] for r in rows):
         for follower in (False, True):
             part = [r for r in rows if r["scenario"] == name and (r["driver"] == records.FOLLOWER_DRIVER) == follower]
             if not part:
                 continue
             p = np.array([r["progress_m"] for r in part])
-            ends = ", ".join(f"{e} {sum(r['end'] == e for r in part)}" for e in END_ORDER
-                             if any(r["end"] == e for r in part))
+            ends = ", ".join(
+                f"{e} {sum(r['end'] == e for r in part)}" for e in END_ORDER if any(r["end"] == e for r in part)
+            )
             who = "follower" if follower else str(len({r["driver"] for r in part}))
             done = 100.0 * np.mean([records.completed(r) for r in part])
             crash = 100.0 * np.mean([r["end"] == "collided" for r in part])
             fraction = np.mean([min(r["route_fraction"], 1.0) for r in part])
             speeding = 100.0 * np.mean([r["speeding_share"] for r in part])
-            out.write(f"{name:{w}s} {who:>8s} {len(part):8d} {p.mean():8.1f} "
-                      f"{np.median(p):8.1f} {p.max():8.1f} {done:6.0f} {crash:7.0f} {fraction:5.2f} "
-                      f"{speeding:7.0f}  {ends}\n")
+            out.write(
+                f"{name:{w}s} {who:>8s} {len(part):8d} {p.mean():8.1f} "
+                f"{np.median(p):8.1f} {p.max():8.1f} {done:6.0f} {crash:7.0f} {fraction:5.2f} "
+                f"{speeding:7.0f}  {ends}\n"
+            )
     return out.getvalue()
 
 
 # ---------------------------------------------------------------- --init-from
+
 
 def genomes_digest(genomes: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(genomes, np.float32).tobytes()).hexdigest()[:32]
@@ -190,9 +220,12 @@ def initial_population(cfg: RunConfig, source: str | Path) -> InitialPopulation:
     src = RunDir(source)
     src_cfg = src.config()
     if tuple(src_cfg.layer_sizes) != tuple(cfg.layer_sizes):
-        raise ConfigError(f"the network shapes differ: the source's layer sizes are {src_cfg.layer_sizes}, "
-                          f"this run's {cfg.layer_sizes} (inputs, hidden layers, outputs must match)",
-                          file=str(src.path), key="init_from")
+        raise ConfigError(
+            f"the network shapes differ: the source's layer sizes are {src_cfg.layer_sizes}, "
+            f"this run's {cfg.layer_sizes} (inputs, hidden layers, outputs must match)",
+            file=str(src.path),
+            key="init_from",
+        )
     best = src.best().genome
     whole = None
     if src.has("checkpoint.npz") and src_cfg.population == cfg.population:
@@ -202,14 +235,18 @@ def initial_population(cfg: RunConfig, source: str | Path) -> InitialPopulation:
     material = whole if whole is not None else best.reshape(1, -1)
     digest = genomes_digest(material)
     if cfg.init_from.genomes_sha256 not in (None, digest):
-        raise ConfigError("the source run's drivers changed since this config was made from them "
-                          f"(digest {digest}, config says {cfg.init_from.genomes_sha256})",
-                          file=str(src.path), key="init_from.genomes_sha256")
+        raise ConfigError(
+            "the source run's drivers changed since this config was made from them "
+            f"(digest {digest}, config says {cfg.init_from.genomes_sha256})",
+            file=str(src.path),
+            key="init_from.genomes_sha256",
+        )
     new_cfg = dataclasses.replace(cfg, init_from=InitFromConfig(run=str(src.path.resolve()), genomes_sha256=digest))
     if whole is not None:
         msg = f"generation 0 is the checkpoint population of {src.path} ({len(whole)} drivers)"
     else:
-        msg = (f"generation 0 is the best driver of {src.path} unchanged plus {cfg.population - 1} copies "
-               f"mutated with this run's mutation settings")
+        msg = (
+            f"generation 0 is the best driver of {src.path} unchanged plus {cfg.population - 1} copies "
+            f"mutated with this run's mutation settings"
+        )
     return InitialPopulation(new_cfg, whole, None if whole is not None else best, msg)
-

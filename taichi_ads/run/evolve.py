@@ -87,9 +87,18 @@ def _interrupts_deferred():
             raise KeyboardInterrupt
 
 
-def evolve(cfg: RunConfig, name: str, out_dir: Path, *, resume: bool = False,
-           reporters: Sequence[Reporter] = (), threads: int | None = None, arch: str = "cpu",
-           initial_genomes: np.ndarray | None = None, initial_driver: np.ndarray | None = None) -> dict:
+def evolve(
+    cfg: RunConfig,
+    name: str,
+    out_dir: Path,
+    *,
+    resume: bool = False,
+    reporters: Sequence[Reporter] = (),
+    threads: int | None = None,
+    arch: str = "cpu",
+    initial_genomes: np.ndarray | None = None,
+    initial_driver: np.ndarray | None = None,
+) -> dict:
     """Run (or continue) an evolution in `out_dir`; returns the summary written to summary.json.
 
     reporters: progress lines, live views, your own (see `reporters`); the recorder is always on.
@@ -160,13 +169,22 @@ class _Run:
         self.evaluated = np.zeros((self.cfg.population, self.n_weights), np.float32)  # the genomes `fitness` belongs to
         if job.resume:
             ckpt = RunDir(self.out_dir).checkpoint()
-            if ckpt.config_digest not in self.cfg.results_digests() or ckpt.genomes.shape != (self.cfg.population, self.n_weights):
-                raise ConfigError("the checkpoint belongs to a different config",
-                                  file=str(self.out_dir / "checkpoint.npz"))
+            if ckpt.config_digest not in self.cfg.results_digests() or ckpt.genomes.shape != (
+                self.cfg.population,
+                self.n_weights,
+            ):
+                raise ConfigError(
+                    "the checkpoint belongs to a different config", file=str(self.out_dir / "checkpoint.npz")
+                )
             self.genomes = ckpt.genomes
-            self.state = RunState(history=ckpt.history, best_genome=ckpt.best_genome, best_fitness=ckpt.best_fitness,
-                                  best_generation=ckpt.best_generation, wall_s=ckpt.wall_s,
-                                  episode_history=list(ckpt.episode_history or []))
+            self.state = RunState(
+                history=ckpt.history,
+                best_genome=ckpt.best_genome,
+                best_fitness=ckpt.best_fitness,
+                best_generation=ckpt.best_generation,
+                wall_s=ckpt.wall_s,
+                episode_history=list(ckpt.episode_history or []),
+            )
             self.gen = ckpt.generation
             if ckpt.evaluated_genomes is not None:
                 self.evaluated = ckpt.evaluated_genomes
@@ -210,22 +228,28 @@ class _Run:
             records.save_best(self.out_dir, st.best_genome, st.best_fitness, st.best_generation, self.cfg.layer_sizes)
             self.best_unsaved = False
         self._write_histories()
-        records.Checkpoint(generation=self.gen, genomes=genomes[self.rows], fitness=fitness[self.rows],
-                           config_digest=self.cfg.digest(), history=st.history,
-                           best_genome=st.best_genome if st.best_genome is not None
-                           else np.zeros(self.n_weights, np.float32),
-                           best_fitness=st.best_fitness, best_generation=st.best_generation,
-                           wall_s=st.wall_s, evaluated_genomes=self.evaluated,
-                           episode_history=st.episode_history if self.by_episode else None
-                           ).save(self.out_dir, history_json=self.log.json())
+        records.Checkpoint(
+            generation=self.gen,
+            genomes=genomes[self.rows],
+            fitness=fitness[self.rows],
+            config_digest=self.cfg.digest(),
+            history=st.history,
+            best_genome=st.best_genome if st.best_genome is not None else np.zeros(self.n_weights, np.float32),
+            best_fitness=st.best_fitness,
+            best_generation=st.best_generation,
+            wall_s=st.wall_s,
+            evaluated_genomes=self.evaluated,
+            episode_history=st.episode_history if self.by_episode else None,
+        ).save(self.out_dir, history_json=self.log.json())
         self.last_write = time.perf_counter()
 
     def _write_histories(self) -> None:
         """history.csv (and history_by_episode.csv) as the run holds them now."""
         atomic.write_atomic(self.out_dir / "history.csv", self.log.csv())
         if self.by_episode:
-            atomic.write_atomic(self.out_dir / "history_by_episode.csv",
-                                 records.episode_history_csv(self.state.episode_history))
+            atomic.write_atomic(
+                self.out_dir / "history_by_episode.csv", records.episode_history_csv(self.state.episode_history)
+            )
 
     def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:
         """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
@@ -240,13 +264,23 @@ class _Run:
             st.best_generation = gen
             self.best_unsaved = True
         st.wall_s += wall_s
-        row = records.generation_row(gen, fitness, route_progress, stats["alive_at_end"], diversity,
-                                     stats["sim_steps"], stats["car_steps"], wall_s, stats["speeding_share"],
-                                     max_route_fraction(episodes, report.sim.route_ahead()))
+        row = records.generation_row(
+            gen,
+            fitness,
+            route_progress,
+            stats["alive_at_end"],
+            diversity,
+            stats["sim_steps"],
+            stats["car_steps"],
+            wall_s,
+            stats["speeding_share"],
+            max_route_fraction(episodes, report.sim.route_ahead()),
+        )
         self.log.append(row)
         if self.by_episode:
-            st.episode_history += records.episode_rows(gen, report.sim.labels, episodes["fitness"],
-                                                       episodes["progress_m"])
+            st.episode_history += records.episode_rows(
+                gen, report.sim.labels, episodes["fitness"], episodes["progress_m"]
+            )
         report.row, report.run_wall_s = row, st.wall_s
         for r in self.reporters:
             r.on_generation_end(report)
@@ -282,6 +316,7 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
         run.start(sim)
 
     old_term = signal.signal(signal.SIGTERM, interrupts.on_signal) if _on_main_thread() else None
+
     def finish_those_done() -> None:  # a run resumed at its last generation is done before the loop
         for run in runs:
             if not run.active and outcomes[run.index] is None:
@@ -325,6 +360,7 @@ def _fields_for(cfg: RunConfig, scenarios, n_pop: int, n_weights: int, n_runs: i
         # shape; allocated after the population, the track shared the population's tree and its key
         sim = EpisodeSet(cfg, scenarios, n_pop * n_runs, cfg.episode.spawns, record=record, n_groups=n_runs)
         return PopulationFields(n_pop, n_weights, n_runs=n_runs), sim
+
     return runtime.kept(_FIELDS, key, make, FIELD_SETS_KEPT)
 
 
@@ -352,8 +388,9 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> Non
     active = [run for run in runs if run.active]
     reports = {}
     for run in active:
-        reports[run.slot] = report = Generation(index=run.gen, cfg=run.cfg, out_dir=run.out_dir, sim=run.view,
-                                                run_wall_s=run.state.wall_s)
+        reports[run.slot] = report = Generation(
+            index=run.gen, cfg=run.cfg, out_dir=run.out_dir, sim=run.view, run_wall_s=run.state.wall_s
+        )
         for r in run.reporters:
             r.on_generation_start(report)
     chunks = [rep.chunk_steps for rep in reports.values() if rep.chunk_steps]
@@ -364,8 +401,12 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> Non
                 r.on_chunk(reports[run.slot], steps_done, cars_driving)
 
     sim.sample_routes([(run.cfg.seed, run.gen) for run in sorted(runs, key=lambda r: r.slot)])  # route_sample
-    sim.run(pop.current, record=any(rep.record for rep in reports.values()), on_chunk=on_chunk,
-            chunk_steps=min(chunks) if chunks else None)
+    sim.run(
+        pop.current,
+        record=any(rep.record for rep in reports.values()),
+        on_chunk=on_chunk,
+        chunk_steps=min(chunks) if chunks else None,
+    )
     results = sim.results()
     fitness = np.zeros(pop.n_runs * pop.n_pop, np.float32)  # a finished run's rows: unused, bred harmlessly
     for run in active:

@@ -45,7 +45,8 @@ def estimate(cfg: RunConfig, n_walls: int = 0, n_faces: int = 0, n_episodes: int
         "cars": cars * 4.0 * (CAR_SCALARS + cfg.sensors.count + 2 * width + n_weights) * CAR_OVERHEAD,
         "population": cfg.population * 4.0 * n_weights * 3,  # two GA buffers and the evaluated copy
         "recording": (cfg.population * steps * POSE_BYTES + recorded_cars(cfg) * steps * RECORDED_POSE_BYTES)
-        if cfg.records_poses else 0.0,  # every genome's pose log, then the chosen cars' copies as they are saved
+        if cfg.records_poses
+        else 0.0,  # every genome's pose log, then the chosen cars' copies as they are saved
         "scenario": n_walls * SCENARIO_BYTES_PER_WALL + n_faces * 64.0,
         "taichi": TAICHI_BASE_BYTES,
     }
@@ -89,7 +90,7 @@ def cgroup_bytes(proc="/proc/self/cgroup", root="/sys/fs/cgroup") -> float | Non
         elif "memory" in controllers.split(","):
             base = f"{root}/memory{rel.rstrip('/')}"
             limit, used = _read_number(base + "/memory.limit_in_bytes"), _read_number(base + "/memory.usage_in_bytes")
-            limit = None if limit is not None and limit >= 2 ** 60 else limit  # v1's "no limit"
+            limit = None if limit is not None and limit >= 2**60 else limit  # v1's "no limit"
         else:
             continue
         if limit is not None:
@@ -100,6 +101,7 @@ def cgroup_bytes(proc="/proc/self/cgroup", root="/sys/fs/cgroup") -> float | Non
 def address_space_bytes() -> float | None:
     """The address-space limit (`ulimit -v`, RLIMIT_AS) left to this process, or None when unlimited."""
     import resource
+
     soft, _ = resource.getrlimit(resource.RLIMIT_AS)
     if soft == resource.RLIM_INFINITY:
         return None
@@ -111,9 +113,11 @@ def limits() -> list[tuple[float, str, float]]:
     limit this process has: the memory available, its cgroup's, and its address space (which counts the
     reservations of Taichi and LLVM as well)."""
     out = []
-    for value, what, extra in ((available_bytes(), "is available", 0.0),
-                               (cgroup_bytes(), "is left under the cgroup's memory limit", 0.0),
-                               (address_space_bytes(), "is the address-space limit (ulimit -v)", VIRTUAL_EXTRA_BYTES)):
+    for value, what, extra in (
+        (available_bytes(), "is available", 0.0),
+        (cgroup_bytes(), "is left under the cgroup's memory limit", 0.0),
+        (address_space_bytes(), "is the address-space limit (ulimit -v)", VIRTUAL_EXTRA_BYTES),
+    ):
         if value is not None:
             out.append((value, what, extra))
     return out
@@ -123,8 +127,9 @@ def _gb(b: float) -> str:
     return f"{b / 1e9:.1f} GB" if b >= 1e8 else f"{b / 1e6:.0f} MB"
 
 
-def check(cfg: RunConfig, scenarios=(), available: float | None = None, n_episodes: int | None = None,
-          what: str = "the run") -> dict[str, float]:
+def check(
+    cfg: RunConfig, scenarios=(), available: float | None = None, n_episodes: int | None = None, what: str = "the run"
+) -> dict[str, float]:
     """Raise a one-line ConfigError when `what` cannot fit in this process's memory limits (given
     `available`: that alone); else the estimate. n_episodes: per genome (default: every route of
     every scenario, from each spawn)."""
@@ -135,12 +140,17 @@ def check(cfg: RunConfig, scenarios=(), available: float | None = None, n_episod
     for free, said, extra in bounds:
         if parts["total"] + extra > free:
             big = max((k for k in parts if k not in ("total",)), key=parts.get)
-            hint = {"recording": "record fewer generations or cars (record.every: 0 turns recording off)",
-                    "cars": "fewer cars: population x scenarios x routes x episode.spawns (eval: drivers x spawns)",
-                    "population": "a smaller population or network",
-                    "scenario": "a smaller map", "taichi": "more memory"}[big]
+            hint = {
+                "recording": "record fewer generations or cars (record.every: 0 turns recording off)",
+                "cars": "fewer cars: population x scenarios x routes x episode.spawns (eval: drivers x spawns)",
+                "population": "a smaller population or network",
+                "scenario": "a smaller map",
+                "taichi": "more memory",
+            }[big]
             need = parts["total"] + extra
-            raise ConfigError(f"{what} needs about {_gb(need)} of memory ({big}: {_gb(parts[big])}"
-                              f"{f', address space reserved: {_gb(extra)}' if extra else ''}) but {_gb(free)} "
-                              f"{said}; {hint}")
+            raise ConfigError(
+                f"{what} needs about {_gb(need)} of memory ({big}: {_gb(parts[big])}"
+                f"{f', address space reserved: {_gb(extra)}' if extra else ''}) but {_gb(free)} "
+                f"{said}; {hint}"
+            )
     return parts

@@ -94,10 +94,19 @@ class Recorder(Reporter):
         poses = first.recorded_poses(chosen)
         first_spawn = {k: v[:, 0] for k, v in gen.episodes.items()}  # episode 0: scenario 0, spawn 0
         _, rank_of = recordings.ranking(gen.fitness)
-        self.pending.append(recordings.Recording(
-            generation=gen.index, dt_s=gen.cfg.episode.dt_s, genome=chosen, rank=rank_of[chosen],
-            fitness=np.asarray(gen.fitness)[chosen], end=first_spawn["end"][chosen],
-            steps=first_spawn["steps"][chosen], poses=poses, route=int(gen.sim.labels[0][1])))
+        self.pending.append(
+            recordings.Recording(
+                generation=gen.index,
+                dt_s=gen.cfg.episode.dt_s,
+                genome=chosen,
+                rank=rank_of[chosen],
+                fitness=np.asarray(gen.fitness)[chosen],
+                end=first_spawn["end"][chosen],
+                steps=first_spawn["steps"][chosen],
+                poses=poses,
+                route=int(gen.sim.labels[0][1]),
+            )
+        )
 
 
 def _clock(seconds: float) -> str:
@@ -110,6 +119,7 @@ class ConsoleProgress(Reporter):
 
     def __init__(self):
         from rich.console import Console
+
         self.console = Console(stderr=True, highlight=False, soft_wrap=True)
         self.started = time.perf_counter()
         self.first = 0
@@ -126,4 +136,5 @@ class ConsoleProgress(Reporter):
         self.console.print(
             f"generation {gen.index:>4} ({done}/{cfg.generations} done)  best {row['max_fitness']:8.1f}  "
             f"median {row['median_fitness']:8.1f}  alive {row['alive_at_end']:>5}/{cfg.population * gen.sim.n_episodes}"
-            f"  {rate / 1e6:6.2f} M car-steps/s  elapsed {_clock(elapsed)}  left {_clock(left)}")
+            f"  {rate / 1e6:6.2f} M car-steps/s  elapsed {_clock(elapsed)}  left {_clock(left)}"
+        )

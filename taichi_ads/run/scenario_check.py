@@ -21,8 +21,13 @@ from ..scenario.explore import MAX_TURN_DEG
 
 FOLLOWER_MIN_SPEED_MPS = 2.0  # the follower's drive may last route length / this + FOLLOWER_SLACK_S [s]
 FOLLOWER_SLACK_S = 30.0
-LIMITS = {"clearance": f">= {CLEARANCE_M:g} m", "grade": f"<= {100 * MAX_GRADE:g} %",
-          "level": f"<= {LEVEL_TOL_M:g} m", "turn": f"<= {MAX_TURN_DEG:g} deg", "start": f">= {START_CLEARANCE_M:g} m"}
+LIMITS = {
+    "clearance": f">= {CLEARANCE_M:g} m",
+    "grade": f"<= {100 * MAX_GRADE:g} %",
+    "level": f"<= {LEVEL_TOL_M:g} m",
+    "turn": f"<= {MAX_TURN_DEG:g} deg",
+    "start": f">= {START_CLEARANCE_M:g} m",
+}
 
 
 @dataclass(frozen=True)
@@ -71,8 +76,9 @@ def follower_drives(base: RunConfig, name: str, sc: Scenario) -> FollowerDrive:
     cfg = follower_config(base, sc)
     row = evaluate_loaded(cfg, np.zeros((1, genome_size(cfg.layer_sizes)), np.float32), [(name, sc)], 1)[0]
     done = row["end"] == "route_end" if not sc.route_closed else row["progress_m"] >= sc.route_length_m - 1.0
-    return FollowerDrive(bool(done and row["collisions"] == 0), row["progress_m"], row["time_s"], row["end"],
-                         row["collisions"])
+    return FollowerDrive(
+        bool(done and row["collisions"] == 0), row["progress_m"], row["time_s"], row["end"], row["collisions"]
+    )
 
 
 def check_scenario(base: RunConfig | None, name: str, sc: Scenario) -> list[RouteVerdict]:
@@ -94,15 +100,20 @@ def report_lines(name: str, verdicts: list[RouteVerdict]) -> list[str]:
         lines.append(f"route {v.index}: {'loop' if sc.route_closed else 'open path'} of {sc.route_length_m:.0f} m")
         for check in CHECKS:
             value = v.check.value(check)
-            shown = "none near" if not np.isfinite(value) and check in ("clearance", "start") else (
-                "off the road" if not np.isfinite(value) else f"{value:.2f} {UNITS[check]}")
+            shown = (
+                "none near"
+                if not np.isfinite(value) and check in ("clearance", "start")
+                else ("off the road" if not np.isfinite(value) else f"{value:.2f} {UNITS[check]}")
+            )
             lines.append(f"  {check:10s} {shown:>14s}  {LIMITS[check]:12s} {'FAIL' if v.check.failed(check) else 'ok'}")
             lines += [f"    {f.describe()}" for f in v.check.failures if f.check == check]
         if v.follower is not None:
             d = v.follower
             what = "completes it" if d.completed else "does not complete it"
-            lines.append(f"  {'follower':10s} {what}: {d.progress_m:.0f} m in {d.time_s:.1f} s, ends {d.end}, "
-                         f"{d.collisions} wall contact{'s' if d.collisions != 1 else ''}")
+            lines.append(
+                f"  {'follower':10s} {what}: {d.progress_m:.0f} m in {d.time_s:.1f} s, ends {d.end}, "
+                f"{d.collisions} wall contact{'s' if d.collisions != 1 else ''}"
+            )
     good = sum(v.drivable for v in verdicts)
     lines.append(f"drivable: {good} of {len(verdicts)} route{'s' if len(verdicts) != 1 else ''}")
     return lines

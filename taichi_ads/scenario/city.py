@@ -119,8 +119,14 @@ def way_levels(index: WayIndex, crossings=None) -> Levels:
 class WayHeights:
     """Each way's height along its arc length: its level, ramping at shared nodes to other levels."""
 
-    def __init__(self, index: WayIndex, levels: Levels, layer_height_m: float = LAYER_HEIGHT_M,
-                 ramp_m: float = RAMP_M, passes: int = 3):
+    def __init__(
+        self,
+        index: WayIndex,
+        levels: Levels,
+        layer_height_m: float = LAYER_HEIGHT_M,
+        ramp_m: float = RAMP_M,
+        passes: int = 3,
+    ):
         self.index, self.levels, self.ramp_m = index, levels, ramp_m
         self.base = [float(lv) * layer_height_m for lv in levels.level]
         self.s = [np.array([0.0, s[-1]]) for s in index.s_nodes]
@@ -150,9 +156,15 @@ class WayHeights:
                     d = abs(s_c - s_a)
                     r = min(r, max(d - 0.5 * index.ways[o].width_m - RAMP_CLEARANCE_M, 0.5 * d))
             ramps.append((s_a, z_a, max(r, 1e-3)))
-        s = np.unique(np.concatenate([
-            s_nodes, np.linspace(0.0, length, max(2, int(np.ceil(length / PROFILE_STEP_M)) + 1)),
-            np.clip([q for s_a, _, r in ramps for q in (s_a - r, s_a + r)], 0.0, length)]))
+        s = np.unique(
+            np.concatenate(
+                [
+                    s_nodes,
+                    np.linspace(0.0, length, max(2, int(np.ceil(length / PROFILE_STEP_M)) + 1)),
+                    np.clip([q for s_a, _, r in ramps for q in (s_a - r, s_a + r)], 0.0, length),
+                ]
+            )
+        )
         dev = np.zeros_like(s)
         for s_a, z_a, r in ramps:
             d = (z_a - h) * (1.0 - np.minimum(np.abs(s - s_a) / r, 1.0))
@@ -178,8 +190,7 @@ class WayHeights:
                 continue
             through = [int(levels.level[w]) for w, _, inner in items if inner]
             base = min(through or lv, key=lambda v: (abs(v), v))
-            bw, bk = next((w, k) for w, k, inner in items
-                          if int(levels.level[w]) == base and (inner or not through))
+            bw, bk = next((w, k) for w, k, inner in items if int(levels.level[w]) == base and (inner or not through))
             for w, k, _ in items:
                 if int(levels.level[w]) != base:
                     anchors[w].append((float(index.s_nodes[w][k]), bw, float(index.s_nodes[bw][bk])))
@@ -343,8 +354,9 @@ def level_walls(areas: dict, surfaces: dict) -> np.ndarray:
     return np.vstack(out)
 
 
-def level_surface(area, surface: LevelSurface, flat_z: float | None,
-                  cell_m: float = SURFACE_CELL_M) -> tuple[np.ndarray, np.ndarray]:
+def level_surface(
+    area, surface: LevelSurface, flat_z: float | None, cell_m: float = SURFACE_CELL_M
+) -> tuple[np.ndarray, np.ndarray]:
     """Triangles of one level: a flat level in one earcut pass; a sloped one cut into cells first so
     no triangle spans a ramp's kink, with vertex heights from the nearest way of the level."""
     if flat_z is not None:
@@ -371,9 +383,18 @@ def level_surface(area, surface: LevelSurface, flat_z: float | None,
     return v, np.vstack(faces).astype(np.int32)
 
 
-def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto",),
-               spacing_m: float = 10.0, layer_height_m: float = LAYER_HEIGHT_M, ramp_m: float = RAMP_M,
-               metadata: dict | None = None, cell_m: float = DEFAULT_CELL_M) -> Scenario:
+def build_city(
+    roadmap: RoadMap,
+    *,
+    name: str,
+    route=("explore",),
+    spawn=("auto",),
+    spacing_m: float = 10.0,
+    layer_height_m: float = LAYER_HEIGHT_M,
+    ramp_m: float = RAMP_M,
+    metadata: dict | None = None,
+    cell_m: float = DEFAULT_CELL_M,
+) -> Scenario:
     """The 2.5D scenario of a road map.
 
     route: ("via", [(x, y), ...]) in the map's metric frame (closed when the last equals the first)
@@ -381,12 +402,18 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     route that is not the loop asked for says why in metadata["route_note"].
     """
     t0 = time.perf_counter()
-    ways = [w for w in roadmap.ways
-            if len(w.xy) >= 2 and np.linalg.norm(np.diff(w.xy, axis=0), axis=1).sum() > 0]
+    ways = [w for w in roadmap.ways if len(w.xy) >= 2 and np.linalg.norm(np.diff(w.xy, axis=0), axis=1).sum() > 0]
     if not ways:
         raise ScenarioError("no drivable ways in the map", file=roadmap.source)
-    roadmap = RoadMap(roadmap.source, roadmap.origin_lat, roadmap.origin_lon, ways, roadmap.buildings,
-                      roadmap.bounds_latlon, roadmap.restrictions)
+    roadmap = RoadMap(
+        roadmap.source,
+        roadmap.origin_lat,
+        roadmap.origin_lon,
+        ways,
+        roadmap.buildings,
+        roadmap.bounds_latlon,
+        roadmap.restrictions,
+    )
     index = WayIndex(roadmap)
     levels = way_levels(index)
     heights = WayHeights(index, levels, layer_height_m, ramp_m)
@@ -412,20 +439,39 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
         failures = checker(rt).failures
         if failures:
             more = f" (and {len(failures) - 1} more)" if len(failures) > 1 else ""
-            raise ScenarioError(f"the route is not drivable: {failures[0].describe()}{more}",
-                                file=roadmap.source, key="route")
+            raise ScenarioError(
+                f"the route is not drivable: {failures[0].describe()}{more}", file=roadmap.source, key="route"
+            )
     elif kind == "random":
         count, length_m, seed = route[1], route[2], route[3]
-        routes = random_routes(roadmap, count, length_m, seed, spacing_m, z_of=heights, index=index, graph=graph,
-                               accept=lambda r, clear_m: _random_ok(checker(r, route_spawn(r)), clear_m))
+        routes = random_routes(
+            roadmap,
+            count,
+            length_m,
+            seed,
+            spacing_m,
+            z_of=heights,
+            index=index,
+            graph=graph,
+            accept=lambda r, clear_m: _random_ok(checker(r, route_spawn(r)), clear_m),
+        )
         rt = routes[0]
     elif kind == "explore":
-        rt = explore_route(roadmap, spacing_m, z_of=heights, index=index, graph=graph,
-                           accept=lambda r: checker(r).ok,
-                           **({"length_m": float(route[1])} if len(route) > 1 else {}))
+        rt = explore_route(
+            roadmap,
+            spacing_m,
+            z_of=heights,
+            index=index,
+            graph=graph,
+            accept=lambda r: checker(r).ok,
+            **({"length_m": float(route[1])} if len(route) > 1 else {}),
+        )
     else:
-        raise ScenarioError(f"route must be ('via', points), ('explore',) or ('random', count, length_m, seed), "
-                            f"not {route!r}", file=roadmap.source, key="route")
+        raise ScenarioError(
+            f"route must be ('via', points), ('explore',) or ('random', count, length_m, seed), not {route!r}",
+            file=roadmap.source,
+            key="route",
+        )
     if kind != "random":
         routes = [rt]
     if kind == "random":  # each route starts at its own start
@@ -433,44 +479,70 @@ def build_city(roadmap: RoadMap, *, name: str, route=("explore",), spawn=("auto"
     elif spawn and spawn[0] == "auto":
         spawns = auto_spawn(roadmap, route=rt, z_of=heights, index=index)
     elif spawn and len(spawn) == 3:
-        spawns = snap_spawn(roadmap, float(spawn[0]), float(spawn[1]), float(spawn[2]), z_of=heights,
-                            index=index)
+        spawns = snap_spawn(roadmap, float(spawn[0]), float(spawn[1]), float(spawn[2]), z_of=heights, index=index)
     else:
-        raise ScenarioError(f"spawn must be ('auto',) or (x, y, heading_rad), not {spawn!r}",
-                            file=roadmap.source, key="spawn")
+        raise ScenarioError(
+            f"spawn must be ('auto',) or (x, y, heading_rad), not {spawn!r}", file=roadmap.source, key="spawn"
+        )
     for x, y, z, heading in spawns:
         if wrong_way(pieces, x, y, z, heading):
             w = int(piece_way[piece_under(pieces, x, y, z)])
-            raise ScenarioError(f"spawn at ({x:.1f}, {y:.1f}) m heads against the one-way direction of "
-                                f"'{index.name(w)}' (way {ways[w].id})", file=roadmap.source, key="spawn")
+            raise ScenarioError(
+                f"spawn at ({x:.1f}, {y:.1f}) m heads against the one-way direction of "
+                f"'{index.name(w)}' (way {ways[w].id})",
+                file=roadmap.source,
+                key="spawn",
+            )
     check = checker(rt, spawns[0])
     if not check.ok:  # explore found no candidate that passes (or a given spawn is tight): `scenario check` exits 1
-        rt = replace(rt, note=(rt.note + "; " if rt.note else "") + "fails the route check: "
-                     + "; ".join(f.describe() for f in check.failures[:3]))
+        rt = replace(
+            rt,
+            note=(rt.note + "; " if rt.note else "")
+            + "fails the route check: "
+            + "; ".join(f.describe() for f in check.failures[:3]),
+        )
 
     meta = dict(metadata or {})
     meta.setdefault("source", roadmap.source)
     meta.setdefault("credits", CREDITS)
-    meta.update(origin_lat=roadmap.origin_lat, origin_lon=roadmap.origin_lon,
-                road_km=float(sum(index.s_nodes[w][-1] for w in range(len(ways))) / 1000.0),
-                n_ways=len(ways), width_rules=dict(Counter(w.width_rule for w in ways)),
-                levels={str(k): int(v) for k, v in Counter(levels.level.tolist()).items()},
-                n_lifted=int(levels.lifted.sum()), n_oneway_ways=int(sum(w.oneway for w in ways)),
-                area_m2=float(shapely.union_all(list(areas.values())).area),
-                layer_height_m=layer_height_m, build_s=round(time.perf_counter() - t0, 3))
+    meta.update(
+        origin_lat=roadmap.origin_lat,
+        origin_lon=roadmap.origin_lon,
+        road_km=float(sum(index.s_nodes[w][-1] for w in range(len(ways))) / 1000.0),
+        n_ways=len(ways),
+        width_rules=dict(Counter(w.width_rule for w in ways)),
+        levels={str(k): int(v) for k, v in Counter(levels.level.tolist()).items()},
+        n_lifted=int(levels.lifted.sum()),
+        n_oneway_ways=int(sum(w.oneway for w in ways)),
+        area_m2=float(shapely.union_all(list(areas.values())).area),
+        layer_height_m=layer_height_m,
+        build_s=round(time.perf_counter() - t0, 3),
+    )
     if rt.note:
         meta["route_note"] = rt.note
     meta["route_check"] = check_summary(check)
     if kind == "random":
-        meta["routes"] = {"count": len(routes), "length_m": [round(r.length_m, 1) for r in routes],
-                          "seed": int(route[3])}
+        meta["routes"] = {
+            "count": len(routes),
+            "length_m": [round(r.length_m, 1) for r in routes],
+            "seed": int(route[3]),
+        }
     limits = tuple(route_limits(index, heights, r.waypoints, r.closed) for r in [rt, *routes[1:]])
     meta["speed_rules"] = dict(Counter("maxspeed" if w.maxspeed_mps is not None else "class_default" for w in ways))
-    return Scenario(name=name, walls=walls, vertices=np.vstack(verts),
-                    faces=np.vstack(faces).astype(np.int32),
-                    route=rt.waypoints, route_closed=rt.closed, spawns=spawns, metadata=meta, cell_m=cell_m,
-                    way_pieces=pieces, more_routes=tuple((r.waypoints, r.closed, route_spawn(r)) for r in routes[1:]),
-                    route_limits=limits)
+    return Scenario(
+        name=name,
+        walls=walls,
+        vertices=np.vstack(verts),
+        faces=np.vstack(faces).astype(np.int32),
+        route=rt.waypoints,
+        route_closed=rt.closed,
+        spawns=spawns,
+        metadata=meta,
+        cell_m=cell_m,
+        way_pieces=pieces,
+        more_routes=tuple((r.waypoints, r.closed, route_spawn(r)) for r in routes[1:]),
+        route_limits=limits,
+    )
 
 
 class RouteChecker:
@@ -479,8 +551,16 @@ class RouteChecker:
 
     def __init__(self, walls, vertices, faces, index: WayIndex, cell_m: float):
         # the route is a placeholder: the checks read the map and the candidate route only
-        self.map = Scenario(name="check", walls=walls, vertices=vertices, faces=faces,
-                            route=vertices[:2].copy(), route_closed=False, spawns=np.zeros((1, 4)), cell_m=cell_m)
+        self.map = Scenario(
+            name="check",
+            walls=walls,
+            vertices=vertices,
+            faces=faces,
+            route=vertices[:2].copy(),
+            route_closed=False,
+            spawns=np.zeros((1, 4)),
+            cell_m=cell_m,
+        )
         self.index = index
 
     def street_of(self, xy) -> str:
@@ -496,10 +576,14 @@ def _random_ok(check: RouteCheck, clear_m: float) -> bool:
 
 def check_summary(check: RouteCheck) -> dict:
     """The route check as scenario metadata: each check's worst value and the failures, described."""
-    return {"ok": check.ok, "min_clearance_m": round(check.min_clearance_m, 3) if np.isfinite(check.min_clearance_m)
-            else None, "max_grade_pct": round(100 * check.max_grade, 2),
-            "max_level_gap_m": round(check.max_level_gap_m, 3) if np.isfinite(check.max_level_gap_m) else None,
-            "max_turn_deg": round(check.max_turn_deg, 1), "failures": [f.describe() for f in check.failures]}
+    return {
+        "ok": check.ok,
+        "min_clearance_m": round(check.min_clearance_m, 3) if np.isfinite(check.min_clearance_m) else None,
+        "max_grade_pct": round(100 * check.max_grade, 2),
+        "max_level_gap_m": round(check.max_level_gap_m, 3) if np.isfinite(check.max_level_gap_m) else None,
+        "max_turn_deg": round(check.max_turn_deg, 1),
+        "failures": [f.describe() for f in check.failures],
+    }
 
 
 def city_parts(roadmap: RoadMap, layer_height_m: float = LAYER_HEIGHT_M, ramp_m: float = RAMP_M):
@@ -515,6 +599,18 @@ def city_parts(roadmap: RoadMap, layer_height_m: float = LAYER_HEIGHT_M, ramp_m:
     return index, levels, heights, areas
 
 
-__all__ = ["build_city", "city_parts", "way_levels", "crossings_without_node", "WayHeights",
-           "LevelSurface", "buffer_ways", "clean_area", "level_walls", "level_surface",
-           "motorway_rank", "Levels", "CREDITS"]
+__all__ = [
+    "build_city",
+    "city_parts",
+    "way_levels",
+    "crossings_without_node",
+    "WayHeights",
+    "LevelSurface",
+    "buffer_ways",
+    "clean_area",
+    "level_walls",
+    "level_surface",
+    "motorway_rank",
+    "Levels",
+    "CREDITS",
+]

@@ -33,14 +33,13 @@ class GridIndex:
     items: np.ndarray  # (n_entries,) i32 item indices
 
     def cell_of(self, x: float, y: float) -> tuple[int, int]:
-        return (int(np.floor((x - self.origin[0]) / self.cell_m)),
-                int(np.floor((y - self.origin[1]) / self.cell_m)))
+        return (int(np.floor((x - self.origin[0]) / self.cell_m)), int(np.floor((y - self.origin[1]) / self.cell_m)))
 
     def items_in(self, ix: int, iy: int) -> np.ndarray:
         if not (0 <= ix < self.nx and 0 <= iy < self.ny):
             return self.items[:0]
         c = iy * self.nx + ix
-        return self.items[self.start[c]:self.start[c + 1]]
+        return self.items[self.start[c] : self.start[c + 1]]
 
 
 def _segments_hit_boxes(seg: np.ndarray, box: np.ndarray) -> np.ndarray:
@@ -59,8 +58,9 @@ def _segments_hit_boxes(seg: np.ndarray, box: np.ndarray) -> np.ndarray:
     return ok & (t0 <= t1)
 
 
-def build_grid(bounds: tuple[float, float, float, float], cell_m: float,
-               item_boxes: np.ndarray, segments: np.ndarray | None = None) -> GridIndex:
+def build_grid(
+    bounds: tuple[float, float, float, float], cell_m: float, item_boxes: np.ndarray, segments: np.ndarray | None = None
+) -> GridIndex:
     """Index items by the cells their bounding boxes touch (or, for segments, the cells they cross).
 
     bounds: (xmin, ymin, xmax, ymax) of the area to cover [m]; item_boxes: (n, 4) per item bbox.
@@ -75,8 +75,11 @@ def build_grid(bounds: tuple[float, float, float, float], cell_m: float,
     boxes = np.asarray(item_boxes, dtype=np.float64).reshape(-1, 4)
 
     def cell_range(lo, hi, origin, n):
-        return (np.clip(np.floor((lo - origin) / cell_m), 0, n - 1).astype(np.int64),
-                np.clip(np.floor((hi - origin) / cell_m), 0, n - 1).astype(np.int64))
+        return (
+            np.clip(np.floor((lo - origin) / cell_m), 0, n - 1).astype(np.int64),
+            np.clip(np.floor((hi - origin) / cell_m), 0, n - 1).astype(np.int64),
+        )
+
     ix0, ix1 = cell_range(boxes[:, 0], boxes[:, 2], ox, nx)
     iy0, iy1 = cell_range(boxes[:, 1], boxes[:, 3], oy, ny)
     # every (item, cell) pair of each item's cell rectangle, item by item, row by row
@@ -90,8 +93,10 @@ def build_grid(bounds: tuple[float, float, float, float], cell_m: float,
         multi = per_item[item] > 1  # a segment in one cell crosses it
         cx0, cy0 = ox + ix[multi] * cell_m, oy + iy[multi] * cell_m
         keep = np.ones(len(item), dtype=bool)
-        keep[multi] = _segments_hit_boxes(np.asarray(segments, dtype=np.float64)[item[multi]],
-                                          np.stack([cx0, cy0, cx0 + cell_m, cy0 + cell_m], axis=1))
+        keep[multi] = _segments_hit_boxes(
+            np.asarray(segments, dtype=np.float64)[item[multi]],
+            np.stack([cx0, cy0, cx0 + cell_m, cy0 + cell_m], axis=1),
+        )
         item, ix, iy = item[keep], ix[keep], iy[keep]
     cell = iy * nx + ix
     order = np.argsort(cell, kind="stable")  # within a cell, item order
@@ -158,8 +163,14 @@ class Scenario:
         if r == 0:
             return self if not self.more_routes else replace(self, more_routes=(), route_limits=limits)
         wp, closed, spawn = self.more_routes[r - 1]
-        return replace(self, route=wp, route_closed=bool(closed), spawns=np.asarray(spawn, np.float64).reshape(1, 4),
-                       more_routes=(), route_limits=limits)
+        return replace(
+            self,
+            route=wp,
+            route_closed=bool(closed),
+            spawns=np.asarray(spawn, np.float64).reshape(1, 4),
+            more_routes=(),
+            route_limits=limits,
+        )
 
     # ------------------------------------------------------------ derived, cached
 
@@ -192,8 +203,11 @@ class Scenario:
             h.update(arr.tobytes())
         h.update(repr((self.route_closed, float(self.cell_m))).encode())
         for wp, closed, spawn in self.more_routes:  # absent on a one-route map: its digest is unchanged
-            h.update(np.ascontiguousarray(wp, np.float64).tobytes() + repr(bool(closed)).encode()
-                     + np.ascontiguousarray(spawn, np.float64).tobytes())
+            h.update(
+                np.ascontiguousarray(wp, np.float64).tobytes()
+                + repr(bool(closed)).encode()
+                + np.ascontiguousarray(spawn, np.float64).tobytes()
+            )
         for lim in self.route_limits:  # absent where a map has no limits of its own
             h.update(b"limits" + np.ascontiguousarray(lim, np.float64).tobytes())
         return h.hexdigest()
@@ -212,8 +226,15 @@ class Scenario:
     @cached_property
     def wall_grid(self) -> GridIndex:
         w = self.walls
-        boxes = np.stack([np.minimum(w[:, 0], w[:, 2]), np.minimum(w[:, 1], w[:, 3]),
-                          np.maximum(w[:, 0], w[:, 2]), np.maximum(w[:, 1], w[:, 3])], axis=1)
+        boxes = np.stack(
+            [
+                np.minimum(w[:, 0], w[:, 2]),
+                np.minimum(w[:, 1], w[:, 3]),
+                np.maximum(w[:, 0], w[:, 2]),
+                np.maximum(w[:, 1], w[:, 3]),
+            ],
+            axis=1,
+        )
         return build_grid(self.bounds, self.cell_m, boxes, segments=w[:, :4])
 
     @cached_property
@@ -221,8 +242,15 @@ class Scenario:
         """The way pieces by the cells their band (centre-line +- half width) may touch; the walls' grid."""
         p = np.asarray(self.way_pieces, dtype=np.float64).reshape(-1, 8)
         r = p[:, 6]
-        boxes = np.stack([np.minimum(p[:, 0], p[:, 2]) - r, np.minimum(p[:, 1], p[:, 3]) - r,
-                          np.maximum(p[:, 0], p[:, 2]) + r, np.maximum(p[:, 1], p[:, 3]) + r], axis=1)
+        boxes = np.stack(
+            [
+                np.minimum(p[:, 0], p[:, 2]) - r,
+                np.minimum(p[:, 1], p[:, 3]) - r,
+                np.maximum(p[:, 0], p[:, 2]) + r,
+                np.maximum(p[:, 1], p[:, 3]) + r,
+            ],
+            axis=1,
+        )
         return build_grid(self.bounds, self.cell_m, boxes)
 
     @cached_property
@@ -252,18 +280,23 @@ class Scenario:
 
     def to_npz_bytes(self) -> bytes:
         buf = io.BytesIO()
-        meta = {"name": self.name, "route_closed": self.route_closed, "cell_m": self.cell_m,
-                "metadata": self.metadata}
+        meta = {"name": self.name, "route_closed": self.route_closed, "cell_m": self.cell_m, "metadata": self.metadata}
         more = {}
         if self.more_routes:
-            more = {"more_routes_xyz": np.vstack([wp for wp, _, _ in self.more_routes]),
-                    "more_routes_n": np.array([len(wp) for wp, _, _ in self.more_routes], np.int64),
-                    "more_routes_closed": np.array([bool(c) for _, c, _ in self.more_routes]),
-                    "more_routes_spawn": np.array([np.asarray(s, np.float64).reshape(4) for _, _, s in self.more_routes])}
+            more = {
+                "more_routes_xyz": np.vstack([wp for wp, _, _ in self.more_routes]),
+                "more_routes_n": np.array([len(wp) for wp, _, _ in self.more_routes], np.int64),
+                "more_routes_closed": np.array([bool(c) for _, c, _ in self.more_routes]),
+                "more_routes_spawn": np.array([np.asarray(s, np.float64).reshape(4) for _, _, s in self.more_routes]),
+            }
         if self.route_limits:
             more["route_limits"] = np.concatenate([np.asarray(lim, np.float64) for lim in self.route_limits])
-        np.savez_compressed(buf, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
-                            **{k: getattr(self, k) for k in self._ARRAYS}, **more)
+        np.savez_compressed(
+            buf,
+            meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+            **{k: getattr(self, k) for k in self._ARRAYS},
+            **more,
+        )
         return buf.getvalue()
 
     @classmethod
@@ -274,10 +307,18 @@ class Scenario:
             more = ()
             if "more_routes_n" in z:
                 parts = np.split(z["more_routes_xyz"], np.cumsum(z["more_routes_n"])[:-1])
-                more = tuple((wp, bool(c), s) for wp, c, s in zip(parts, z["more_routes_closed"], z["more_routes_spawn"]))
+                more = tuple(
+                    (wp, bool(c), s) for wp, c, s in zip(parts, z["more_routes_closed"], z["more_routes_spawn"])
+                )
             flat = z["route_limits"] if "route_limits" in z else None
-        sc = cls(name=meta["name"], route_closed=meta["route_closed"], cell_m=meta["cell_m"],
-                 metadata=meta["metadata"], more_routes=more, **arrays)
+        sc = cls(
+            name=meta["name"],
+            route_closed=meta["route_closed"],
+            cell_m=meta["cell_m"],
+            metadata=meta["metadata"],
+            more_routes=more,
+            **arrays,
+        )
         if flat is None:
             return sc
         counts = [sc._n_segments(r) for r in range(sc.n_routes)]

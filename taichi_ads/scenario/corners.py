@@ -17,7 +17,7 @@ import numpy as np
 CORNER_RADIUS_M = 5.0  # a corner's arc: the car's tightest circle (4.8 m, the route check's turn rule) [m]
 MIN_KINK_DEG = 2.0  # smaller heading changes at a node are left as they are [deg]
 UTURN_DEG = 150.0  # via and explored routes leave kinks sharper than this (a U-turn at a spur's tip) as they
-                  # are: no arc makes one drivable, and the route check must see it [deg]
+# are: no arc makes one drivable, and the route check must see it [deg]
 ARC_STEP_M = 0.5  # arcs carry a point at least this often before resampling [m]
 MAX_SAGITTA_M = 0.1  # resampled chords keep within this of the rounded line [m]
 
@@ -43,8 +43,12 @@ def round_corners(points: np.ndarray, radius_m: float = CORNER_RADIUS_M, max_kin
     d = np.diff(p[:, :2], axis=0)
     heading = np.arctan2(d[:, 1], d[:, 0])
     turn = _wrap(heading[1:] - heading[:-1])  # at vertices 1 .. n-2
-    kinks = [i + 1 for i in np.flatnonzero((np.abs(turn) > math.radians(MIN_KINK_DEG))
-                                           & (np.abs(turn) <= math.radians(max_kink_deg)))]
+    kinks = [
+        i + 1
+        for i in np.flatnonzero(
+            (np.abs(turn) > math.radians(MIN_KINK_DEG)) & (np.abs(turn) <= math.radians(max_kink_deg))
+        )
+    ]
     tangent = {i: radius_m * math.tan(abs(turn[i - 1]) / 2.0) for i in kinks}
     # two kinks may not share a stretch: shrink both tangents to fit (a tighter arc), and stay off the ends
     for a, b in zip(kinks[:-1], kinks[1:]):
@@ -132,7 +136,7 @@ def resample_curved(points: np.ndarray, spacing_m: float, max_sagitta_m: float =
             a, b = p[i, :2], p[j + 1, :2]
             ab = b - a
             ln = float(np.hypot(*ab))
-            mid = p[i + 1:j + 1, :2] - a
+            mid = p[i + 1 : j + 1, :2] - a
             off = np.abs(ab[0] * mid[:, 1] - ab[1] * mid[:, 0]) / max(ln, 1e-12)
             if len(off) and off.max() > max_sagitta_m:
                 break

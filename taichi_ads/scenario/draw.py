@@ -20,9 +20,15 @@ from .core import Scenario
 
 # Road fill by OSM class (links share their parent's colour), in the spirit of common map styles.
 CLASS_COLOURS = {
-    "motorway": "#e892a2", "trunk": "#f9b29c", "primary": "#fcd6a4", "secondary": "#f7fabf",
-    "tertiary": "#e8e8c0", "unclassified": "#d8d8d8", "residential": "#d0d0d0",
-    "living_street": "#c8d8c8", "service": "#e4e4e4",
+    "motorway": "#e892a2",
+    "trunk": "#f9b29c",
+    "primary": "#fcd6a4",
+    "secondary": "#f7fabf",
+    "tertiary": "#e8e8c0",
+    "unclassified": "#d8d8d8",
+    "residential": "#d0d0d0",
+    "living_street": "#c8d8c8",
+    "service": "#e4e4e4",
 }
 OTHER_COLOUR = "#cccccc"
 
@@ -41,16 +47,30 @@ def _draw_ways(ax, ways) -> list:
         for part in getattr(poly, "geoms", [poly]):
             if part.is_empty:
                 continue
-            ax.add_collection(PolyCollection([np.asarray(part.exterior.coords)], facecolors=colour,
-                                             edgecolors="0.35" if level > 0 else "none", linewidths=0.4,
-                                             zorder=1 + 2 * level))
+            ax.add_collection(
+                PolyCollection(
+                    [np.asarray(part.exterior.coords)],
+                    facecolors=colour,
+                    edgecolors="0.35" if level > 0 else "none",
+                    linewidths=0.4,
+                    zorder=1 + 2 * level,
+                )
+            )
         handles.setdefault(cls, Patch(facecolor=colour, edgecolor="0.5", label=cls))
-    return [handles[k] for k in CLASS_COLOURS if k in handles] + [h for k, h in handles.items()
-                                                                    if k not in CLASS_COLOURS]
+    return [handles[k] for k in CLASS_COLOURS if k in handles] + [
+        h for k, h in handles.items() if k not in CLASS_COLOURS
+    ]
 
 
-def draw_scenario(scenario: Scenario, out_png, label_every: int = 10, ways=None,
-                  level_height_m: float = 6.0, marks=(), title: str | None = None) -> Path:
+def draw_scenario(
+    scenario: Scenario,
+    out_png,
+    label_every: int = 10,
+    ways=None,
+    level_height_m: float = 6.0,
+    marks=(),
+    title: str | None = None,
+) -> Path:
     """Write a PNG of the scenario; every `label_every`-th waypoint carries its index.
 
     ways: optional [(xy (n, 2), width_m, highway class, level)] to colour roads by class; walls
@@ -74,8 +94,9 @@ def draw_scenario(scenario: Scenario, out_png, label_every: int = 10, ways=None,
     wall_level = np.round((scenario.walls[:, 4] + 1.0) / level_height_m).astype(int)
     for lv in np.unique(wall_level):
         walls = scenario.walls[wall_level == lv, :4].reshape(-1, 2, 2)
-        ax.add_collection(LineCollection(walls, colors="0.35" if ways else "0.15",
-                                         linewidths=0.3 if ways else 1.0, zorder=2 + 2 * lv))
+        ax.add_collection(
+            LineCollection(walls, colors="0.35" if ways else "0.15", linewidths=0.3 if ways else 1.0, zorder=2 + 2 * lv)
+        )
     top = 3 + 2 * max(int(wall_level.max()), 0)
 
     route = scenario.route[:, :2]
@@ -83,21 +104,26 @@ def draw_scenario(scenario: Scenario, out_png, label_every: int = 10, ways=None,
     ax.plot(line[:, 0], line[:, 1], color="tab:blue", lw=1.2, zorder=top, label="route")
     ax.plot(route[:, 0], route[:, 1], ".", color="tab:blue", ms=3, zorder=top)
     for n in range(0, len(route), label_every):
-        ax.annotate(str(n), route[n], xytext=(3, 3), textcoords="offset points", fontsize=7,
-                    color="tab:blue", zorder=top + 1)
+        ax.annotate(
+            str(n), route[n], xytext=(3, 3), textcoords="offset points", fontsize=7, color="tab:blue", zorder=top + 1
+        )
 
     arrow = 0.04 * span
     for x, y, _, h in scenario.spawns:
-        ax.annotate("", xy=(x + arrow * np.cos(h), y + arrow * np.sin(h)), xytext=(x, y), zorder=top + 2,
-                    arrowprops=dict(arrowstyle="-|>", color="tab:red", lw=2.0))
-    ax.plot(scenario.spawns[:, 0], scenario.spawns[:, 1], "o", color="tab:red", ms=5, zorder=top + 2,
-            label="spawn")
+        ax.annotate(
+            "",
+            xy=(x + arrow * np.cos(h), y + arrow * np.sin(h)),
+            xytext=(x, y),
+            zorder=top + 2,
+            arrowprops=dict(arrowstyle="-|>", color="tab:red", lw=2.0),
+        )
+    ax.plot(scenario.spawns[:, 0], scenario.spawns[:, 1], "o", color="tab:red", ms=5, zorder=top + 2, label="spawn")
 
     for n, (x, y, label) in enumerate(marks):
-        ax.plot([x], [y], "x", color="red", ms=11, mew=2.5, zorder=top + 3,
-                label="route check fails" if n == 0 else None)
-        ax.annotate(label, (x, y), xytext=(6, -10), textcoords="offset points", fontsize=7, color="red",
-                    zorder=top + 3)
+        ax.plot(
+            [x], [y], "x", color="red", ms=11, mew=2.5, zorder=top + 3, label="route check fails" if n == 0 else None
+        )
+        ax.annotate(label, (x, y), xytext=(6, -10), textcoords="offset points", fontsize=7, color="red", zorder=top + 3)
 
     pad = 0.05 * span
     ax.set_xlim(xmin - pad, xmax + pad)
@@ -106,8 +132,11 @@ def draw_scenario(scenario: Scenario, out_png, label_every: int = 10, ways=None,
     ax.set_xlabel("x east [m]")
     ax.set_ylabel("y north [m]")
     loop = "loop" if scenario.route_closed else "open"
-    ax.set_title(title or f"{scenario.name}: route {scenario.route_length_m:.0f} m ({loop}, "
-                 f"{len(route)} waypoints), {len(scenario.walls)} walls")
+    ax.set_title(
+        title
+        or f"{scenario.name}: route {scenario.route_length_m:.0f} m ({loop}, "
+        f"{len(route)} waypoints), {len(scenario.walls)} walls"
+    )
     handles, _ = ax.get_legend_handles_labels()
     ax.legend(handles=handles + class_handles, loc="upper right", fontsize=7)
     ax.grid(True, color="0.9", lw=0.5, zorder=0)

@@ -113,8 +113,7 @@ class _Arcs:
     arcs for walks that are reversed into the route (arc i usable when i ^ 1 is allowed).
     """
 
-    def __init__(self, g: nx.Graph, index: WayIndex, nodes: list, xy: np.ndarray, centre: np.ndarray,
-                 radius_m: float):
+    def __init__(self, g: nx.Graph, index: WayIndex, nodes: list, xy: np.ndarray, centre: np.ndarray, radius_m: float):
         inside = set(np.asarray(nodes)[np.linalg.norm(xy - centre, axis=1) <= radius_m].tolist())
         self.g, self.chains = g, []
         seen = set()
@@ -152,8 +151,10 @@ class _Arcs:
             self.area2 += [area2, -area2]
             self.h_out += [h0, h1 + 180.0]
             self.h_in += [h1, h0 + 180.0]
-            self.allowed += [all(drivable(e, a, b) for e, a, b in zip(edges, path[:-1], path[1:])),
-                             all(drivable(e, b, a) for e, a, b in zip(edges, path[:-1], path[1:]))]
+            self.allowed += [
+                all(drivable(e, a, b) for e, a, b in zip(edges, path[:-1], path[1:])),
+                all(drivable(e, b, a) for e, a, b in zip(edges, path[:-1], path[1:])),
+            ]
         self.out_all: dict = {}  # node -> arcs leaving it, allowed or not
         for i, a in enumerate(self.u):
             if self.u[i] != self.v[i]:
@@ -223,7 +224,7 @@ class _Arcs:
         out = []
         for i in arcs:
             path = self.chains[i >> 1] if i % 2 == 0 else self.chains[i >> 1][::-1]
-            out.extend(path[(1 if out else 0):])
+            out.extend(path[(1 if out else 0) :])
         return out
 
 
@@ -232,12 +233,18 @@ def _score(length, wl, minor, n_turns, target, closed=True) -> float:
     path only for falling short), junction turns, roads narrower than WIDE_ROAD_M, minor roads."""
     off = abs(length / target - 1.0) if closed else max(0.0, 1.0 - length / target)
     width = wl / max(length, 1e-9)
-    return (off + 2.0 * max(off - EXPLORE_TOLERANCE, 0.0) + TURN_COST * n_turns
-            + WIDTH_COST * max(0.0, 1.0 - width / WIDE_ROAD_M) + MINOR_COST * minor / max(length, 1e-9))
+    return (
+        off
+        + 2.0 * max(off - EXPLORE_TOLERANCE, 0.0)
+        + TURN_COST * n_turns
+        + WIDTH_COST * max(0.0, 1.0 - width / WIDE_ROAD_M)
+        + MINOR_COST * minor / max(length, 1e-9)
+    )
 
 
-def _paths_from(arcs: _Arcs, seed: int, target: float, max_turns: int, steps: int, deadline: float,
-                found: dict, visited0=()) -> tuple[int, bool]:
+def _paths_from(
+    arcs: _Arcs, seed: int, target: float, max_turns: int, steps: int, deadline: float, found: dict, visited0=()
+) -> tuple[int, bool]:
     """Open paths starting with arc `seed`, up to the target length, with at most max_turns junction
     turns, no sharp turn and no junction twice (nor one of visited0), into `found` {chains: (score,
     arcs)}. Returns the steps (arcs appended) used and whether the turn limit cut a path."""
@@ -279,8 +286,7 @@ def _paths_from(arcs: _Arcs, seed: int, target: float, max_turns: int, steps: in
     return used, capped or bool(stack)
 
 
-def _find_paths(arcs: _Arcs, seeds, target: float, steps: int, deadline: float, found: dict,
-                visited0=()) -> None:
+def _find_paths(arcs: _Arcs, seeds, target: float, steps: int, deadline: float, found: dict, visited0=()) -> None:
     """_paths_from every seed allowing 0, 1, 2, ... junction turns, until the steps or the time run
     out or the turn limit cut no path: paths with the fewest turns come first, from every seed."""
     for max_turns in range(EXPLORE_MAX_TURNS + 1):
@@ -295,8 +301,9 @@ def _find_paths(arcs: _Arcs, seeds, target: float, steps: int, deadline: float, 
             return
 
 
-def _halves(arcs: _Arcs, firsts, u0, max_turns: int, max_len: float, hi: float, dist_back: dict,
-            steps: int, deadline: float) -> tuple[list, int]:
+def _halves(
+    arcs: _Arcs, firsts, u0, max_turns: int, max_len: float, hi: float, dist_back: dict, steps: int, deadline: float
+) -> tuple[list, int]:
     """Every walk from u0 starting with an arc of `firsts`, with at most max_turns junction turns, no
     sharp turn and no junction twice (u0 only at its start), extended while shorter than max_len
     and able to get back to u0 within hi: [(end, length, turns, wl, minor, area2, arcs, junctions
@@ -323,8 +330,12 @@ def _halves(arcs: _Arcs, firsts, u0, max_turns: int, max_len: float, hi: float, 
             turns += t > JUNCTION_TURN_DEG
             w = arcs.v[j]
             length += arcs.len[j]
-            if (turns > max_turns or w in visited or length + dist_back.get(w, math.inf) > hi
-                    or not arcs.joins(path[-2] if len(path) > 1 else None, path[-1], j)):
+            if (
+                turns > max_turns
+                or w in visited
+                or length + dist_back.get(w, math.inf) > hi
+                or not arcs.joins(path[-2] if len(path) > 1 else None, path[-1], j)
+            ):
                 continue
             used += 1
             row = (length, turns, wl + arcs.wl[j], minor + arcs.minor[j], area2 + arcs.area2[j])
@@ -337,8 +348,9 @@ def _halves(arcs: _Arcs, firsts, u0, max_turns: int, max_len: float, hi: float, 
     return out, used
 
 
-def _loops_through(arcs: _Arcs, seed: int, target: float, max_turns: int, dist_back: dict, steps: int,
-                   deadline: float, found: dict) -> int:
+def _loops_through(
+    arcs: _Arcs, seed: int, target: float, max_turns: int, dist_back: dict, steps: int, deadline: float, found: dict
+) -> int:
     """Loops that start with arc `seed`, met in the middle: a walk out from the seed and a walk out
     of the seed's start the other way (driven backwards), each with at most max_turns junction
     turns, joined where they end at one junction and share no other; into `found` {chains: (score,
@@ -347,8 +359,9 @@ def _loops_through(arcs: _Arcs, seed: int, target: float, max_turns: int, dist_b
     u0, hi = arcs.u[seed], EXPLORE_LONGEST * target
     outs, used = _halves(arcs, [seed], u0, max_turns, 0.5 * hi, hi, dist_back, steps, deadline)
     back = arcs.back  # the back half is walked out of u0, then driven reversed
-    firsts = [r for r in back.out.get(u0, []) if r >> 1 != seed >> 1 and arcs.ok(r)
-              and arcs.turn(r ^ 1, seed) <= MAX_TURN_DEG]
+    firsts = [
+        r for r in back.out.get(u0, []) if r >> 1 != seed >> 1 and arcs.ok(r) and arcs.turn(r ^ 1, seed) <= MAX_TURN_DEG
+    ]
     backs, more = _halves(back, firsts, u0, max_turns, 0.5 * hi, hi, dist_back, steps - used, deadline)
     used += more
     by_end: dict = {}
@@ -365,12 +378,15 @@ def _loops_through(arcs: _Arcs, seed: int, target: float, max_turns: int, dist_b
             f, rb, rr = w_f[-1], w_b[-1] ^ 1, w_b[0] ^ 1  # rb leaves m, rr enters u0
             after_rb = w_b[-2] ^ 1 if len(w_b) > 1 else seed
             before_rr = w_b[1] ^ 1 if len(w_b) > 1 else f
-            if not (f >> 1 != rb >> 1 and arcs.joins(w_f[-2] if len(w_f) > 1 else rr, f, rb)
-                    and arcs.joins(f, rb, after_rb) and arcs.joins(before_rr, rr, seed)
-                    and arcs.joins(rr, seed, w_f[1] if len(w_f) > 1 else rb)):
+            if not (
+                f >> 1 != rb >> 1
+                and arcs.joins(w_f[-2] if len(w_f) > 1 else rr, f, rb)
+                and arcs.joins(f, rb, after_rb)
+                and arcs.joins(before_rr, rr, seed)
+                and arcs.joins(rr, seed, w_f[1] if len(w_f) > 1 else rb)
+            ):
                 continue
-            turns = (t_f + t_b + (arcs.turn(f, rb) > JUNCTION_TURN_DEG)
-                     + (arcs.turn(rr, seed) > JUNCTION_TURN_DEG))
+            turns = t_f + t_b + (arcs.turn(f, rb) > JUNCTION_TURN_DEG) + (arcs.turn(rr, seed) > JUNCTION_TURN_DEG)
             walk = w_f + tuple(i ^ 1 for i in reversed(w_b))
             key = frozenset(i >> 1 for i in walk)
             thin = 0.5 * abs(a_f - a_b) < EXPLORE_MIN_ROUNDNESS * length**2
@@ -395,13 +411,17 @@ def _find_loops(arcs: _Arcs, seeds, target: float, steps: int, deadline: float, 
             if time.perf_counter() > deadline:
                 return
             if s not in backs:
-                backs[s] = nx.single_source_dijkstra_path_length(jg, arcs.u[s], cutoff=EXPLORE_LONGEST * target,
-                                                                 weight="length")
-            steps -= _loops_through(arcs, s, target, max_turns, backs[s], steps // (len(seeds) - n),
-                                    deadline, found)
+                backs[s] = nx.single_source_dijkstra_path_length(
+                    jg, arcs.u[s], cutoff=EXPLORE_LONGEST * target, weight="length"
+                )
+            steps -= _loops_through(arcs, s, target, max_turns, backs[s], steps // (len(seeds) - n), deadline, found)
         best = min(found.values(), default=None)
-        if (steps <= 0 or time.perf_counter() > deadline or best is not None
-                and abs(sum(arcs.len[i] for i in best[1]) / target - 1.0) <= EXPLORE_CLOSE_ENOUGH):
+        if (
+            steps <= 0
+            or time.perf_counter() > deadline
+            or best is not None
+            and abs(sum(arcs.len[i] for i in best[1]) / target - 1.0) <= EXPLORE_CLOSE_ENOUGH
+        ):
             return
 
 
@@ -421,9 +441,17 @@ def _first_drivable(index, g, arcs, found: dict, closed: bool, spacing_m, z_of, 
     return None
 
 
-def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float = EXPLORE_LENGTH_M,
-                  centre=None, z_of=_flat, index: WayIndex | None = None, graph: nx.Graph | None = None,
-                  accept=None) -> Route:
+def explore_route(
+    roadmap: RoadMap,
+    spacing_m: float = 10.0,
+    *,
+    length_m: float = EXPLORE_LENGTH_M,
+    centre=None,
+    z_of=_flat,
+    index: WayIndex | None = None,
+    graph: nx.Graph | None = None,
+    accept=None,
+) -> Route:
     """A route a car can drive near the centre: the best loop of about length_m with no turn above
     MAX_TURN_DEG, on wide roads with few junction turns; else the best open path, saying so in `note`.
     accept: Route -> bool, the builder's route check (`route_check`); a candidate it fails is skipped.
@@ -434,8 +462,11 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
     """
     lo, hi = EXPLORE_LENGTH_RANGE_M
     if not lo <= length_m <= hi:
-        raise ScenarioError(f"expected a length from {lo:.0f} to {hi:.0f} m, got {length_m!r}",
-                            file=roadmap.source, key="route.length_m")
+        raise ScenarioError(
+            f"expected a length from {lo:.0f} to {hi:.0f} m, got {length_m!r}",
+            file=roadmap.source,
+            key="route.length_m",
+        )
     index = index or WayIndex(roadmap)
     g = graph or road_graph(index)
     if g.number_of_edges() == 0:
@@ -450,51 +481,74 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
     n_chains = len(arcs.chains)
     dist = arcs.distances(centre)
     closest = float(dist.min()) if n_chains else 0.0
-    near = [c for c in np.flatnonzero(dist <= closest + EXPLORE_SEED_NEAR_M).tolist()
-            if arcs.ok(2 * c) and (arcs.allowed[2 * c] or arcs.allowed[2 * c + 1])]
+    near = [
+        c
+        for c in np.flatnonzero(dist <= closest + EXPLORE_SEED_NEAR_M).tolist()
+        if arcs.ok(2 * c) and (arcs.allowed[2 * c] or arcs.allowed[2 * c + 1])
+    ]
     near.sort(key=lambda c: (-round(arcs.wl[2 * c] / max(arcs.len[2 * c], 1e-9), 1), dist[c]))
     # a loop through a chain runs along it one way or the other: forward seeds find every loop, unless
     # one-way arcs allow some loops only one way round; then each allowed direction seeds
-    seeds = [i for c in near[:EXPLORE_SEEDS] if arcs.u[2 * c] != arcs.v[2 * c]
-             for i in ((2 * c, 2 * c + 1) if arcs.has_oneway else (2 * c,)) if arcs.allowed[i]]
+    seeds = [
+        i
+        for c in near[:EXPLORE_SEEDS]
+        if arcs.u[2 * c] != arcs.v[2 * c]
+        for i in ((2 * c, 2 * c + 1) if arcs.has_oneway else (2 * c,))
+        if arcs.allowed[i]
+    ]
 
     loops: dict = {}
     for c in near:  # a ring off one junction is a loop by itself
         i = 2 * c if arcs.allowed[2 * c] else 2 * c + 1
         if arcs.u[i] == arcs.v[i] and arcs.turn(i, i) <= MAX_TURN_DEG:
             thin = 0.5 * abs(arcs.area2[i]) < EXPLORE_MIN_ROUNDNESS * arcs.len[i] ** 2
-            loops[frozenset([c])] = (_score(arcs.len[i], arcs.wl[i], arcs.minor[i], 0, length_m)
-                                     + THIN_COST * thin, (i,))
+            loops[frozenset([c])] = (
+                _score(arcs.len[i], arcs.wl[i], arcs.minor[i], 0, length_m) + THIN_COST * thin,
+                (i,),
+            )
     _find_loops(arcs, seeds, length_m, EXPLORE_BUDGET, t0 + EXPLORE_LOOP_SHARE * EXPLORE_BUDGET_S, loops)
     loop = _first_drivable(index, g, arcs, loops, True, spacing_m, z_of, accept)
     if loop is not None and abs(loop.length_m / length_m - 1.0) <= EXPLORE_TOLERANCE:
         return loop
-    off_target = loop and replace(loop, note=f"no drivable loop of about {length_m:.0f} m near the centre; "
-                                             f"using a loop of {loop.length_m:.0f} m")
+    off_target = loop and replace(
+        loop, note=f"no drivable loop of about {length_m:.0f} m near the centre; using a loop of {loop.length_m:.0f} m"
+    )
     if loop is not None and loop.length_m >= 0.5 * length_m:
         return off_target
 
     # no loop, or only short ones: the best open path, grown from the seeds, then back from its start
     paths: dict = {}
     t_end = t0 + EXPLORE_BUDGET_S
-    _find_paths(arcs, [i for i in dict.fromkeys(seeds + [i ^ 1 for i in seeds]) if arcs.allowed[i]],
-                length_m, EXPLORE_BUDGET // 2,
-                max(t_end - 0.5 * (t_end - time.perf_counter()), time.perf_counter() + 0.1), paths)
+    _find_paths(
+        arcs,
+        [i for i in dict.fromkeys(seeds + [i ^ 1 for i in seeds]) if arcs.allowed[i]],
+        length_m,
+        EXPLORE_BUDGET // 2,
+        max(t_end - 0.5 * (t_end - time.perf_counter()), time.perf_counter() + 0.1),
+        paths,
+    )
     best = min(paths.values(), default=None)
     if best is not None and sum(arcs.len[i] for i in best[1]) < length_m:
         walk, back_paths = best[1], {}
         start = walk[0] ^ 1  # the first arc reversed: walks from it extend the path backwards
-        _find_paths(arcs.back, [start], length_m - sum(arcs.len[i] for i in walk) + arcs.len[start],
-                    EXPLORE_BUDGET // 4, max(t_end, time.perf_counter() + 0.1), back_paths,
-                    visited0=arcs.nodes(walk))
+        _find_paths(
+            arcs.back,
+            [start],
+            length_m - sum(arcs.len[i] for i in walk) + arcs.len[start],
+            EXPLORE_BUDGET // 4,
+            max(t_end, time.perf_counter() + 0.1),
+            back_paths,
+            visited0=arcs.nodes(walk),
+        )
         ext = min(back_paths.values(), default=(0.0, (start,)))[1]
         longer = tuple(i ^ 1 for i in reversed(ext[1:])) + tuple(walk)
         paths[frozenset(i >> 1 for i in longer)] = (best[0] - 1.0, longer)  # checked first
     path = _first_drivable(index, g, arcs, paths, False, spacing_m, z_of, accept)
     if path is not None and (loop is None or path.length_m > loop.length_m):
         why = "found" if loop is None else f"longer than {loop.length_m:.0f} m"
-        return replace(path, note=f"no drivable loop {why} near the centre; using an open path of "
-                                  f"{path.length_m:.0f} m")
+        return replace(
+            path, note=f"no drivable loop {why} near the centre; using an open path of {path.length_m:.0f} m"
+        )
     if off_target:
         return off_target
     # every path near the centre turns sharply somewhere: the longest shortest path (double sweep)
@@ -505,11 +559,13 @@ def explore_route(roadmap: RoadMap, spacing_m: float = 10.0, *, length_m: float 
     dist_a, sweep = nx.single_source_dijkstra(dg, a, weight="length")
     b = max(dist_a, key=dist_a.get)
     if a == b:
-        raise ScenarioError("the road network near the centre has no path to drive", file=roadmap.source,
-                            key="route")
+        raise ScenarioError("the road network near the centre has no path to drive", file=roadmap.source, key="route")
     rt = _finish(trim_dead_ends(_path_points(index, g, sweep[b], z_of), g, sweep[b]), spacing_m, False)
-    return replace(rt, note=f"no loop or path without sharp turns near the centre; using an open path of "
-                            f"{rt.length_m:.0f} m that turns by up to {max_turn_deg(rt.waypoints, False):.0f} degrees")
+    return replace(
+        rt,
+        note=f"no loop or path without sharp turns near the centre; using an open path of "
+        f"{rt.length_m:.0f} m that turns by up to {max_turn_deg(rt.waypoints, False):.0f} degrees",
+    )
 
 
 SPAWN_STRAIGHT_M = 20.0  # an auto spawn needs the route nearly straight this far either side [m]
@@ -542,8 +598,15 @@ def route_bends_deg(waypoints: np.ndarray, closed: bool, within_m: float = SPAWN
     return bend
 
 
-def auto_spawn(roadmap: RoadMap, *, route: Route | None = None, centre=None, z_of=_flat,
-               index: WayIndex | None = None, near_m: float = 300.0) -> np.ndarray:
+def auto_spawn(
+    roadmap: RoadMap,
+    *,
+    route: Route | None = None,
+    centre=None,
+    z_of=_flat,
+    index: WayIndex | None = None,
+    near_m: float = 300.0,
+) -> np.ndarray:
     """(1, 4) spawn x, y, z, heading: on the widest road among those nearest the centre.
 
     "Nearest" means within near_m of the nearest road's distance. With a route the spawn sits on a
@@ -581,5 +644,14 @@ def auto_spawn(roadmap: RoadMap, *, route: Route | None = None, centre=None, z_o
     return np.array([[p[0], p[1], float(np.asarray(z_of(w, np.array([s])))[0]), heading]])
 
 
-__all__ = ["explore_route", "auto_spawn", "route_turns_deg", "max_turn_deg", "route_bends_deg", "MAX_TURN_DEG",
-           "TURN_SPANS_M", "EXPLORE_LENGTH_M", "EXPLORE_LENGTH_RANGE_M"]
+__all__ = [
+    "explore_route",
+    "auto_spawn",
+    "route_turns_deg",
+    "max_turn_deg",
+    "route_bends_deg",
+    "MAX_TURN_DEG",
+    "TURN_SPANS_M",
+    "EXPLORE_LENGTH_M",
+    "EXPLORE_LENGTH_RANGE_M",
+]

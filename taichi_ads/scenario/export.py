@@ -23,6 +23,7 @@ Y_UP = trimesh.transformations.rotation_matrix(-np.pi / 2, [1, 0, 0])
 
 def _buildings(source: Path | None, bbox, origin: tuple[float, float] | None) -> list[trimesh.Trimesh]:
     from .osm import read_osm
+
     if source is None:
         return []
     roadmap = read_osm(source, bbox=bbox, origin=origin)
@@ -63,8 +64,11 @@ def export_scenario(name: str, out: Path) -> tuple[Path, str]:
         else:
             why_none = "a hand-drawn scenario has none"
     n_buildings = len(meshes) - 1
-    what = (f"the road surface ({len(scenario.faces)} triangles) and {n_buildings} buildings" if n_buildings
-            else f"the road surface ({len(scenario.faces)} triangles) only: no buildings, {why_none}")
+    what = (
+        f"the road surface ({len(scenario.faces)} triangles) and {n_buildings} buildings"
+        if n_buildings
+        else f"the road surface ({len(scenario.faces)} triangles) only: no buildings, {why_none}"
+    )
     scene = trimesh.Scene()
     for n, m in enumerate(meshes):
         scene.add_geometry(m, node_name="road" if n == 0 else f"building_{n}")
@@ -72,5 +76,6 @@ def export_scenario(name: str, out: Path) -> tuple[Path, str]:
     out.parent.mkdir(parents=True, exist_ok=True)
     data = scene.export(file_type=out.suffix.lower().lstrip("."))
     from ..atomic import write_atomic
+
     write_atomic(out, data if isinstance(data, bytes) else str(data))
     return out, what

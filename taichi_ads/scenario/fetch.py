@@ -67,8 +67,10 @@ def check_bbox(bbox) -> tuple[float, float, float, float]:
         raise ScenarioError(f"west {west} must be less than east {east}; expected {BBOX_HELP}", key="--bbox")
     area = (north - south) * (east - west)
     if area > MAX_BBOX_AREA_DEG2:
-        raise ScenarioError(f"covers {area:.3g} square degrees; at most {MAX_BBOX_AREA_DEG2} allowed "
-                            "(a city district is about 0.0002)", key="--bbox")
+        raise ScenarioError(
+            f"covers {area:.3g} square degrees; at most {MAX_BBOX_AREA_DEG2} allowed (a city district is about 0.0002)",
+            key="--bbox",
+        )
     return south, west, north, east
 
 
@@ -76,8 +78,10 @@ def check_endpoint(endpoint: str) -> str:
     """An http(s) URL with a host, or a ScenarioError naming --endpoint."""
     parts = urllib.parse.urlsplit(str(endpoint))
     if parts.scheme not in ("http", "https") or not parts.hostname:
-        raise ScenarioError(f"{endpoint!r} is not an http:// or https:// URL of an Overpass interpreter "
-                            f"(default {DEFAULT_ENDPOINT})", key="--endpoint")
+        raise ScenarioError(
+            f"{endpoint!r} is not an http:// or https:// URL of an Overpass interpreter (default {DEFAULT_ENDPOINT})",
+            key="--endpoint",
+        )
     return str(endpoint)
 
 
@@ -96,8 +100,7 @@ def parse_bbox(text: str) -> tuple[float, float, float, float]:
 def overpass_query(south: float, west: float, north: float, east: float) -> str:
     """Overpass QL for highway and building ways in the bbox, with their nodes, as OSM XML."""
     box = ",".join(repr(float(v)) for v in (south, west, north, east))
-    return (f'[out:xml][timeout:120];(way["highway"]({box});way["building"]({box}););'
-            "(._;>;);out body;")
+    return f'[out:xml][timeout:120];(way["highway"]({box});way["building"]({box}););(._;>;);out body;'
 
 
 def _one_line(text: str, limit: int = 160) -> str:
@@ -191,8 +194,17 @@ def _try_once(opener, request, timeout_s, out, digest) -> int:
         raise _TryFailed(f"bad HTTP response ({e.__class__.__name__})") from None
 
 
-def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: int = 4,
-               backoff_s: float = 2.0, timeout_s: float = 180, opener=None, sleep=time.sleep) -> dict:
+def fetch_bbox(
+    bbox,
+    dest_path,
+    *,
+    endpoint: str = DEFAULT_ENDPOINT,
+    retries: int = 4,
+    backoff_s: float = 2.0,
+    timeout_s: float = 180,
+    opener=None,
+    sleep=time.sleep,
+) -> dict:
     """Download the bbox's roads and buildings to `dest_path` (OSM XML) and `dest_path + '.json'`.
 
     `retries` is how many more tries follow a failed first one, waiting backoff_s, 2 backoff_s,
@@ -207,8 +219,10 @@ def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: in
     dest = Path(dest_path)
     query = overpass_query(south, west, north, east)
     body = urllib.parse.urlencode({"data": query}).encode("ascii")
-    headers = {"Content-Type": "application/x-www-form-urlencoded",
-               "User-Agent": f"taichi-ads/{__version__} (OSM scenario download)"}
+    headers = {
+        "Content-Type": "application/x-www-form-urlencoded",
+        "User-Agent": f"taichi-ads/{__version__} (OSM scenario download)",
+    }
     opener = opener or urllib.request.build_opener()
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
@@ -243,10 +257,15 @@ def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: in
             raise
         break
 
-    meta = {"query": query, "endpoint": endpoint,
-            "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-            "bbox": {"south": south, "west": west, "north": north, "east": east},
-            "bytes": n_bytes, "sha256": digest.hexdigest(), "credits": OSM_CREDITS}
+    meta = {
+        "query": query,
+        "endpoint": endpoint,
+        "date_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "bbox": {"south": south, "west": west, "north": north, "east": east},
+        "bytes": n_bytes,
+        "sha256": digest.hexdigest(),
+        "credits": OSM_CREDITS,
+    }
     sidecar = Path(str(dest) + ".json")
     try:
         write_atomic(sidecar, json.dumps(meta, indent=2, ensure_ascii=False) + "\n")
@@ -258,8 +277,11 @@ def fetch_bbox(bbox, dest_path, *, endpoint: str = DEFAULT_ENDPOINT, retries: in
 def check_scenario_name(name: str) -> None:
     """A name usable as NAME.yaml and NAME.osm in the cache (checked before anything is downloaded)."""
     if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", str(name)) or str(name).endswith((".yaml", ".yml")):
-        raise ScenarioError(f"{name!r} is not a usable scenario name; allowed: letters, digits, "
-                            "'_', '-', '.', starting with a letter or digit", key="--name")
+        raise ScenarioError(
+            f"{name!r} is not a usable scenario name; allowed: letters, digits, "
+            "'_', '-', '.', starting with a letter or digit",
+            key="--name",
+        )
 
 
 def write_scenario_file(name: str, extract_path, dest_dir, *, bbox=None) -> Path:
@@ -275,8 +297,10 @@ def write_scenario_file(name: str, extract_path, dest_dir, *, bbox=None) -> Path
         spec["bbox"] = {"south": south, "west": west, "north": north, "east": east}
     spec.update({"spawn": "auto", "route": "explore", "waypoint_spacing_m": 10, "credits": OSM_CREDITS})
     dest = Path(dest_dir) / f"{name}.yaml"
-    header = (f"# taichi-ads scenario, kind \"osm\": written by `taichi-ads scenario fetch` for {name}.\n"
-              "# Road data © OpenStreetMap contributors, ODbL 1.0 (https://www.openstreetmap.org/copyright).\n")
+    header = (
+        f'# taichi-ads scenario, kind "osm": written by `taichi-ads scenario fetch` for {name}.\n'
+        "# Road data © OpenStreetMap contributors, ODbL 1.0 (https://www.openstreetmap.org/copyright).\n"
+    )
     text = header + yaml.safe_dump(spec, sort_keys=False, allow_unicode=True)
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)

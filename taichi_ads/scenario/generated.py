@@ -29,13 +29,14 @@ TILE_GAP_M = 200.0  # between the tiles of a pool: far beyond any ray, so maps n
 
 def parse_ref(ref: str, file=None) -> dict:
     """The spec of a `procedural:S` or `procedural:{json}` reference."""
-    body = str(ref)[len(PREFIX):]
+    body = str(ref)[len(PREFIX) :]
     if body.isdigit():
         return {"seed": int(body)}
     spec = inline_spec(ref, PREFIX)
     if spec is None:
-        raise ScenarioError(f"expected procedural:SEED or procedural:{{...}} (a JSON mapping), got {ref!r}",
-                            file=file, key="scenario")
+        raise ScenarioError(
+            f"expected procedural:SEED or procedural:{{...}} (a JSON mapping), got {ref!r}", file=file, key="scenario"
+        )
     return spec
 
 
@@ -43,8 +44,11 @@ def _route_arg(route, seed: int, file) -> tuple:
     from .cities import route_option
 
     if isinstance(route, dict) and "via" in route:
-        raise ScenarioError("a generated map takes explore, {length_m: M} or {random: {...}}; via points need "
-                            "a real map", file=file, key="scenario.route")
+        raise ScenarioError(
+            "a generated map takes explore, {length_m: M} or {random: {...}}; via points need a real map",
+            file=file,
+            key="scenario.route",
+        )
     arg = route_option(route, file or "procedural", None)
     if arg[0] == "random" and not (isinstance(route.get("random"), dict) and "seed" in route["random"]):
         arg = (*arg[:3], None)  # None: each map's routes from the map's own seed
@@ -59,8 +63,11 @@ def map_spec(spec: dict, file=None) -> tuple[int, object, tuple, int]:
     spec.pop("kind", None)
     pool = spec.pop("pool", 1)
     if isinstance(pool, bool) or not isinstance(pool, int) or not POOL_RANGE[0] <= pool <= POOL_RANGE[1]:
-        raise ScenarioError(f"expected a whole number of maps from {POOL_RANGE[0]} to {POOL_RANGE[1]}, got {pool!r}",
-                            file=file, key="scenario.pool")
+        raise ScenarioError(
+            f"expected a whole number of maps from {POOL_RANGE[0]} to {POOL_RANGE[1]}, got {pool!r}",
+            file=file,
+            key="scenario.pool",
+        )
     route = spec.pop("route", DEFAULT_ROUTES)
     seed, params = parse_params(spec, file)
     return seed, params, _route_arg(route, seed, file), pool
@@ -72,14 +79,20 @@ def build_one(seed: int, params, route: tuple, name: str) -> Scenario:
     from .procedural import CREDITS, _kinds_kept, generate_roadmap
 
     roadmap = generate_roadmap(seed, params)
-    meta = {"kind": "procedural", "seed": int(seed), "params": params.as_dict(), "credits": CREDITS,
-            "blocks": dict(sorted(_kinds_kept(roadmap).items()))}
+    meta = {
+        "kind": "procedural",
+        "seed": int(seed),
+        "params": params.as_dict(),
+        "credits": CREDITS,
+        "blocks": dict(sorted(_kinds_kept(roadmap).items())),
+    }
     return build_city(roadmap, name=name, route=route, spawn=("auto",), metadata=meta)
 
 
 def map_key(seed: int, params, route: tuple) -> str:
-    return hashlib.sha256(json.dumps([int(seed), params.as_dict(), list(route)], sort_keys=True,
-                                     default=str).encode()).hexdigest()[:32]
+    return hashlib.sha256(
+        json.dumps([int(seed), params.as_dict(), list(route)], sort_keys=True, default=str).encode()
+    ).hexdigest()[:32]
 
 
 def tile(maps: list[Scenario], name: str) -> Scenario:
@@ -113,14 +126,28 @@ def tile(maps: list[Scenario], name: str) -> Scenario:
             sp = np.array(one.spawns[0], np.float64)
             sp[:2] += shift
             routes.append((wp, bool(one.route_closed), sp))
-    meta = {"kind": "procedural", "pool": len(maps), "seeds": [m.metadata.get("seed") for m in maps],
-            "credits": maps[0].metadata.get("credits", ""), "routes_per_map": [m.n_routes for m in maps],
-            "road_km": float(sum(m.metadata.get("road_km", 0.0) for m in maps))}
+    meta = {
+        "kind": "procedural",
+        "pool": len(maps),
+        "seeds": [m.metadata.get("seed") for m in maps],
+        "credits": maps[0].metadata.get("credits", ""),
+        "routes_per_map": [m.n_routes for m in maps],
+        "road_km": float(sum(m.metadata.get("road_km", 0.0) for m in maps)),
+    }
     first = routes[0]
-    return Scenario(name=name, walls=np.vstack(walls), vertices=np.vstack(verts),
-                    faces=np.vstack(faces).astype(np.int32), route=first[0], route_closed=first[1],
-                    spawns=first[2][None, :], metadata=meta, cell_m=maps[0].cell_m,
-                    way_pieces=np.vstack(pieces), more_routes=tuple(routes[1:]))
+    return Scenario(
+        name=name,
+        walls=np.vstack(walls),
+        vertices=np.vstack(verts),
+        faces=np.vstack(faces).astype(np.int32),
+        route=first[0],
+        route_closed=first[1],
+        spawns=first[2][None, :],
+        metadata=meta,
+        cell_m=maps[0].cell_m,
+        way_pieces=np.vstack(pieces),
+        more_routes=tuple(routes[1:]),
+    )
 
 
 def build_generated(spec: dict, file=None, name: str | None = None, load_map=None) -> Scenario:
@@ -129,11 +156,14 @@ def build_generated(spec: dict, file=None, name: str | None = None, load_map=Non
     seed, params, route, pool = map_spec(spec, file)
     load_map = load_map or build_one
     label = name or spec.get("name") or (f"procedural-{seed}" if pool == 1 else f"procedural-{seed}-pool{pool}")
+
     def route_of(map_seed):
         return (*route[:3], map_seed) if route[0] == "random" and route[3] is None else route
+
     maps = [load_map(seed + m, params, route_of(seed + m), f"procedural-{seed + m}") for m in range(pool)]
     if pool == 1:
         from dataclasses import replace
+
         return replace(maps[0], name=label)
     return tile(maps, label)
 

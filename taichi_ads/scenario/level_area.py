@@ -62,8 +62,9 @@ def _cleaned_in_tiles(polys: np.ndarray, clean_m: float, simplify_m: float, tile
 
     def tile(corner):
         tx, ty = corner
-        near = shapely.box(tx - TILE_MARGIN_M, ty - TILE_MARGIN_M, tx + tile_m + TILE_MARGIN_M,
-                           ty + tile_m + TILE_MARGIN_M)
+        near = shapely.box(
+            tx - TILE_MARGIN_M, ty - TILE_MARGIN_M, tx + tile_m + TILE_MARGIN_M, ty + tile_m + TILE_MARGIN_M
+        )
         idx = tree.query(near, predicate="intersects")
         if len(idx) == 0:
             return None
@@ -76,8 +77,13 @@ def _cleaned_in_tiles(polys: np.ndarray, clean_m: float, simplify_m: float, tile
     return shapely.union_all(pieces)
 
 
-def clean_area(polys, clean_m: float = CLEAN_M, simplify_m: float = SIMPLIFY_M,
-               min_hole_m2: float = MIN_HOLE_M2, tile_m: float = AREA_TILE_M):
+def clean_area(
+    polys,
+    clean_m: float = CLEAN_M,
+    simplify_m: float = SIMPLIFY_M,
+    min_hole_m2: float = MIN_HOLE_M2,
+    tile_m: float = AREA_TILE_M,
+):
     """mesh.drivable_area on ready-made footprints: union, close (seal notches) and open (trim
     slivers) by clean_m, simplify, drop tiny holes, orient rings with the road on the left."""
     polys = np.asarray(polys, dtype=object)

@@ -57,8 +57,7 @@ class RoadGraph:
 # ------------------------------------------------------------------ polylines
 
 
-def arc_points(center, radius_m: float, start_deg: float, end_deg: float,
-               max_sagitta_m: float = 0.05) -> np.ndarray:
+def arc_points(center, radius_m: float, start_deg: float, end_deg: float, max_sagitta_m: float = 0.05) -> np.ndarray:
     """(n, 2) points along a circular arc, counter-clockwise when end_deg > start_deg.
 
     The step keeps every chord within `max_sagitta_m` of the true circle, so walls stay smooth.
@@ -133,8 +132,7 @@ def spawn_from_route(route: np.ndarray) -> np.ndarray:
 
 def buffer_road(road: Road, quad_segs: int = 8) -> Polygon:
     """The road's footprint: flat caps at its ends, round joins so curves stay smooth."""
-    return road.line().buffer(road.width_m / 2.0, cap_style="flat", join_style="round",
-                              quad_segs=quad_segs)
+    return road.line().buffer(road.width_m / 2.0, cap_style="flat", join_style="round", quad_segs=quad_segs)
 
 
 def _polygons(geom) -> list[Polygon]:
@@ -145,8 +143,7 @@ def _polygons(geom) -> list[Polygon]:
     return [g for part in getattr(geom, "geoms", []) for g in _polygons(part)]
 
 
-def drivable_area(roads, clean_m: float = CLEAN_M, simplify_m: float = SIMPLIFY_M,
-                  min_hole_m2: float = MIN_HOLE_M2):
+def drivable_area(roads, clean_m: float = CLEAN_M, simplify_m: float = SIMPLIFY_M, min_hole_m2: float = MIN_HOLE_M2):
     """The union of the buffered roads, cleaned so no car can catch on a union artefact.
 
     A closing (grow then shrink by `clean_m`) seals hairline gaps between pieces and zero-width
@@ -209,9 +206,15 @@ def road_graph(roads, tol_m: float = 0.5) -> RoadGraph:
             hit = lines[a].intersection(lines[b])
             if hit.is_empty:
                 continue
-            pts = [hit] if isinstance(hit, Point) else [
-                Point(c) for g in getattr(hit, "geoms", [hit]) for c in
-                ([g.coords[0]] if isinstance(g, Point) else [g.coords[0], g.coords[-1]])]
+            pts = (
+                [hit]
+                if isinstance(hit, Point)
+                else [
+                    Point(c)
+                    for g in getattr(hit, "geoms", [hit])
+                    for c in ([g.coords[0]] if isinstance(g, Point) else [g.coords[0], g.coords[-1]])
+                ]
+            )
             for p in pts:
                 cuts[a].add(lines[a].project(p))
                 cuts[b].add(lines[b].project(p))
@@ -237,9 +240,17 @@ def road_graph(roads, tol_m: float = 0.5) -> RoadGraph:
 # ------------------------------------------------------------------ the whole scenario
 
 
-def build_scenario(name: str, roads, route_points, *, closed: bool, spacing_m: float = 10.0,
-                   spawns=None, metadata: dict | None = None,
-                   cell_m: float = DEFAULT_CELL_M) -> Scenario:
+def build_scenario(
+    name: str,
+    roads,
+    route_points,
+    *,
+    closed: bool,
+    spacing_m: float = 10.0,
+    spawns=None,
+    metadata: dict | None = None,
+    cell_m: float = DEFAULT_CELL_M,
+) -> Scenario:
     """A flat (single-height) scenario from roads and a route polyline along their centre-lines.
 
     spawns: (n, 4) x, y, z, heading_rad, or None for one pose at the route start.
@@ -256,11 +267,32 @@ def build_scenario(name: str, roads, route_points, *, closed: bool, spacing_m: f
     spawns = spawn_from_route(route) if spawns is None else np.asarray(spawns, dtype=np.float64)
     meta = dict(metadata or {})
     meta.setdefault("area_m2", float(area.area))
-    return Scenario(name=name, walls=walls, vertices=vertices, faces=faces, route=route,
-                    route_closed=bool(closed), spawns=spawns.reshape(-1, 4), metadata=meta,
-                    cell_m=cell_m)
+    return Scenario(
+        name=name,
+        walls=walls,
+        vertices=vertices,
+        faces=faces,
+        route=route,
+        route_closed=bool(closed),
+        spawns=spawns.reshape(-1, 4),
+        metadata=meta,
+        cell_m=cell_m,
+    )
 
 
-__all__ = ["Road", "RoadGraph", "arc_points", "fillet_corner", "polyline_length", "resample_route",
-           "spawn_from_route", "buffer_road", "drivable_area", "oriented_without_small_holes", "walls_from_area", "triangulate_area",
-           "road_graph", "build_scenario"]
+__all__ = [
+    "Road",
+    "RoadGraph",
+    "arc_points",
+    "fillet_corner",
+    "polyline_length",
+    "resample_route",
+    "spawn_from_route",
+    "buffer_road",
+    "drivable_area",
+    "oriented_without_small_holes",
+    "walls_from_area",
+    "triangulate_area",
+    "road_graph",
+    "build_scenario",
+]

@@ -90,8 +90,9 @@ def _pieces(index, w: int, area, z_of) -> list[tuple]:
             z = np.asarray(z_of(w, edges), dtype=np.float64)
             for m in range(len(edges) - 1):
                 zlo, zhi = min(z[m], z[m + 1]), max(z[m], z[m + 1])
-                out.append((*xy[m], *xy[m + 1], zlo - DZ_M, zhi + DZ_M, 0.5 * way.width_m,
-                            0.0 if inside[start] else one))
+                out.append(
+                    (*xy[m], *xy[m + 1], zlo - DZ_M, zhi + DZ_M, 0.5 * way.width_m, 0.0 if inside[start] else one)
+                )
             start = j
     return out
 
@@ -153,5 +154,4 @@ def wrong_way(pieces: np.ndarray, x: float, y: float, z: float, heading_rad: flo
     return bool(np.cos(heading_rad) * dx + np.sin(heading_rad) * dy < 0.0)
 
 
-__all__ = ["way_pieces", "junction_area", "piece_under", "wrong_way", "COLUMNS", "PIECE_M", "DZ_M",
-           "JUNCTION_MARGIN_M"]
+__all__ = ["way_pieces", "junction_area", "piece_under", "wrong_way", "COLUMNS", "PIECE_M", "DZ_M", "JUNCTION_MARGIN_M"]

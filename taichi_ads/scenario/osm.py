@@ -30,11 +30,24 @@ from taichi_ads.errors import ScenarioError
 from taichi_ads.scenario.roads import Building, RoadMap, Way
 from taichi_ads.scenario.speed_limits import parse_maxspeed
 
-DRIVABLE_CLASSES = frozenset({
-    "motorway", "trunk", "primary", "secondary", "tertiary", "unclassified", "residential",
-    "living_street", "service",
-    "motorway_link", "trunk_link", "primary_link", "secondary_link", "tertiary_link",
-})
+DRIVABLE_CLASSES = frozenset(
+    {
+        "motorway",
+        "trunk",
+        "primary",
+        "secondary",
+        "tertiary",
+        "unclassified",
+        "residential",
+        "living_street",
+        "service",
+        "motorway_link",
+        "trunk_link",
+        "primary_link",
+        "secondary_link",
+        "tertiary_link",
+    }
+)
 
 LANE_WIDTH_M = 3.5  # width of one lane when a way has a lanes count [m]
 
@@ -72,33 +85,38 @@ _RawWay = tuple[int, dict, np.ndarray, np.ndarray, np.ndarray]
 
 # --- projection -------------------------------------------------------------------------------
 
+
 @functools.lru_cache(maxsize=32)
 def _transformer(origin_lat: float, origin_lon: float) -> pyproj.Transformer:
     tmerc = pyproj.CRS.from_proj4(
-        f"+proj=tmerc +lat_0={origin_lat!r} +lon_0={origin_lon!r} +k=1 +x_0=0 +y_0=0 "
-        "+ellps=WGS84 +units=m +no_defs")
+        f"+proj=tmerc +lat_0={origin_lat!r} +lon_0={origin_lon!r} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m +no_defs"
+    )
     return pyproj.Transformer.from_crs("EPSG:4326", tmerc, always_xy=True)
 
 
 def project(lat, lon, origin_lat: float, origin_lon: float) -> tuple[np.ndarray, np.ndarray]:
     """Degrees to east, north metres in the transverse Mercator frame about the origin (WGS84)."""
     x, y = _transformer(float(origin_lat), float(origin_lon)).transform(
-        np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64))
+        np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
+    )
     return np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
 
 
 def unproject(x, y, origin_lat: float, origin_lon: float) -> tuple[np.ndarray, np.ndarray]:
     """East, north metres about the origin back to (lat, lon) degrees: the inverse of `project`."""
     lon, lat = _transformer(float(origin_lat), float(origin_lon)).transform(
-        np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), direction="INVERSE")
+        np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64), direction="INVERSE"
+    )
     return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
 
 
 # --- tag rules --------------------------------------------------------------------------------
 
 _METRES = re.compile(r"^(\d+(?:[.,]\d+)?|[.,]\d+)\s*(?:m|metres?|meters?)?$")
-_FEET = re.compile(r"^(?:(\d+(?:\.\d+)?)\s*(?:'|ft|feet|foot))?"
-                   r"\s*(?:(\d+(?:\.\d+)?)\s*(?:\"|in|inch|inches))?$")
+_FEET = re.compile(
+    r"^(?:(\d+(?:\.\d+)?)\s*(?:'|ft|feet|foot))?"
+    r"\s*(?:(\d+(?:\.\d+)?)\s*(?:\"|in|inch|inches))?$"
+)
 
 
 def parse_length_m(text: str | None) -> float | None:
@@ -186,6 +204,7 @@ def building_height(tags: dict) -> tuple[float, str]:
 
 # --- reading files ----------------------------------------------------------------------------
 
+
 def _file_kind(path: Path) -> tuple[str, str]:
     """(format, compression) from the name, e.g. ("xml", ".gz"); ScenarioError when unsupported."""
     suffixes = [s.lower() for s in path.suffixes]
@@ -193,8 +212,9 @@ def _file_kind(path: Path) -> tuple[str, str]:
     fmt = _FORMATS.get(suffixes[-1] if suffixes else "")
     if fmt is None or (fmt == "pbf" and comp):
         raise ScenarioError(
-            f"unsupported file type '{''.join(path.suffixes) or path.name}': expected one of "
-            + ", ".join(SUFFIXES), file=str(path))
+            f"unsupported file type '{''.join(path.suffixes) or path.name}': expected one of " + ", ".join(SUFFIXES),
+            file=str(path),
+        )
     return fmt, comp
 
 
@@ -230,8 +250,10 @@ def _without_duplicate_ways(raw: list, path: Path) -> list:
         content = (tuple(refs.tolist()), tuple(sorted(tags.items())))
         if way_id in by_id:
             if by_id[way_id] != content:
-                raise ScenarioError(f"way {way_id} appears twice with different nodes or tags; an extract holds "
-                                    "each way once", file=str(path))
+                raise ScenarioError(
+                    f"way {way_id} appears twice with different nodes or tags; an extract holds each way once",
+                    file=str(path),
+                )
             copies += 1
             continue
         by_id[way_id] = content
@@ -278,18 +300,25 @@ class _NodeLog:
         if len(clash):
             i, j = int(first[clash[0]]), int(second[clash[0]])
             what = "positions" if (rows[i, :2] != rows[j, :2]).any() else "tags"
-            raise ScenarioError(f"node {int(ids[i])} appears twice with different {what} ({describe(i)} and "
-                                f"{describe(j)}); an extract holds each node once", file=str(path))
-        print(f"taichi-ads: warning: {path}: {int(same.sum())} duplicate node(s) left out (exact copies)",
-              file=sys.stderr)
+            raise ScenarioError(
+                f"node {int(ids[i])} appears twice with different {what} ({describe(i)} and "
+                f"{describe(j)}); an extract holds each node once",
+                file=str(path),
+            )
+        print(
+            f"taichi-ads: warning: {path}: {int(same.sum())} duplicate node(s) left out (exact copies)", file=sys.stderr
+        )
 
 
 _NO_COORDINATE = 2**31 - 1  # libosmium's x of a location never set (a node missing from the file)
 
 
 def _off_the_globe(node_id: int, lat: float, lon: float, where) -> None:
-    raise ScenarioError(f"node {node_id} lies off the globe (lat {lat:.7g}, lon {lon:.7g}); latitudes run "
-                        "from -90 to 90 degrees, longitudes from -180 to 180", file=str(where))
+    raise ScenarioError(
+        f"node {node_id} lies off the globe (lat {lat:.7g}, lon {lon:.7g}); latitudes run "
+        "from -90 to 90 degrees, longitudes from -180 to 180",
+        file=str(where),
+    )
 
 
 def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
@@ -304,8 +333,9 @@ def _read_osmium(path: Path, fmt: str, comp: str, classes: frozenset):
             source = osmium.io.File(str(path), "pbf" if fmt == "pbf" else "osm" + comp)
         fp = osmium.FileProcessor(source, osmium.osm.NODE | osmium.osm.WAY | osmium.osm.RELATION).with_locations()
         box = fp.header.box()
-        bounds = ((box.bottom_left.lat, box.bottom_left.lon, box.top_right.lat, box.top_right.lon)
-                  if box.valid() else None)
+        bounds = (
+            (box.bottom_left.lat, box.bottom_left.lon, box.top_right.lat, box.top_right.lon) if box.valid() else None
+        )
         restrictions: list[tuple] = []
         for obj in fp:
             if obj.is_node():  # nodes feed the location cache, and the duplicate check
@@ -350,8 +380,7 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
         raise ScenarioError("malformed Overpass JSON: no 'elements' list", file=where)
     remark = doc.get("remark")
     if isinstance(remark, str) and "error" in remark.lower():  # e.g. a timeout: the data is partial
-        raise ScenarioError(f"Overpass reported an error, the extract is incomplete: {remark}",
-                            file=where)
+        raise ScenarioError(f"Overpass reported an error, the extract is incomplete: {remark}", file=where)
     coords: dict[int, tuple[float, float]] = {}
     nodes = _NodeLog()
     way_elements, restrictions = [], []
@@ -361,15 +390,25 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
             if kind == "node" and "lat" in el:
                 coords[int(el["id"])] = (float(el["lat"]), float(el["lon"]))
                 bits = np.array(coords[int(el["id"])]).view(np.int64)
-                nodes.add(int(el["id"]), int(bits[1]), int(bits[0]),
-                          [(str(a), str(b)) for a, b in (el.get("tags") or {}).items()])
+                nodes.add(
+                    int(el["id"]),
+                    int(bits[1]),
+                    int(bits[0]),
+                    [(str(a), str(b)) for a, b in (el.get("tags") or {}).items()],
+                )
                 if not (-90.0 <= coords[int(el["id"])][0] <= 90.0 and -180.0 <= coords[int(el["id"])][1] <= 180.0):
                     _off_the_globe(int(el["id"]), *coords[int(el["id"])], where)
             elif kind == "way":
                 way_elements.append((k, el))
             elif kind == "relation":
-                members = [({"node": "n", "way": "w", "relation": "r"}.get(m.get("type"), "?"), int(m["ref"]),
-                            str(m.get("role", ""))) for m in el.get("members") or []]
+                members = [
+                    (
+                        {"node": "n", "way": "w", "relation": "r"}.get(m.get("type"), "?"),
+                        int(m["ref"]),
+                        str(m.get("role", "")),
+                    )
+                    for m in el.get("members") or []
+                ]
                 found = turn_restriction({str(a): str(b) for a, b in (el.get("tags") or {}).items()}, members)
                 if found:
                     restrictions.append(found)
@@ -405,6 +444,7 @@ def _read_overpass_json(path: Path, comp: str, classes: frozenset):
 
 # --- the road map -----------------------------------------------------------------------------
 
+
 def turn_restriction(tags: dict, members: list[tuple[str, int, str]]) -> tuple | None:
     """(kind, from way id, via node id, to way id) of a `type=restriction` relation (kind e.g.
     no_left_turn, only_straight_on; `restriction:motorcar` counts too), or None: not one, or one whose
@@ -436,11 +476,13 @@ def _check_box(bbox, path: Path) -> tuple[float, float, float, float] | None:
     try:
         s, w, n, e = (float(v) for v in bbox)
     except (TypeError, ValueError):
-        raise ScenarioError(f"bbox must be (south, west, north, east) degrees, got {bbox!r}",
-                            file=str(path), key="bbox") from None
+        raise ScenarioError(
+            f"bbox must be (south, west, north, east) degrees, got {bbox!r}", file=str(path), key="bbox"
+        ) from None
     if not (-90 <= s < n <= 90 and -180 <= w < e <= 180):
-        raise ScenarioError(f"bbox (south, west, north, east) = {bbox!r} is empty or off the globe",
-                            file=str(path), key="bbox")
+        raise ScenarioError(
+            f"bbox (south, west, north, east) = {bbox!r} is empty or off the globe", file=str(path), key="bbox"
+        )
     return s, w, n, e
 
 
@@ -450,8 +492,9 @@ def _check_origin(origin, path: Path) -> tuple[float, float] | None:
     try:
         lat, lon = (float(v) for v in origin)
     except (TypeError, ValueError):
-        raise ScenarioError(f"origin must be (lat, lon) degrees, got {origin!r}",
-                            file=str(path), key="origin") from None
+        raise ScenarioError(
+            f"origin must be (lat, lon) degrees, got {origin!r}", file=str(path), key="origin"
+        ) from None
     if not (-90 < lat < 90 and -180 <= lon <= 180):
         raise ScenarioError(f"origin {origin!r} is off the globe", file=str(path), key="origin")
     return lat, lon
@@ -476,8 +519,9 @@ def read_osm(path, classes: Iterable[str] = DRIVABLE_CLASSES, bbox=None, origin=
         classes = [classes]
     classes = frozenset(classes)
     if not classes or not all(isinstance(c, str) for c in classes):
-        raise ScenarioError(f"classes must be highway names, got {sorted(map(repr, classes))}",
-                            file=str(path), key="classes")
+        raise ScenarioError(
+            f"classes must be highway names, got {sorted(map(repr, classes))}", file=str(path), key="classes"
+        )
     bbox = _check_box(bbox, path)
     origin = _check_origin(origin, path)
     fmt, comp = _file_kind(path)
@@ -529,29 +573,47 @@ def read_osm(path, classes: Iterable[str] = DRIVABLE_CLASSES, bbox=None, origin=
 
     # One projection call for every node, then split back per way.
     items = roads + houses
-    x, y = project(np.concatenate([it[3] for it in items]), np.concatenate([it[4] for it in items]),
-                   *origin)
+    x, y = project(np.concatenate([it[3] for it in items]), np.concatenate([it[4] for it in items]), *origin)
     xy_all = np.stack([x, y], axis=1)
     splits = np.cumsum([len(it[2]) for it in items])[:-1]
     xys = np.split(xy_all, splits)
 
     ways = []
-    for (way_id, tags, refs, _, _), xy in zip(roads, xys[:len(roads)]):
+    for (way_id, tags, refs, _, _), xy in zip(roads, xys[: len(roads)]):
         highway = tags["highway"]
         oneway, backwards = way_oneway(tags, highway)
         if backwards:
             refs, xy = refs[::-1], xy[::-1]
         width, rule = way_width(tags, highway, oneway)
         layer, bridge, tunnel = way_layer(tags)
-        ways.append(Way(id=int(way_id), name=tags.get("name") or tags.get("ref") or "",
-                        highway=highway, node_ids=np.ascontiguousarray(refs),
-                        xy=np.ascontiguousarray(xy), width_m=float(width), width_rule=rule,
-                        layer=layer, bridge=bridge, tunnel=tunnel, oneway=oneway,
-                        maxspeed_mps=parse_maxspeed(tags.get("maxspeed"))))
+        ways.append(
+            Way(
+                id=int(way_id),
+                name=tags.get("name") or tags.get("ref") or "",
+                highway=highway,
+                node_ids=np.ascontiguousarray(refs),
+                xy=np.ascontiguousarray(xy),
+                width_m=float(width),
+                width_rule=rule,
+                layer=layer,
+                bridge=bridge,
+                tunnel=tunnel,
+                oneway=oneway,
+                maxspeed_mps=parse_maxspeed(tags.get("maxspeed")),
+            )
+        )
     buildings = []
-    for (way_id, tags, _, _, _), xy in zip(houses, xys[len(roads):]):
+    for (way_id, tags, _, _, _), xy in zip(houses, xys[len(roads) :]):
         height, rule = building_height(tags)
-        buildings.append(Building(id=int(way_id), xy=np.ascontiguousarray(xy),
-                                  height_m=float(height), height_rule=rule))
-    return RoadMap(source=str(path), origin_lat=float(origin[0]), origin_lon=float(origin[1]),
-                   ways=ways, buildings=buildings, bounds_latlon=bounds, restrictions=restrictions)
+        buildings.append(
+            Building(id=int(way_id), xy=np.ascontiguousarray(xy), height_m=float(height), height_rule=rule)
+        )
+    return RoadMap(
+        source=str(path),
+        origin_lat=float(origin[0]),
+        origin_lon=float(origin[1]),
+        ways=ways,
+        buildings=buildings,
+        bounds_latlon=bounds,
+        restrictions=restrictions,
+    )

@@ -36,8 +36,15 @@ from .core import Scenario
 from .roads import RoadMap, Way
 
 BLOCK_KINDS = ("straight", "curve", "t_junction", "x_junction", "roundabout", "divided", "bridge")
-DEFAULT_MIX = (("straight", 3.0), ("curve", 2.0), ("t_junction", 2.0), ("x_junction", 1.0),
-               ("roundabout", 1.0), ("divided", 1.0), ("bridge", 1.0))
+DEFAULT_MIX = (
+    ("straight", 3.0),
+    ("curve", 2.0),
+    ("t_junction", 2.0),
+    ("x_junction", 1.0),
+    ("roundabout", 1.0),
+    ("divided", 1.0),
+    ("bridge", 1.0),
+)
 HIGHWAY_OF_LANES = {1: "residential", 2: "secondary", 3: "primary"}  # lanes per direction -> class
 CREDITS = "taichi-ads procedural map (no map data)"
 
@@ -91,13 +98,19 @@ class ProceduralParams:
     """How a generated map is grown; every range is inclusive."""
 
     blocks: int = option(8, "blocks chained after the first straight (1-40)", lo=1, hi=40)
-    mix: tuple = option(DEFAULT_MIX, "relative weight of each block kind, each >= 0 and one above 0 "
-                        f"(kinds: {', '.join(BLOCK_KINDS)}; a kind left out weighs 0)", lo=0.0, hi=1e6)
+    mix: tuple = option(
+        DEFAULT_MIX,
+        "relative weight of each block kind, each >= 0 and one above 0 "
+        f"(kinds: {', '.join(BLOCK_KINDS)}; a kind left out weighs 0)",
+        lo=0.0,
+        hi=1e6,
+    )
     lanes: tuple = option((1, 2), "fewest and most lanes per direction (1-3)", lo=1, hi=3)
     lane_width_m: float = option(3.5, "width of one lane [m] (2.5-5)", lo=2.5, hi=5.0)
     curve_radius_m: tuple = _pair(10.0, 200.0, "smallest and largest curve radius, on the centre line [m] (10-200)")
-    junction_angle_deg: tuple = _pair(60.0, 120.0, "smallest and largest angle between a junction's side road "
-                                      "and its through road [deg] (60-120)")
+    junction_angle_deg: tuple = _pair(
+        60.0, 120.0, "smallest and largest angle between a junction's side road and its through road [deg] (60-120)"
+    )
 
     def __post_init__(self):
         """Ranges checked once here, so a map is only ever grown from valid parameters; keys are
@@ -154,9 +167,14 @@ class ProceduralParams:
 
     def as_dict(self) -> dict:
         """The parameters as a scenario file writes them (JSON-able, for metadata)."""
-        return {"blocks": self.blocks, "mix": dict(self.mix), "lanes": list(self.lanes),
-                "lane_width_m": self.lane_width_m, "curve_radius_m": list(self.curve_radius_m),
-                "junction_angle_deg": list(self.junction_angle_deg)}
+        return {
+            "blocks": self.blocks,
+            "mix": dict(self.mix),
+            "lanes": list(self.lanes),
+            "lane_width_m": self.lane_width_m,
+            "curve_radius_m": list(self.curve_radius_m),
+            "junction_angle_deg": list(self.junction_angle_deg),
+        }
 
 
 # ---------------------------------------------------------------- geometry
@@ -341,16 +359,20 @@ class _Net:
             way = LineString(self.ways[w].xy)
             for line in lines:
                 met = shapely.get_coordinates(shapely.intersection(line, way))
-                if len(met) and (not len(ends) or
-                                 np.min(np.linalg.norm(met[:, None] - ends[None], axis=2), axis=1).max() > 0.01):
+                if len(met) and (
+                    not len(ends) or np.min(np.linalg.norm(met[:, None] - ends[None], axis=2), axis=1).max() > 0.01
+                ):
                     return False
         return True
 
     def claim(self, s: _Socket):
         """The room a socket keeps ahead of it, so a connector or block can still leave it."""
         a = s.xy + 0.5 * _unit(s.heading_rad)  # clear of the way ending at the socket
-        return shapely.buffer(LineString([a, s.xy + CLAIM_M * _unit(s.heading_rad)]),
-                              self.half_m(s.lanes, False) + MARGIN_M, cap_style="flat")
+        return shapely.buffer(
+            LineString([a, s.xy + CLAIM_M * _unit(s.heading_rad)]),
+            self.half_m(s.lanes, False) + MARGIN_M,
+            cap_style="flat",
+        )
 
     def grown(self, drafts) -> object:
         return shapely.union_all([self.footprint(d, MARGIN_M) for d in drafts])
@@ -363,8 +385,9 @@ def _straight(net: _Net, s: _Socket, k: int) -> _Block:
     rng, n = net.rng, net.lanes()
     end = s.xy + rng.uniform(*STRAIGHT_M) * _unit(s.heading_rad)
     e = net.node()
-    return _Block([_Draft(f"Block {k} straight", [s.node, e], np.array([s.xy, end]), n)],
-                  [_Socket(e, end, s.heading_rad, n)])
+    return _Block(
+        [_Draft(f"Block {k} straight", [s.node, e], np.array([s.xy, end]), n)], [_Socket(e, end, s.heading_rad, n)]
+    )
 
 
 def _curve(net: _Net, s: _Socket, k: int) -> _Block:
@@ -388,8 +411,9 @@ def _junction(net: _Net, s: _Socket, k: int, kind: str, sides) -> _Block:
     angles = [math.radians(rng.uniform(*net.p.junction_angle_deg)) for _ in sides]
     lanes = [net.lanes(cap=n) for _ in sides]
     behind = net.half_m(max(n, s.lanes), False)  # the wider of the road behind and the through road
-    reach = max(net.half_m(m, False) / math.sin(a) + behind * abs(math.cos(a) / math.sin(a))
-                for a, m in zip(angles, lanes))
+    reach = max(
+        net.half_m(m, False) / math.sin(a) + behind * abs(math.cos(a) / math.sin(a)) for a, m in zip(angles, lanes)
+    )
     centre = s.xy + max(rng.uniform(*APPROACH_M), reach + MARGIN_M) * _unit(h)
     j = net.node()
     drafts = [_Draft(f"Block {k} {kind}", [s.node, j], np.array([s.xy, centre]), n)]
@@ -431,8 +455,9 @@ def _roundabout(net: _Net, s: _Socket, k: int) -> _Block:
         pts = c + radius * np.stack([np.cos(a), np.sin(a)], 1)
         pts[0], pts[-1] = at[i], at[(i + 1) % m]
         inner = [net.node() for _ in range(len(pts) - 2)]
-        drafts.append(_Draft(f"Block {k} roundabout ring", [ids[i], *inner, ids[(i + 1) % m]], pts, n_ring,
-                             oneway=True))
+        drafts.append(
+            _Draft(f"Block {k} roundabout ring", [ids[i], *inner, ids[(i + 1) % m]], pts, n_ring, oneway=True)
+        )
     for i in range(1, m):
         end, e = at[i] + rng.uniform(*ARM_M) * _unit(phi[i]), net.node()
         drafts.append(_Draft(f"Block {k} roundabout arm", [ids[i], e], np.array([at[i], end]), n_arm))
@@ -449,16 +474,20 @@ def _divided(net: _Net, s: _Socket, k: int) -> _Block:
     taper, mid = rng.uniform(*TAPER_M), rng.uniform(*DIVIDED_M)
     length = 2 * taper + mid
     t = np.linspace(0.0, length, int(math.ceil(length / STEP_M)) + 1)
-    f = np.where(t < taper, 0.5 * (1 - np.cos(np.pi * t / taper)),
-                 np.where(t > taper + mid, 0.5 * (1 - np.cos(np.pi * (length - t) / taper)), 1.0))
+    f = np.where(
+        t < taper,
+        0.5 * (1 - np.cos(np.pi * t / taper)),
+        np.where(t > taper + mid, 0.5 * (1 - np.cos(np.pi * (length - t) / taper)), 1.0),
+    )
     base = s.xy + t[:, None] * _unit(h)
     off = (0.5 * gap * f)[:, None] * _unit(h + math.pi / 2)
     right, left = base - off, base + off
     right[0] = left[0] = s.xy
     e = net.node()
-    drafts = [_Draft(f"Block {k} divided", [s.node, *[net.node() for _ in t[2:]], e], right, n_cw, oneway=True),
-              _Draft(f"Block {k} divided", [e, *[net.node() for _ in t[2:]], s.node], left[::-1], n_cw,
-                     oneway=True)]
+    drafts = [
+        _Draft(f"Block {k} divided", [s.node, *[net.node() for _ in t[2:]], e], right, n_cw, oneway=True),
+        _Draft(f"Block {k} divided", [e, *[net.node() for _ in t[2:]], s.node], left[::-1], n_cw, oneway=True),
+    ]
     n = net.lanes()
     end, o = base[-1] + rng.uniform(*STUB_M) * _unit(h), net.node()
     drafts.append(_Draft(f"Block {k} divided", [e, o], np.array([base[-1], end]), n))
@@ -480,16 +509,24 @@ def _bridge(net: _Net, s: _Socket, k: int) -> _Block:
     ua = crossing - rng.uniform(*UNDER_M) * _unit(under_h)
     ub = crossing + rng.uniform(*UNDER_M) * _unit(under_h)
     ja, jb = net.node(), net.node()
-    drafts = [_Draft(f"Block {k} bridge", [s.node, i0], np.array([s.xy, b0]), n),
-              _Draft(f"Block {k} bridge deck", [i0, i1], np.array([b0, b1]), n, layer=1, bridge=True),
-              _Draft(f"Block {k} bridge", [i1, i2], np.array([b1, p2]), n),
-              _Draft(f"Block {k} bridge under-road", [ja, jb], np.array([ua, ub]), nu)]
-    return _Block(drafts, [_Socket(i2, p2, h, n), _Socket(ja, ua, under_h + math.pi, nu),
-                           _Socket(jb, ub, under_h, nu)])
+    drafts = [
+        _Draft(f"Block {k} bridge", [s.node, i0], np.array([s.xy, b0]), n),
+        _Draft(f"Block {k} bridge deck", [i0, i1], np.array([b0, b1]), n, layer=1, bridge=True),
+        _Draft(f"Block {k} bridge", [i1, i2], np.array([b1, p2]), n),
+        _Draft(f"Block {k} bridge under-road", [ja, jb], np.array([ua, ub]), nu),
+    ]
+    return _Block(drafts, [_Socket(i2, p2, h, n), _Socket(ja, ua, under_h + math.pi, nu), _Socket(jb, ub, under_h, nu)])
 
 
-BUILDERS = {"straight": _straight, "curve": _curve, "t_junction": _t_junction, "x_junction": _x_junction,
-            "roundabout": _roundabout, "divided": _divided, "bridge": _bridge}
+BUILDERS = {
+    "straight": _straight,
+    "curve": _curve,
+    "t_junction": _t_junction,
+    "x_junction": _x_junction,
+    "roundabout": _roundabout,
+    "divided": _divided,
+    "bridge": _bridge,
+}
 assert tuple(BUILDERS) == BLOCK_KINDS
 
 
@@ -519,12 +556,14 @@ def _grow(net: _Net) -> None:
             grown = net.grown(block.drafts)
             others = [net.claim(o) for o in net.sockets if o is not s]
             new = [net.claim(o) for o in block.sockets]
-            if (net.clear(grown, net.own(s.node, half + MARGIN_M + 1.0), lines, [s.xy])
-                    and not any(shapely.intersects(grown, others))
-                    and all(net.clear(c, {}) and not any(shapely.intersects(c, others)) for c in new)):
+            if (
+                net.clear(grown, net.own(s.node, half + MARGIN_M + 1.0), lines, [s.xy])
+                and not any(shapely.intersects(grown, others))
+                and all(net.clear(c, {}) and not any(shapely.intersects(c, others)) for c in new)
+            ):
                 net.ways += block.drafts
                 net.changed()
-                net.sockets[i:i + 1] = []
+                net.sockets[i : i + 1] = []
                 net.sockets += block.sockets
                 break
 
@@ -542,8 +581,16 @@ def _candidates(q0: np.ndarray, q1: np.ndarray) -> list[tuple[float, int, float,
     ok = np.isfinite(length) & (length <= CONNECTOR_MAX_M) & (turns <= math.radians(CONNECTOR_MAX_TURN_DEG))
     r, row, word = np.nonzero(ok)
     order = np.lexsort((word, r, row, length[r, row, word]))[:CHECKS]
-    return [(float(length[r[k], row[k], word[k]]), int(row[k]), CONNECTOR_RADII_M[r[k]], int(word[k]),
-             seg[r[k], row[k], word[k]]) for k in order.tolist()]
+    return [
+        (
+            float(length[r[k], row[k], word[k]]),
+            int(row[k]),
+            CONNECTOR_RADII_M[r[k]],
+            int(word[k]),
+            seg[r[k], row[k], word[k]],
+        )
+        for k in order.tolist()
+    ]
 
 
 def _connector_line(a: np.ndarray, ha: float, b: np.ndarray, hb: float, lead_b: float, radius, word, seg):
@@ -562,7 +609,7 @@ def _best_connector(net: _Net, cands: list, make) -> tuple | None:
     lanes, payload) or None is simple and keeps clear of the roads (apart from its own ways within
     their discs); drawn and bulk-queried BATCH at a time, at most CHECKS."""
     for lo in range(0, min(len(cands), CHECKS), BATCH):
-        tries = [t for t in map(make, cands[lo:min(lo + BATCH, CHECKS)]) if t is not None and len(t[0]) >= 2]
+        tries = [t for t in map(make, cands[lo : min(lo + BATCH, CHECKS)]) if t is not None and len(t[0]) >= 2]
         if not tries:
             continue
         lines = np.array([LineString(t[0]) for t in tries], dtype=object)
@@ -575,8 +622,9 @@ def _best_connector(net: _Net, cands: list, make) -> tuple | None:
         for r, t in enumerate(tries):
             if not hit.get(r, set()) <= set(t[1]) or not lines[r].is_simple:
                 continue
-            if net.clear(shapely.buffer(lines[r], half[r] + MARGIN_M, cap_style="flat"), t[1], [lines[r]],
-                         t[0][[0, -1]]):
+            if net.clear(
+                shapely.buffer(lines[r], half[r] + MARGIN_M, cap_style="flat"), t[1], [lines[r]], t[0][[0, -1]]
+            ):
                 return t
     return None
 
@@ -671,8 +719,10 @@ def _split(net: _Net, w: int, s: float, p: np.ndarray) -> int:
         ids = list(d.node_ids[:k]) + [node] + list(d.node_ids[k:])
         xy = np.vstack([d.xy[:k], p[None], d.xy[k:]])
     name = d.name if d.name.endswith(SPLIT) else d.name + SPLIT
-    net.ways[w:w + 1] = [dataclasses.replace(d, name=name, node_ids=ids[:k + 1], xy=xy[:k + 1]),
-                         dataclasses.replace(d, name=name, node_ids=ids[k:], xy=xy[k:])]
+    net.ways[w : w + 1] = [
+        dataclasses.replace(d, name=name, node_ids=ids[: k + 1], xy=xy[: k + 1]),
+        dataclasses.replace(d, name=name, node_ids=ids[k:], xy=xy[k:]),
+    ]
     net.changed()
     return node
 
@@ -769,10 +819,21 @@ def _roadmap(net: _Net, seed: int) -> RoadMap:
     ways = []
     for w, d in enumerate(net.ways):
         nodes = np.array([ids.setdefault(n, len(ids) + 1) for n in d.node_ids], dtype=np.int64)
-        ways.append(Way(id=w + 1, name=d.name, highway=HIGHWAY_OF_LANES[d.lanes], node_ids=nodes,
-                        xy=np.asarray(d.xy, dtype=np.float64).copy(),
-                        width_m=2.0 * net.half_m(d.lanes, d.oneway), width_rule="lanes", layer=d.layer,
-                        bridge=d.bridge, tunnel=False, oneway=d.oneway))
+        ways.append(
+            Way(
+                id=w + 1,
+                name=d.name,
+                highway=HIGHWAY_OF_LANES[d.lanes],
+                node_ids=nodes,
+                xy=np.asarray(d.xy, dtype=np.float64).copy(),
+                width_m=2.0 * net.half_m(d.lanes, d.oneway),
+                width_rule="lanes",
+                layer=d.layer,
+                bridge=d.bridge,
+                tunnel=False,
+                oneway=d.oneway,
+            )
+        )
     return RoadMap(source=f"procedural:{seed}", origin_lat=0.0, origin_lon=0.0, ways=ways)
 
 
@@ -795,20 +856,32 @@ def generate_roadmap(seed: int, params: ProceduralParams = ProceduralParams()) -
         _trim(net)
         if net.ways:
             return _roadmap(net, int(seed))
-    raise ScenarioError(f"seed {seed} grew no closed road network in {ATTEMPTS} attempts; try another seed "
-                        f"or another mix", key="scenario.seed")
+    raise ScenarioError(
+        f"seed {seed} grew no closed road network in {ATTEMPTS} attempts; try another seed or another mix",
+        key="scenario.seed",
+    )
 
 
-def build_procedural(seed: int, params: ProceduralParams = ProceduralParams(), name: str | None = None, *,
-                     length_m: float | None = None) -> Scenario:
+def build_procedural(
+    seed: int, params: ProceduralParams = ProceduralParams(), name: str | None = None, *, length_m: float | None = None
+) -> Scenario:
     """The 2.5D scenario of a generated map: an explored route (of about length_m, default the
     explorer's) and the auto spawn; metadata says how it was generated."""
     roadmap = generate_roadmap(seed, params)
-    meta = {"kind": "procedural", "seed": int(seed), "params": params.as_dict(), "credits": CREDITS,
-            "blocks": dict(sorted(_kinds_kept(roadmap).items()))}
-    return build_city(roadmap, name=name or f"procedural-{seed}",
-                      route=("explore",) if length_m is None else ("explore", float(length_m)),
-                      spawn=("auto",), metadata=meta)
+    meta = {
+        "kind": "procedural",
+        "seed": int(seed),
+        "params": params.as_dict(),
+        "credits": CREDITS,
+        "blocks": dict(sorted(_kinds_kept(roadmap).items())),
+    }
+    return build_city(
+        roadmap,
+        name=name or f"procedural-{seed}",
+        route=("explore",) if length_m is None else ("explore", float(length_m)),
+        spawn=("auto",),
+        metadata=meta,
+    )
 
 
 def _kinds_kept(roadmap: RoadMap) -> dict:
@@ -863,5 +936,12 @@ def parse_params(spec: dict, file: str | None = None) -> tuple[int, ProceduralPa
         raise ScenarioError(e.message, file=file, key=e.key) from None
 
 
-__all__ = ["ProceduralParams", "generate_roadmap", "build_procedural", "parse_params", "BLOCK_KINDS",
-           "DEFAULT_MIX", "CREDITS"]
+__all__ = [
+    "ProceduralParams",
+    "generate_roadmap",
+    "build_procedural",
+    "parse_params",
+    "BLOCK_KINDS",
+    "DEFAULT_MIX",
+    "CREDITS",
+]

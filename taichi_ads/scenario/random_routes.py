@@ -68,9 +68,18 @@ def breaks_restriction(path: list, g: nx.Graph, index: WayIndex, banned: set, on
     return False
 
 
-def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spacing_m: float = 10.0, *,
-                  z_of=_flat, index: WayIndex | None = None, graph: nx.Graph | None = None,
-                  accept=None) -> list[Route]:
+def random_routes(
+    roadmap: RoadMap,
+    count: int,
+    length_m: float,
+    seed: int,
+    spacing_m: float = 10.0,
+    *,
+    z_of=_flat,
+    index: WayIndex | None = None,
+    graph: nx.Graph | None = None,
+    accept=None,
+) -> list[Route]:
     """`count` open routes of about length_m (less START_IN_M, and DEAD_END_TRIM_M where one starts at
     a dead end), drawn from `seed`; accept: (Route, least clearance [m]) -> bool, the route check.
 
@@ -81,8 +90,9 @@ def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spac
     dg = strongly_connected_core(g)
     nodes = sorted(dg.nodes)
     if len(nodes) < 2:
-        raise ScenarioError("no two places on the map are joined both ways by roads", file=roadmap.source,
-                            key="route.random")
+        raise ScenarioError(
+            "no two places on the map are joined both ways by roads", file=roadmap.source, key="route.random"
+        )
     rng = np.random.default_rng(seed)
     banned = {(f, v, to) for kind, f, v, to in roadmap.restrictions if kind.startswith("no_")}
     only = {(f, v): to for kind, f, v, to in roadmap.restrictions if kind.startswith("only_")}
@@ -93,9 +103,12 @@ def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spac
         origin = nodes[int(rng.integers(len(nodes)))]
         dist, paths = nx.single_source_dijkstra(dg, origin, cutoff=length_m, weight="length")
         # the route ends length_m along its drive: inside an edge leaving a node reached sooner
-        ends = [(u, v) for u in sorted(dist) for v in sorted(dg.successors(u))
-                if dist[u] < length_m <= dist[u] + dg.edges[u, v]["length"]
-                and (len(paths[u]) < 2 or v != paths[u][-2])]
+        ends = [
+            (u, v)
+            for u in sorted(dist)
+            for v in sorted(dg.successors(u))
+            if dist[u] < length_m <= dist[u] + dg.edges[u, v]["length"] and (len(paths[u]) < 2 or v != paths[u][-2])
+        ]
         if not ends:
             rejected["length"] += 1
             continue
@@ -126,9 +139,12 @@ def random_routes(roadmap: RoadMap, count: int, length_m: float, seed: int, spac
         out.append(rt)
     if len(out) < count:
         why = ", ".join(f"{n} {k}" for k, n in rejected.items() if n)
-        raise ScenarioError(f"found only {len(out)} of {count} drivable routes of {length_m:.0f} m in "
-                            f"{tries} draws (rejected: {why}); ask for fewer or shorter routes",
-                            file=roadmap.source, key="route.random")
+        raise ScenarioError(
+            f"found only {len(out)} of {count} drivable routes of {length_m:.0f} m in "
+            f"{tries} draws (rejected: {why}); ask for fewer or shorter routes",
+            file=roadmap.source,
+            key="route.random",
+        )
     return out
 
 

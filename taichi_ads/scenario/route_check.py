@@ -50,13 +50,18 @@ class Failure:
 
     def describe(self) -> str:
         unit = UNITS[self.check]
-        what = {"clearance": f"passes {self.worst:.2f} m from a wall (at least {self.limit:g} m)",
-                "grade": f"has a grade of {self.worst:.0f} % over {GRADE_SPAN_M:g} m (at most {self.limit:g} %)",
-                "level": (f"leaves the road surface: the nearest surface at its height is {self.worst:.1f} m "
-                          f"away in height (at most {self.limit:g} m)" if math.isfinite(self.worst)
-                          else "runs off the road surface"),
-                "turn": f"turns {self.worst:.0f} deg (at most {self.limit:g} {unit})",
-                "start": f"starts a car {self.worst:.2f} m from a wall (its body at least {self.limit:g} m)"}[self.check]
+        what = {
+            "clearance": f"passes {self.worst:.2f} m from a wall (at least {self.limit:g} m)",
+            "grade": f"has a grade of {self.worst:.0f} % over {GRADE_SPAN_M:g} m (at most {self.limit:g} %)",
+            "level": (
+                f"leaves the road surface: the nearest surface at its height is {self.worst:.1f} m "
+                f"away in height (at most {self.limit:g} m)"
+                if math.isfinite(self.worst)
+                else "runs off the road surface"
+            ),
+            "turn": f"turns {self.worst:.0f} deg (at most {self.limit:g} {unit})",
+            "start": f"starts a car {self.worst:.2f} m from a wall (its body at least {self.limit:g} m)",
+        }[self.check]
         on = f" on '{self.street}'" if self.street else ""
         return f"{self.check}: {self.s_from_m:.0f}-{self.s_to_m:.0f} m along the route{on} {what}"
 
@@ -82,8 +87,13 @@ class RouteCheck:
 
     def value(self, check: str) -> float:
         """The worst value of a check in its display unit (grade in %)."""
-        return {"clearance": self.min_clearance_m, "grade": 100.0 * self.max_grade,
-                "level": self.max_level_gap_m, "turn": self.max_turn_deg, "start": self.start_clearance_m}[check]
+        return {
+            "clearance": self.min_clearance_m,
+            "grade": 100.0 * self.max_grade,
+            "level": self.max_level_gap_m,
+            "turn": self.max_turn_deg,
+            "start": self.start_clearance_m,
+        }[check]
 
 
 def densify(route: np.ndarray, closed: bool, step_m: float = SAMPLE_M):
@@ -101,7 +111,7 @@ def densify(route: np.ndarray, closed: bool, step_m: float = SAMPLE_M):
         s_out.append(s0 + t * ln)
         rows.append(rows[-1] + n)
         s0 += ln
-    return np.vstack(out), np.concatenate(s_out), np.asarray(rows[:len(route)], dtype=np.int64)
+    return np.vstack(out), np.concatenate(s_out), np.asarray(rows[: len(route)], dtype=np.int64)
 
 
 def clearance_per_piece(walls: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -169,8 +179,17 @@ def surface_gaps(sc: Scenario, pts: np.ndarray) -> np.ndarray:
     return out
 
 
-def _stretches(check: str, bad: np.ndarray, value: np.ndarray, s: np.ndarray, pts: np.ndarray,
-               limit: float, worst_is_max: bool, street_of=None, extend_m: float = 0.0) -> list[Failure]:
+def _stretches(
+    check: str,
+    bad: np.ndarray,
+    value: np.ndarray,
+    s: np.ndarray,
+    pts: np.ndarray,
+    limit: float,
+    worst_is_max: bool,
+    street_of=None,
+    extend_m: float = 0.0,
+) -> list[Failure]:
     """Runs of consecutive failing samples as Failures, each with its worst value and where; a
     stretch reaches extend_m past its last sample (a grade measured over the span ahead of it)."""
     out = []
@@ -182,10 +201,12 @@ def _stretches(check: str, bad: np.ndarray, value: np.ndarray, s: np.ndarray, pt
         v = value[run]
         k = int(run[np.argmax(v) if worst_is_max else np.argmin(v)])
         xy = (float(pts[k, 0]), float(pts[k, 1]))
-        end = min(float(s[min(run[-1] + 1, len(s) - 1)]) if not extend_m else float(s[run[-1]]) + extend_m,
-                  float(s[-1]))
-        out.append(Failure(check, float(s[run[0]]), end, float(value[k]),
-                           limit, xy, street_of(xy) if street_of else ""))
+        end = min(
+            float(s[min(run[-1] + 1, len(s) - 1)]) if not extend_m else float(s[run[-1]]) + extend_m, float(s[-1])
+        )
+        out.append(
+            Failure(check, float(s[run[0]]), end, float(value[k]), limit, xy, street_of(xy) if street_of else "")
+        )
     return out
 
 
@@ -195,21 +216,29 @@ def start_clearance(walls: np.ndarray, pose, car_m=START_CAR_M) -> float:
     x, y, z, h = (float(v) for v in np.asarray(pose).reshape(4))
     half_l, half_w = car_m[0] / 2.0, car_m[1] / 2.0
     c, s = np.cos(h), np.sin(h)
-    corners = [(x + a * c - b * s, y + a * s + b * c) for a, b in
-               ((half_l, half_w), (-half_l, half_w), (-half_l, -half_w), (half_l, -half_w))]
+    corners = [
+        (x + a * c - b * s, y + a * s + b * c)
+        for a, b in ((half_l, half_w), (-half_l, half_w), (-half_l, -half_w), (half_l, -half_w))
+    ]
     body = shapely.Polygon(corners)
     w = np.asarray(walls, np.float64).reshape(-1, 6)
-    near = (np.minimum(w[:, 0], w[:, 2]) < x + 10) & (np.maximum(w[:, 0], w[:, 2]) > x - 10) \
-        & (np.minimum(w[:, 1], w[:, 3]) < y + 10) & (np.maximum(w[:, 1], w[:, 3]) > y - 10) \
-        & (w[:, 4] <= z) & (z <= w[:, 5])
+    near = (
+        (np.minimum(w[:, 0], w[:, 2]) < x + 10)
+        & (np.maximum(w[:, 0], w[:, 2]) > x - 10)
+        & (np.minimum(w[:, 1], w[:, 3]) < y + 10)
+        & (np.maximum(w[:, 1], w[:, 3]) > y - 10)
+        & (w[:, 4] <= z)
+        & (z <= w[:, 5])
+    )
     if not near.any():
         return float("inf")
     lines = shapely.linestrings(np.stack([w[near, 0:2], w[near, 2:4]], axis=1))
     return float(shapely.distance(body, lines).min())
 
 
-def check_route(sc: Scenario, route: np.ndarray | None = None, closed: bool | None = None,
-                street_of=None, spawn=None) -> RouteCheck:
+def check_route(
+    sc: Scenario, route: np.ndarray | None = None, closed: bool | None = None, street_of=None, spawn=None
+) -> RouteCheck:
     """The five checks of a route over the scenario's walls and surface (default: its own route and
     spawn; a given route is checked from `spawn`, or without the start check).
 
@@ -227,8 +256,17 @@ def check_route(sc: Scenario, route: np.ndarray | None = None, closed: bool | No
     failures += _stretches("clearance", clear_pt < CLEARANCE_M, clear_pt, s, pts, CLEARANCE_M, False, street_of)
 
     grade = grades(pts, s, closed)
-    failures += _stretches("grade", grade > MAX_GRADE + 1e-9, 100.0 * grade, s, pts, 100.0 * MAX_GRADE, True,
-                           street_of, extend_m=GRADE_SPAN_M)
+    failures += _stretches(
+        "grade",
+        grade > MAX_GRADE + 1e-9,
+        100.0 * grade,
+        s,
+        pts,
+        100.0 * MAX_GRADE,
+        True,
+        street_of,
+        extend_m=GRADE_SPAN_M,
+    )
 
     gap = surface_gaps(sc, pts)
     failures += _stretches("level", gap > LEVEL_TOL_M, gap, s, pts, LEVEL_TOL_M, True, street_of)
@@ -244,13 +282,33 @@ def check_route(sc: Scenario, route: np.ndarray | None = None, closed: bool | No
         start = start_clearance(sc.walls, spawn)
         if start < START_CLEARANCE_M:
             xy = (float(spawn[0]), float(spawn[1]))
-            failures.append(Failure("start", 0.0, 0.0, start, START_CLEARANCE_M, xy, street_of(xy) if street_of else ""))
+            failures.append(
+                Failure("start", 0.0, 0.0, start, START_CLEARANCE_M, xy, street_of(xy) if street_of else "")
+            )
 
     failures.sort(key=lambda f: (f.s_from_m, CHECKS.index(f.check)))
-    return RouteCheck(length_m=float(s[-1]), min_clearance_m=float(clear.min(initial=np.inf)),
-                      max_grade=float(grade.max(initial=0.0)), max_level_gap_m=float(gap.max(initial=0.0)),
-                      max_turn_deg=float(turn.max(initial=0.0)), failures=failures, start_clearance_m=start)
+    return RouteCheck(
+        length_m=float(s[-1]),
+        min_clearance_m=float(clear.min(initial=np.inf)),
+        max_grade=float(grade.max(initial=0.0)),
+        max_level_gap_m=float(gap.max(initial=0.0)),
+        max_turn_deg=float(turn.max(initial=0.0)),
+        failures=failures,
+        start_clearance_m=start,
+    )
 
 
-__all__ = ["check_route", "RouteCheck", "Failure", "densify", "clearance_per_piece", "grades", "surface_gaps",
-           "CHECKS", "CLEARANCE_M", "MAX_GRADE", "GRADE_SPAN_M", "LEVEL_TOL_M"]
+__all__ = [
+    "check_route",
+    "RouteCheck",
+    "Failure",
+    "densify",
+    "clearance_per_piece",
+    "grades",
+    "surface_gaps",
+    "CHECKS",
+    "CLEARANCE_M",
+    "MAX_GRADE",
+    "GRADE_SPAN_M",
+    "LEVEL_TOL_M",
+]

@@ -58,8 +58,9 @@ class WayIndex:
         self.roadmap = roadmap
         self.ways = roadmap.ways
         self.lines = [LineString(np.asarray(w.xy, dtype=np.float64)) for w in self.ways]
-        self.s_nodes = [np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w.xy, axis=0), axis=1))])
-                        for w in self.ways]
+        self.s_nodes = [
+            np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(w.xy, axis=0), axis=1))]) for w in self.ways
+        ]
         self.tree = shapely.STRtree(self.lines)
 
     def nearest(self, xy) -> tuple[int, float, float]:
@@ -107,8 +108,15 @@ def road_graph(index: WayIndex) -> nx.Graph:
                     old["toward"] = toward = None
                 if old["length"] <= length:
                     continue
-            g.add_edge(a, b, length=length, way=w, s={a: float(s[k]), b: float(s[k + 1])},
-                       width=float(way.width_m), toward=toward)
+            g.add_edge(
+                a,
+                b,
+                length=length,
+                way=w,
+                s={a: float(s[k]), b: float(s[k + 1])},
+                width=float(way.width_m),
+                toward=toward,
+            )
     return g
 
 
@@ -136,7 +144,7 @@ def _path_points(index: WayIndex, g: nx.Graph, path, z_of) -> np.ndarray:
         e = g.edges[u, v]
         s0, s1 = e["s"][u], e["s"][v]
         n = max(1, int(np.ceil(abs(s1 - s0) / SAMPLE_M)))
-        s = np.linspace(s0, s1, n + 1)[(1 if out else 0):]
+        s = np.linspace(s0, s1, n + 1)[(1 if out else 0) :]
         out.append(np.hstack([index.point_at(e["way"], s), np.asarray(z_of(e["way"], s))[:, None]]))
     if not out:  # a one-node path: the via point itself
         xy = g.nodes[path[0]]["xy"]
@@ -189,9 +197,12 @@ def via_snaps(index: WayIndex, g: nx.Graph, p, n: int, source: str) -> list[tupl
     """
     w, d, s = index.nearest(p)
     if d > SNAP_LIMIT_M:
-        raise ScenarioError(f"via point {n} at ({p[0]:.1f}, {p[1]:.1f}) m is {d:.0f} m from the "
-                            f"nearest road '{index.name(w)}' (limit {SNAP_LIMIT_M:.0f} m)",
-                            file=source, key="route")
+        raise ScenarioError(
+            f"via point {n} at ({p[0]:.1f}, {p[1]:.1f}) m is {d:.0f} m from the "
+            f"nearest road '{index.name(w)}' (limit {SNAP_LIMIT_M:.0f} m)",
+            file=source,
+            key="route",
+        )
     out = [(w, d, s, None)]
     if not index.ways[w].oneway:
         return out
@@ -210,8 +221,10 @@ def via_snaps(index: WayIndex, g: nx.Graph, p, n: int, source: str) -> list[tupl
     # junctions first: a point of a way beside a junction stands for the junction
     found.sort(key=lambda f: (f[3] is None, f[0], f[1]))
     first = index.point_at(w, s)[0]
-    at = next((f for f in found if f[3] is not None and np.linalg.norm(index.point_at(f[1], f[2])[0] - first)
-               <= SAME_SNAP_M), None)
+    at = next(
+        (f for f in found if f[3] is not None and np.linalg.norm(index.point_at(f[1], f[2])[0] - first) <= SAME_SNAP_M),
+        None,
+    )
     out = [(w, d, s, None) if at is None else (at[1], d, at[2], at[3])]
     spots = [index.point_at(out[0][0], out[0][2])[0]]
     for do, o, so, nid in found:
@@ -250,16 +263,37 @@ def _via_graph(index: WayIndex, g: nx.Graph, snaps: list, one_way: bool) -> nx.G
                 continue
             seg = index.segment_at(w, s)
             a, b = int(way.node_ids[seg]), int(way.node_ids[seg + 1])
-            add(a, node, length=abs(s - sn[seg]), way=w, s={a: float(sn[seg]), node: s}, width=width,
-                toward=node if way.oneway else None)
-            add(node, b, length=abs(sn[seg + 1] - s), way=w, s={node: s, b: float(sn[seg + 1])}, width=width,
-                toward=b if way.oneway else None)
+            add(
+                a,
+                node,
+                length=abs(s - sn[seg]),
+                way=w,
+                s={a: float(sn[seg]), node: s},
+                width=width,
+                toward=node if way.oneway else None,
+            )
+            add(
+                node,
+                b,
+                length=abs(sn[seg + 1] - s),
+                way=w,
+                s={node: s, b: float(sn[seg + 1])},
+                width=width,
+                toward=b if way.oneway else None,
+            )
             on_segment.setdefault((w, seg), []).append((s, node))
     for (w, _), items in on_segment.items():  # two via points on one segment: join them directly
         items.sort()
         for (sa, a), (sb, b) in zip(items[:-1], items[1:]):
-            add(a, b, length=sb - sa, way=w, s={a: sa, b: sb}, width=float(index.ways[w].width_m),
-                toward=b if index.ways[w].oneway else None)
+            add(
+                a,
+                b,
+                length=sb - sa,
+                way=w,
+                s={a: sa, b: sb},
+                width=float(index.ways[w].width_m),
+                toward=b if index.ways[w].oneway else None,
+            )
     return h
 
 
@@ -274,11 +308,13 @@ def _shortest_choice(h: nx.Graph, counts: list[int], closed: bool) -> tuple[floa
         return dist[a].get(("via", *b), math.inf)
 
     best = (math.inf, ())
-    for k0 in (range(counts[0]) if closed else [None]):
+    for k0 in range(counts[0]) if closed else [None]:
         cost = {k: (0.0, (k,)) for k in ([k0] if closed else range(counts[0]))}
         for n in range(1, len(counts)):
-            cost = {k: min((c + d((n - 1, j), (n, k)), seq + (k,)) for j, (c, seq) in cost.items())
-                    for k in range(counts[n])}
+            cost = {
+                k: min((c + d((n - 1, j), (n, k)), seq + (k,)) for j, (c, seq) in cost.items())
+                for k in range(counts[n])
+            }
         if closed:
             cost = {k: (c + d((len(counts) - 1, k), (0, k0)), seq) for k, (c, seq) in cost.items()}
         best = min(best, min(cost.values()))
@@ -299,8 +335,16 @@ def _against(h: nx.Graph, path: list, index: WayIndex) -> list[str]:
     return [f"'{name}' (way{'s' if len(w) > 1 else ''} {', '.join(map(str, w))})" for name, w in ids.items()]
 
 
-def route_via(roadmap: RoadMap, via_xy, spacing_m: float = 10.0, closed: bool | None = None, *,
-              z_of=_flat, index: WayIndex | None = None, graph: nx.Graph | None = None) -> Route:
+def route_via(
+    roadmap: RoadMap,
+    via_xy,
+    spacing_m: float = 10.0,
+    closed: bool | None = None,
+    *,
+    z_of=_flat,
+    index: WayIndex | None = None,
+    graph: nx.Graph | None = None,
+) -> Route:
     """Join via points (n, 2) [m] by shortest paths along the roads that keep to one-way directions,
     resampled every spacing_m.
 
@@ -327,19 +371,28 @@ def route_via(roadmap: RoadMap, via_xy, spacing_m: float = 10.0, closed: bool | 
     plain = _via_graph(index, g, [s[:1] for s in snaps], one_way=False) if has_oneway else None
     if not choice:
         for a, b in zip(legs[:-1], legs[1:]):
-            if any(nx.has_path(h, ("via", a, i), ("via", b, j))
-                   for i in range(len(snaps[a])) for j in range(len(snaps[b]))):
+            if any(
+                nx.has_path(h, ("via", a, i), ("via", b, j)) for i in range(len(snaps[a])) for j in range(len(snaps[b]))
+            ):
                 continue
             ends = ("via", a, 0), ("via", b, 0)
             if plain is not None and nx.has_path(plain, *ends):
                 names = _against(plain, nx.shortest_path(plain, *ends, weight="length"), index)
-                raise ScenarioError(f"the route cannot join via point {a} to via point {b} keeping to one-way "
-                                    f"directions: the roads between them drive {', '.join(names)} against its "
-                                    f"direction", file=roadmap.source, key="route")
-            raise ScenarioError(f"the route cannot join via point {a} to via point {b}: no road "
-                                f"connects them", file=roadmap.source, key="route")
-        raise ScenarioError("the route cannot close its loop keeping to one-way directions",
-                            file=roadmap.source, key="route")
+                raise ScenarioError(
+                    f"the route cannot join via point {a} to via point {b} keeping to one-way "
+                    f"directions: the roads between them drive {', '.join(names)} against its "
+                    f"direction",
+                    file=roadmap.source,
+                    key="route",
+                )
+            raise ScenarioError(
+                f"the route cannot join via point {a} to via point {b}: no road connects them",
+                file=roadmap.source,
+                key="route",
+            )
+        raise ScenarioError(
+            "the route cannot close its loop keeping to one-way directions", file=roadmap.source, key="route"
+        )
     nodes = [("via", n, k) for n, k in enumerate(choice)]
     stops = nodes + ([nodes[0]] if closed else [])
     path: list = [stops[0]]
@@ -354,8 +407,10 @@ def route_via(roadmap: RoadMap, via_xy, spacing_m: float = 10.0, closed: bool | 
         names = _against(plain, plain_path, index)
         plain_m = sum(plain.edges[u, v]["length"] for u, v in zip(plain_path[:-1], plain_path[1:]))
         if names and length > plain_m + 1.0:
-            note = (f"keeps to one-way directions: the shortest route through the via points drives "
-                    f"{', '.join(names)} against them; this one is {length - plain_m:.0f} m longer")
+            note = (
+                f"keeps to one-way directions: the shortest route through the via points drives "
+                f"{', '.join(names)} against them; this one is {length - plain_m:.0f} m longer"
+            )
     path = drop_spurs(path, closed)
     points = _path_points(index, h, path, z_of)
     if closed:
@@ -385,17 +440,30 @@ def drop_spurs(path: list, closed: bool) -> list:
     return nodes + nodes[:1] if closed else nodes
 
 
-def snap_spawn(roadmap: RoadMap, x: float, y: float, heading_rad: float, *, z_of=_flat,
-               index: WayIndex | None = None) -> np.ndarray:
+def snap_spawn(
+    roadmap: RoadMap, x: float, y: float, heading_rad: float, *, z_of=_flat, index: WayIndex | None = None
+) -> np.ndarray:
     """(1, 4) a given spawn pose with z from its nearest road; farther than 50 m: ScenarioError."""
     index = index or WayIndex(roadmap)
     w, d, s = index.nearest((x, y))
     if d > SNAP_LIMIT_M:
-        raise ScenarioError(f"spawn at ({x:.1f}, {y:.1f}) m is {d:.0f} m from the nearest road "
-                            f"'{index.name(w)}' (limit {SNAP_LIMIT_M:.0f} m)", file=roadmap.source,
-                            key="spawn")
+        raise ScenarioError(
+            f"spawn at ({x:.1f}, {y:.1f}) m is {d:.0f} m from the nearest road "
+            f"'{index.name(w)}' (limit {SNAP_LIMIT_M:.0f} m)",
+            file=roadmap.source,
+            key="spawn",
+        )
     return np.array([[x, y, float(np.asarray(z_of(w, np.array([s])))[0]), heading_rad]])
 
 
-__all__ = ["Route", "WayIndex", "road_graph", "directed", "drivable", "route_via", "via_snaps", "snap_spawn",
-           "SNAP_LIMIT_M"]
+__all__ = [
+    "Route",
+    "WayIndex",
+    "road_graph",
+    "directed",
+    "drivable",
+    "route_via",
+    "via_snaps",
+    "snap_spawn",
+    "SNAP_LIMIT_M",
+]

@@ -73,8 +73,12 @@ def episode_starts(sc: Scenario, routes, k: int) -> SpawnSet:
     """K poses along each of the given routes of the scenario (`route_spawns` of each), route-major:
     start r_index * K + spawn."""
     sets = [route_spawns(sc.with_route(int(r)), k) for r in routes]
-    return SpawnSet(np.vstack([s.poses for s in sets]), np.concatenate([s.segments for s in sets]).astype(np.int32),
-                    np.concatenate([s.route_s for s in sets]), np.repeat(np.asarray(routes, np.int32), k))
+    return SpawnSet(
+        np.vstack([s.poses for s in sets]),
+        np.concatenate([s.segments for s in sets]).astype(np.int32),
+        np.concatenate([s.route_s for s in sets]),
+        np.repeat(np.asarray(routes, np.int32), k),
+    )
 
 
 def route_spawns(sc: Scenario, k: int) -> SpawnSet:

@@ -21,18 +21,34 @@ KNOT = 0.514444  # m/s per knot
 
 # km/h by highway class where a way has no readable `maxspeed` (65 mph motorways, 25 mph streets).
 CLASS_LIMIT_KMH: dict[str, float] = {
-    "motorway": 105.0, "motorway_link": 65.0,
-    "trunk": 90.0, "trunk_link": 55.0,
-    "primary": 65.0, "primary_link": 50.0,
-    "secondary": 55.0, "secondary_link": 45.0,
-    "tertiary": 50.0, "tertiary_link": 40.0,
-    "unclassified": 40.0, "residential": 40.0,
-    "living_street": 15.0, "service": 25.0,
+    "motorway": 105.0,
+    "motorway_link": 65.0,
+    "trunk": 90.0,
+    "trunk_link": 55.0,
+    "primary": 65.0,
+    "primary_link": 50.0,
+    "secondary": 55.0,
+    "secondary_link": 45.0,
+    "tertiary": 50.0,
+    "tertiary_link": 40.0,
+    "unclassified": 40.0,
+    "residential": 40.0,
+    "living_street": 15.0,
+    "service": 25.0,
 }
 DEFAULT_LIMIT_KMH = DEFAULT_LIMIT_MPS * 3.6  # a class not in the table, and maps without road classes (the town)
 # `maxspeed` zone values (country:zone), km/h: the usual European defaults
-ZONE_KMH = {"urban": 50.0, "rural": 90.0, "motorway": 120.0, "trunk": 100.0, "living_street": 20.0,
-            "walk": 7.0, "zone30": 30.0, "zone20": 20.0, "bicycle_road": 30.0}
+ZONE_KMH = {
+    "urban": 50.0,
+    "rural": 90.0,
+    "motorway": 120.0,
+    "trunk": 100.0,
+    "living_street": 20.0,
+    "walk": 7.0,
+    "zone30": 30.0,
+    "zone20": 20.0,
+    "bicycle_road": 30.0,
+}
 _NUMBER = re.compile(r"^(\d+(?:\.\d+)?)\s*(km/h|kmh|kph|mph|knots)?$")
 MATCH_M = 3.0  # a way whose centre-line is this near a route point may carry it [m]
 MATCH_DZ_M = 1.0  # ... and whose road there is this near the route's height [m]
@@ -90,5 +106,11 @@ def route_limits(index, z_of, waypoints: np.ndarray, closed: bool) -> np.ndarray
     return limits
 
 
-__all__ = ["CLASS_LIMIT_KMH", "DEFAULT_LIMIT_KMH", "DEFAULT_LIMIT_MPS", "class_limit_mps", "parse_maxspeed",
-           "route_limits"]
+__all__ = [
+    "CLASS_LIMIT_KMH",
+    "DEFAULT_LIMIT_KMH",
+    "DEFAULT_LIMIT_MPS",
+    "class_limit_mps",
+    "parse_maxspeed",
+    "route_limits",
+]

@@ -22,8 +22,11 @@ from .paths import SCENARIO_DIR, cache_dir
 from .town import build_roads_scenario, included_file, read_spec
 
 BUILD_VERSION = "11"  # bump whenever a builder's output changes for the same file
-BUILDERS = {"roads": build_roads_scenario, "osm": cities.build_osm_scenario,
-            "procedural": lambda spec, file: build_procedural_file(spec, file)}  # kind -> builder(spec, file)
+BUILDERS = {
+    "roads": build_roads_scenario,
+    "osm": cities.build_osm_scenario,
+    "procedural": lambda spec, file: build_procedural_file(spec, file),
+}  # kind -> builder(spec, file)
 
 
 def list_scenarios() -> list[str]:
@@ -41,8 +44,14 @@ def describe_scenarios() -> list[dict]:
         spec = read_spec(path)
         if spec.get("kind", "roads") == "osm" and isinstance(spec.get("source"), str):
             found = cities.find_source(spec, path)
-            out.append({"name": name, "source": spec["source"], "present": found is not None,
-                        "where": str(found) if found else cities.looked_in(spec["source"], path)})
+            out.append(
+                {
+                    "name": name,
+                    "source": spec["source"],
+                    "present": found is not None,
+                    "where": str(found) if found else cities.looked_in(spec["source"], path),
+                }
+            )
         else:
             out.append({"name": name, "source": "built in", "present": True, "where": str(path)})
     return out
@@ -55,9 +64,11 @@ def check_unshadowed(name: str) -> None:
         source = read_spec(path).get("source")
         if name == path.stem or (isinstance(source, str) and f"{name}.osm" == Path(source).name):
             what = "name" if name == path.stem else f"extract file {name}.osm"
-            raise ScenarioError(f"{name!r} is taken: the shipped scenario {path.stem!r} uses that {what}; "
-                                f"choose another name (or `taichi-ads scenario fetch {path.stem}` for that city)",
-                                key="--name")
+            raise ScenarioError(
+                f"{name!r} is taken: the shipped scenario {path.stem!r} uses that {what}; "
+                f"choose another name (or `taichi-ads scenario fetch {path.stem}` for that city)",
+                key="--name",
+            )
 
 
 def is_inline_osm(ref) -> bool:
@@ -70,8 +81,7 @@ def inline_osm_spec(ref) -> dict:
     """The scenario-file spec of an `osm:{json}` reference, checked as a file's would be."""
     spec = inline_spec(ref, OSM_PREFIX)
     if spec is None or not isinstance(spec.get("source"), str):
-        raise ScenarioError(f"expected osm:{{\"source\": FILE, \"route\": ...}}, got {str(ref)[:80]!r}",
-                            key="scenario")
+        raise ScenarioError(f'expected osm:{{"source": FILE, "route": ...}}, got {str(ref)[:80]!r}', key="scenario")
     return {"kind": "osm", **spec}
 
 
@@ -96,8 +106,9 @@ def resolve_scenario_path(ref) -> Path:
     path = Path(ref).expanduser()
     if path.is_file():
         return path
-    raise ScenarioError(f"no scenario named or at '{ref}'; available: {', '.join(list_scenarios()) or 'none'}",
-                        key="scenario")
+    raise ScenarioError(
+        f"no scenario named or at '{ref}'; available: {', '.join(list_scenarios()) or 'none'}", key="scenario"
+    )
 
 
 def cache_key(data: bytes) -> str:
@@ -116,8 +127,11 @@ def build_scenario_file(path) -> Scenario:
     if kind not in BUILDERS:
         raise ScenarioError(f"unknown kind {kind!r}; allowed: {', '.join(BUILDERS)}", file=str(path), key="kind")
     scenario = BUILDERS[kind](spec, path)
-    meta = {**scenario.metadata, "build_version": BUILD_VERSION,
-            "file_sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    meta = {
+        **scenario.metadata,
+        "build_version": BUILD_VERSION,
+        "file_sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest(),
+    }
     return dataclasses.replace(scenario, metadata=meta)
 
 
@@ -125,9 +139,13 @@ def check_route_fits(scenario: Scenario, car_length_m: float, where=None) -> Non
     """A route shorter than one car cannot be driven along (the car starts past its end): a
     ScenarioError naming the scenario, the route's length and the car's."""
     if scenario.route_length_m < car_length_m:
-        raise ScenarioError(f"scenario '{scenario.name}': its route is {scenario.route_length_m:.2f} m long, "
-                            f"shorter than the car (vehicle.length_m {car_length_m:g} m); a route holds at "
-                            "least one car length", file=None if where is None else str(where), key="route")
+        raise ScenarioError(
+            f"scenario '{scenario.name}': its route is {scenario.route_length_m:.2f} m long, "
+            f"shorter than the car (vehicle.length_m {car_length_m:g} m); a route holds at "
+            "least one car length",
+            file=None if where is None else str(where),
+            key="route",
+        )
 
 
 def _cached_map(use_cache: bool):
@@ -137,6 +155,7 @@ def _cached_map(use_cache: bool):
     def load(seed, params, route, name):
         entry = cache_dir() / f"procedural-{map_key(seed, params, route)}-{cache_key(b'')[:8]}.npz"
         return _through_cache(entry, lambda: build_one(seed, params, route, name), use_cache)
+
     return load
 
 
@@ -153,8 +172,7 @@ def build_procedural_file(spec: dict, file) -> Scenario:
     """Builder for `kind: procedural` scenario files (registered in BUILDERS)."""
     from .generated import build_generated
 
-    return build_generated(spec, str(file), name=str(spec.get("name") or Path(file).stem),
-                           load_map=_cached_map(True))
+    return build_generated(spec, str(file), name=str(spec.get("name") or Path(file).stem), load_map=_cached_map(True))
 
 
 def is_generated(ref) -> bool:
@@ -165,6 +183,7 @@ def check_scenario_ref(ref) -> None:
     """A ScenarioError unless ref names a scenario: a file, a name, or a valid generated map (not built)."""
     if is_generated(ref):
         from .generated import map_spec, parse_ref
+
         map_spec(parse_ref(ref))
     else:
         resolve_scenario_path(ref)
@@ -192,6 +211,7 @@ def _load_inline_osm(ref, use_cache: bool) -> Scenario:
     def build() -> Scenario:
         sc = cities.build_osm_scenario({**spec, "name": spec.get("name") or source.name.split(".")[0]}, source)
         return dataclasses.replace(sc, metadata={**sc.metadata, "build_version": BUILD_VERSION, "ref": str(ref)})
+
     return _through_cache(entry, build, use_cache)
 
 

@@ -42,8 +42,7 @@ class _Where:
             if k not in allowed:
                 near = difflib.get_close_matches(str(k), allowed, n=1)
                 hint = f" (did you mean '{near[0]}'?)" if near else ""
-                self.fail(f"{key}.{k}" if key else str(k),
-                          f"unknown key{hint}; allowed: {', '.join(allowed)}")
+                self.fail(f"{key}.{k}" if key else str(k), f"unknown key{hint}; allowed: {', '.join(allowed)}")
         for k in required:
             if k not in data:
                 self.fail(f"{key}.{k}" if key else k, "is missing (required)")
@@ -112,9 +111,12 @@ def expand_points(items, where: _Where, key: str) -> np.ndarray:
         if seg < 1e-9:
             continue
         if t_at.get(n, 0.0) + t_at.get(n + 1, 0.0) > seg + 1e-6:
-            where.fail(f"{key}[{n}]", f"the corner radii at items {n} and {n + 1} need "
-                       f"{t_at.get(n, 0.0) + t_at.get(n + 1, 0.0):.1f} m of straight but the "
-                       f"segment is {seg:.1f} m; use smaller radii")
+            where.fail(
+                f"{key}[{n}]",
+                f"the corner radii at items {n} and {n + 1} need "
+                f"{t_at.get(n, 0.0) + t_at.get(n + 1, 0.0):.1f} m of straight but the "
+                f"segment is {seg:.1f} m; use smaller radii",
+            )
     pts = np.vstack(out)
     keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9])
     return pts[keep]
@@ -175,8 +177,11 @@ def route_from_spec(spec: dict, roads: list[Road], file) -> tuple[np.ndarray, bo
         elif np.linalg.norm(pts[-1] - chain[-1]) < JOIN_TOL_M:
             chain = np.vstack([chain, pts[::-1][1:]])
         else:
-            where.fail(f"route.roads[{n}]", f"road {name!r} does not start or end where "
-                       f"{names[n - 1]!r} ends ({chain[-1][0]:.1f}, {chain[-1][1]:.1f})")
+            where.fail(
+                f"route.roads[{n}]",
+                f"road {name!r} does not start or end where "
+                f"{names[n - 1]!r} ends ({chain[-1][0]:.1f}, {chain[-1][1]:.1f})",
+            )
     if closed and np.linalg.norm(chain[-1] - chain[0]) > JOIN_TOL_M:
         where.fail("route.roads", "closed: true but the last road does not end where the first starts")
     return chain, closed
@@ -193,8 +198,14 @@ def spawns_from_spec(spec: dict, file) -> np.ndarray | None:
     for n, item in enumerate(items):
         key = f"spawn[{n}]" if isinstance(spawn, list) else "spawn"
         where.keys(item, SPAWN_KEYS, key, required=SPAWN_KEYS)
-        rows.append([where.number(item["x"], f"{key}.x"), where.number(item["y"], f"{key}.y"), 0.0,
-                     np.radians(where.number(item["heading_deg"], f"{key}.heading_deg"))])
+        rows.append(
+            [
+                where.number(item["x"], f"{key}.x"),
+                where.number(item["y"], f"{key}.y"),
+                0.0,
+                np.radians(where.number(item["heading_deg"], f"{key}.heading_deg")),
+            ]
+        )
     if not rows:
         where.fail("spawn", "must be 'auto', {x, y, heading_deg} or a non-empty list of them")
     return np.array(rows)
@@ -253,15 +264,28 @@ def build_roads_scenario(spec: dict, file) -> Scenario:
     spawns = spawns_from_spec(spec, file)
     graph = road_graph(roads)
     deg = graph.degree
-    meta = {"kind": "roads", "source": Path(file).name, "credits": str(spec.get("credits", "")),
-            "description": str(spec.get("description", "")),
-            "n_roads": len(roads), "n_crossings": int((deg == 4).sum()),
-            "n_t_junctions": int((deg == 3).sum()), "n_dead_ends": int((deg == 1).sum())}
+    meta = {
+        "kind": "roads",
+        "source": Path(file).name,
+        "credits": str(spec.get("credits", "")),
+        "description": str(spec.get("description", "")),
+        "n_roads": len(roads),
+        "n_crossings": int((deg == 4).sum()),
+        "n_t_junctions": int((deg == 3).sum()),
+        "n_dead_ends": int((deg == 1).sum()),
+    }
     heights = {r.z_m for r in roads}
     if len(heights) != 1:
         where.fail("roads", f"kind 'roads' builds one flat surface; all z_m must match, got {sorted(heights)}")
-    return build_scenario(str(spec.get("name", Path(file).stem)), roads, route, closed=closed,
-                          spacing_m=spacing, spawns=spawns, metadata=meta)
+    return build_scenario(
+        str(spec.get("name", Path(file).stem)),
+        roads,
+        route,
+        closed=closed,
+        spacing_m=spacing,
+        spawns=spawns,
+        metadata=meta,
+    )
 
 
 def read_spec(path) -> dict:
@@ -271,8 +295,11 @@ def read_spec(path) -> dict:
     except OSError as e:
         raise ScenarioError(f"cannot read the scenario file ({e.strerror})", file=str(path)) from None
     except UnicodeDecodeError as e:
-        raise ScenarioError(f"is not UTF-8 text (byte {e.start}): a scenario is a YAML file or an OSM extract "
-                            "named .osm, .osm.pbf, .osm.bz2 or .osm.gz", file=str(path)) from None
+        raise ScenarioError(
+            f"is not UTF-8 text (byte {e.start}): a scenario is a YAML file or an OSM extract "
+            "named .osm, .osm.pbf, .osm.bz2 or .osm.gz",
+            file=str(path),
+        ) from None
     try:
         spec = yaml.safe_load(text)
     except yaml.YAMLError as e:

@@ -26,8 +26,7 @@ class ContactFields:
     def collide(self, i, track: ti.template(), v: ti.template(), px, py, ph, hold_back):
         """Whether car i's footprint overlaps a wall now; counts a contact begun. hold_back (bench's
         keep-driving mode): the wall puts the car back at its last pose (px, py, ph), stopped."""
-        hit = track.rect_hits_wall(v.x[i], v.y[i], v.heading[i], v.half_len, v.half_wid,
-                                   v.z[i] + self.z_above_road_m)
+        hit = track.rect_hits_wall(v.x[i], v.y[i], v.heading[i], v.half_len, v.half_wid, v.z[i] + self.z_above_road_m)
         if hit and self.touching[i] == 0:
             self.collisions[i] += 1
         self.touching[i] = ti.cast(hit, ti.i32)

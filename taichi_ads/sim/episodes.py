@@ -34,9 +34,17 @@ def aggregate(values: np.ndarray, how: str) -> np.ndarray:
 class EpisodeSet:
     """The scenarios and spawns one population drives, one Rollout per scenario."""
 
-    def __init__(self, cfg: RunConfig, scenarios: list[tuple[str, Scenario]], n_genomes: int, n_spawns: int,
-                 record: bool = False, max_routes: int | None = None, n_groups: int = 1,
-                 sample: bool = True):
+    def __init__(
+        self,
+        cfg: RunConfig,
+        scenarios: list[tuple[str, Scenario]],
+        n_genomes: int,
+        n_spawns: int,
+        record: bool = False,
+        max_routes: int | None = None,
+        n_groups: int = 1,
+        sample: bool = True,
+    ):
         """max_routes: drive at most the first this many routes of each scenario (default: all).
         Under `episode.route_sample: K` (and sample, as training does; an evaluation drives them all)
         each scenario drives K of its routes, drawn per group of genomes (a batch's runs: n_groups equal
@@ -54,8 +62,10 @@ class EpisodeSet:
         self.routes = [list(range(c)) for c in cap]  # per scenario, the routes driven (until sampled)
         self.spawn_sets = [episode_starts(sc, routes, self.n_spawns) for sc, routes in zip(self.scenarios, self.routes)]
         # recordings and the live view show the first scenario from its first route and spawn
-        self.rollouts = [Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0, n_groups=self.n_groups)
-                         for n, (sc, sp) in enumerate(zip(self.scenarios, self.spawn_sets))]
+        self.rollouts = [
+            Rollout(cfg, sc, self.n_genomes, spawns=sp, record=record and n == 0, n_groups=self.n_groups)
+            for n, (sc, sp) in enumerate(zip(self.scenarios, self.spawn_sets))
+        ]
         self.group_labels = [self._labels(self.routes)] * self.n_groups
         self._idle: np.ndarray | None = None  # what set_idle last uploaded (the fields start all 0)
 
@@ -75,8 +85,10 @@ class EpisodeSet:
             return
         if len(keys) != self.n_groups:
             raise ValueError(f"expected {self.n_groups} (seed, generation) keys")
-        chosen = [[sample_routes(sc.n_routes, len(self.routes[s]), seed, gen, s) for s, sc in enumerate(self.scenarios)]
-                  for seed, gen in keys]
+        chosen = [
+            [sample_routes(sc.n_routes, len(self.routes[s]), seed, gen, s) for s, sc in enumerate(self.scenarios)]
+            for seed, gen in keys
+        ]
         for s, (sc, ro) in enumerate(zip(self.scenarios, self.rollouts)):
             ro.set_starts([episode_starts(sc, routes[s], self.n_spawns) for routes in chosen])
         self.group_labels = [self._labels(routes) for routes in chosen]
@@ -90,15 +102,28 @@ class EpisodeSet:
     def n_cars(self) -> int:
         return self.n_genomes * self.n_episodes
 
-    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None, record: bool = False,
-            on_chunk=None, chunk_steps: int | None = None) -> dict:
+    def run(
+        self,
+        genomes,
+        keep_driving: bool = False,
+        max_steps: int | None = None,
+        record: bool = False,
+        on_chunk=None,
+        chunk_steps: int | None = None,
+    ) -> dict:
         """Drive every episode (arguments as `Rollout.run`; record and on_chunk concern the first
         scenario); stats summed over scenarios (sim_steps: the longest)."""
         total = {"sim_steps": 0, "car_steps": 0, "alive_at_end": 0, "collisions": 0}
         for n, ro in enumerate(self.rollouts):
             first = n == 0
-            info = ro.run(genomes, keep_driving=keep_driving, max_steps=max_steps, record=record and first,
-                          on_chunk=on_chunk if first else None, chunk_steps=chunk_steps)
+            info = ro.run(
+                genomes,
+                keep_driving=keep_driving,
+                max_steps=max_steps,
+                record=record and first,
+                on_chunk=on_chunk if first else None,
+                chunk_steps=chunk_steps,
+            )
             total["sim_steps"] = max(total["sim_steps"], info["sim_steps"])
             for k in ("car_steps", "alive_at_end", "collisions"):
                 total[k] += info[k]
@@ -116,7 +141,9 @@ class EpisodeSet:
     def route_ahead(self, group: int = 0) -> np.ndarray:
         """(E,) per episode of a group's last (or next) drive, in `labels` order: the route left to
         drive from its start [m] (an open route's rest, a loop's lap)."""
-        return np.concatenate([route_ahead_m(sc, ro.spawn_sets[group]) for sc, ro in zip(self.scenarios, self.rollouts)])
+        return np.concatenate(
+            [route_ahead_m(sc, ro.spawn_sets[group]) for sc, ro in zip(self.scenarios, self.rollouts)]
+        )
 
     def set_idle(self, idle: np.ndarray) -> None:
         """(n_genomes,) bool: genomes that sit out the next runs (see `Rollout.set_idle`); uploaded when it changes."""
@@ -147,15 +174,18 @@ def route_fractions(fitness: np.ndarray, aheads: list[np.ndarray]) -> np.ndarray
     f = np.asarray(fitness, np.float64).copy()
     per = len(f) // max(len(aheads), 1)
     for g, ahead in enumerate(aheads):
-        f[g * per:(g + 1) * per] /= np.asarray(ahead, np.float64)[None, :]
+        f[g * per : (g + 1) * per] /= np.asarray(ahead, np.float64)[None, :]
     return f.astype(np.float32)
 
 
 def max_route_fraction(results: dict[str, np.ndarray], ahead: np.ndarray) -> float:
     """The most of its route any episode drove: progress / the route ahead of its start (a loop's
     laps: 2.5 is two and a half), 1 for an episode that reached its open route's end."""
-    fraction = np.where(results["end"] == ROUTE_END, 1.0,
-                        results["progress_m"].astype(np.float64) / np.asarray(ahead, np.float64)[None, :])
+    fraction = np.where(
+        results["end"] == ROUTE_END,
+        1.0,
+        results["progress_m"].astype(np.float64) / np.asarray(ahead, np.float64)[None, :],
+    )
     return float(fraction.max(initial=0.0))
 
 
@@ -165,10 +195,13 @@ def run_stats(results: dict[str, np.ndarray]) -> dict:
     end), wall contacts and the share of the car-steps driven faster than the speed limit."""
     ends = results["end"]
     car_steps = int(results["steps"].sum(dtype=np.int64))
-    return {"sim_steps": int(results["steps"].max(initial=0)), "car_steps": car_steps,
-            "alive_at_end": int(np.isin(ends, STILL_GOING).sum()),
-            "collisions": int(results["collisions"].sum(dtype=np.int64)),
-            "speeding_share": float(results["over_steps"].sum(dtype=np.int64) / max(car_steps, 1))}
+    return {
+        "sim_steps": int(results["steps"].max(initial=0)),
+        "car_steps": car_steps,
+        "alive_at_end": int(np.isin(ends, STILL_GOING).sum()),
+        "collisions": int(results["collisions"].sum(dtype=np.int64)),
+        "speeding_share": float(results["over_steps"].sum(dtype=np.int64) / max(car_steps, 1)),
+    }
 
 
 class RunSlice:
@@ -197,7 +230,7 @@ class RunSlice:
 
     def part(self, results: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """This run's rows of a batched `EpisodeSet.results()`."""
-        return {k: v[self.first:self.first + self.n_genomes] for k, v in results.items()}
+        return {k: v[self.first : self.first + self.n_genomes] for k, v in results.items()}
 
 
 class _RolloutSlice:

@@ -10,7 +10,6 @@ nearly as good as arriving). The steps over the limit are counted whatever the r
 history and eval). Imports only `config` and `ends`.
 """
 
-
 import numpy as np
 import taichi as ti
 
@@ -25,8 +24,19 @@ ROUTE_END_M = 1.0  # a car this close to an open route's end has driven all of i
 class FitnessFields:
     """Route position, progress, stall window and fitness per car."""
 
-    STATE = ("segment", "laps", "s_now", "progress", "window_progress", "window_steps", "fitness",
-             "offset", "route", "over_steps", "excess_m")
+    STATE = (
+        "segment",
+        "laps",
+        "s_now",
+        "progress",
+        "window_progress",
+        "window_steps",
+        "fitness",
+        "offset",
+        "route",
+        "over_steps",
+        "excess_m",
+    )
 
     def __init__(self, cfg: RunConfig, n_cars: int):
         self.n_cars = n_cars

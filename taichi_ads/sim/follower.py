@@ -34,8 +34,9 @@ LIMIT_SHARE = 0.95  # the follower aims at most at this share of the speed limit
 _TINY = 1e-6
 
 
-def np_follower_command(heading_error: float, offset_m: float, speed_points, vx: float,
-                        max_steer_rad: float, limit_mps: float = math.inf) -> tuple[float, float]:
+def np_follower_command(
+    heading_error: float, offset_m: float, speed_points, vx: float, max_steer_rad: float, limit_mps: float = math.inf
+) -> tuple[float, float]:
     """(steer, accelerate) in [-1, 1] from the route heading minus the car's [rad], the front axle's
     offset from the route (left positive) [m], the (bearing [rad], chord [m]) of each speed point, the
     forward speed and the speed limit [m/s]: the control law in NumPy."""
@@ -80,8 +81,11 @@ class Follower:
             chord = ti.sqrt((px - x) ** 2 + (py - y) ** 2)
             b = self._wrap(ti.atan2(py - y, px - x) - h)
             radius = ti.min(radius, chord / (2.0 * ti.abs(ti.sin(b)) + _TINY))
-        target = ti.min(ti.max(ti.sqrt(LATERAL_ACCEL_MPS2 * radius), MIN_SPEED_MPS), MAX_SPEED_MPS,
-                        LIMIT_SHARE * tr.limit_of(r, seg))
+        target = ti.min(
+            ti.max(ti.sqrt(LATERAL_ACCEL_MPS2 * radius), MIN_SPEED_MPS),
+            MAX_SPEED_MPS,
+            LIMIT_SHARE * tr.limit_of(r, seg),
+        )
         accel = ti.min(ti.max(SPEED_GAIN * (target - vx), -1.0), 1.0)
         return steer, accel
 
@@ -93,6 +97,7 @@ def np_follower_inputs(sc, x: float, y: float, heading: float, s: float, front_m
 
     def wrap(b):
         return (b + math.pi) % (2.0 * math.pi) - math.pi
+
     a, _ = point_at(sc, s + front_m - TANGENT_SPAN_M)
     b, _ = point_at(sc, s + front_m + TANGENT_SPAN_M)
     t = (b[:2] - a[:2]) / max(math.hypot(*(b[:2] - a[:2])), _TINY)

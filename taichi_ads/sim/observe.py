@@ -29,8 +29,9 @@ def wrap_pi(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-def np_route_inputs(sc: Scenario, x: float, y: float, heading: float, s: float, segment: int,
-                    lookahead_m, offset_scale_m: float) -> np.ndarray:
+def np_route_inputs(
+    sc: Scenario, x: float, y: float, heading: float, s: float, segment: int, lookahead_m, offset_scale_m: float
+) -> np.ndarray:
     """The `route` navigator inputs of a car at (x, y, heading) projecting to arc length s on
     `segment`: the plain NumPy reading of `Observer`, for tests."""
     out = []
@@ -94,8 +95,9 @@ class Observer:
         return a[0] + u * e[0], a[1] + u * e[1]
 
     @ti.func
-    def observe(self, i, tr: ti.template(), v: ti.template(), sensors: ti.template(), fit: ti.template(),
-                policy: ti.template()):
+    def observe(
+        self, i, tr: ti.template(), v: ti.template(), sensors: ti.template(), fit: ti.template(), policy: ti.template()
+    ):
         """Sense and fill car i's inputs: rays / length, speed / 30 m/s, then the navigator's."""
         sensors.cast(i, tr, v.x[i], v.y[i], v.z[i], v.heading[i])
         for k in ti.static(range(sensors.n_rays)):
@@ -126,8 +128,7 @@ class Observer:
                 e = tr.seg_vec[tr.seg0_of(r) + seg]
                 ln = ti.max(tr.seg_len[tr.seg0_of(r) + seg], 1e-6)
                 off = (e[0] * (y - a[1]) - e[1] * (x - a[0])) / ln
-                policy.set_input(i, n0 + self.n_lookahead,
-                                 ti.min(ti.max(off / self.offset_scale, -1.0), 1.0))
+                policy.set_input(i, n0 + self.n_lookahead, ti.min(ti.max(off / self.offset_scale, -1.0), 1.0))
         if ti.static(self.speed_limit):
             limit = tr.limit_of(r, seg)
             policy.set_input(i, self.speed_limit_at, limit * self.inv_speed)

@@ -7,7 +7,6 @@ cfg.network.activation, the output layer (steer, accelerate) always tanh.
 Layer widths are fixed at construction and unrolled. Imports only `config`.
 """
 
-
 from collections.abc import Sequence
 
 import numpy as np
@@ -32,14 +31,15 @@ def layer_offsets(layer_sizes: Sequence[int]) -> list[int]:
     return out
 
 
-def np_forward(genome: np.ndarray, inputs: np.ndarray, layer_sizes: Sequence[int], bias: float = 1.0,
-               activation: str = "tanh") -> np.ndarray:
+def np_forward(
+    genome: np.ndarray, inputs: np.ndarray, layer_sizes: Sequence[int], bias: float = 1.0, activation: str = "tanh"
+) -> np.ndarray:
     """NumPy reference of the forward pass for one genome (float64)."""
     x = np.asarray(inputs, np.float64)
     g = np.asarray(genome, np.float64)
     n_layers = len(layer_sizes) - 1
     for layer, (o, (a, b)) in enumerate(zip(layer_offsets(layer_sizes), zip(layer_sizes[:-1], layer_sizes[1:]))):
-        w = g[o: o + (a + 1) * b].reshape(b, a + 1)
+        w = g[o : o + (a + 1) * b].reshape(b, a + 1)
         s = w[:, :a] @ x + bias * w[:, a]
         x = np.tanh(s) if (layer == n_layers - 1 or activation == "tanh") else np.maximum(s, 0.0)
     return x

@@ -12,7 +12,6 @@ every genome drives every spawn in the same launch and, K = 1, slot i is genome 
 Composes `sim.*`; never imports `ga/`.
 """
 
-
 import numpy as np
 import taichi as ti
 
@@ -39,8 +38,16 @@ class Rollout:
     """Cars, sensors, policy and fitness for `n_cars` cars, allocated here, on the process's shared track of
     the scenario (`track.shared_track`) unless one is given."""
 
-    def __init__(self, cfg: RunConfig, scenario: Scenario, n_genomes: int, track=None,
-                 spawns: SpawnSet | None = None, record: bool = False, n_groups: int = 1):
+    def __init__(
+        self,
+        cfg: RunConfig,
+        scenario: Scenario,
+        n_genomes: int,
+        track=None,
+        spawns: SpawnSet | None = None,
+        record: bool = False,
+        n_groups: int = 1,
+    ):
         """n_groups: the genomes come in this many equal groups (a batch's runs), each of which may be
         given start poses of its own (`set_starts`); all start from `spawns` until then."""
         self.cfg = cfg
@@ -89,7 +96,9 @@ class Rollout:
         # from the population's own launch, so what is replayed is what was scored)
         self.can_record = bool(record)
         log_rows = self.n_genomes if record else 1
-        self.pose_log = ti.field(ti.f32, shape=(log_rows, cfg.max_steps + 1, 5))  # (n_genomes, T+1, 5) x, y, z [m], heading [rad], vx [m/s]
+        self.pose_log = ti.field(
+            ti.f32, shape=(log_rows, cfg.max_steps + 1, 5)
+        )  # (n_genomes, T+1, 5) x, y, z [m], heading [rad], vx [m/s]
         # data goes in only now that every field exists: one SNode tree per Rollout (see TrackFields)
         self.sensors.upload()
         self.set_starts([spawns] * self.n_groups)
@@ -150,10 +159,8 @@ class Rollout:
         for i, j in self.genomes:
             self.genomes[i, j] = src[i // self.n_spawns, j]
 
-
     @ti.kernel
-    def _advance(self, n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32,
-                 record: ti.i32):
+    def _advance(self, n_steps: ti.i32, keep_driving: ti.i32, max_steps: ti.i32, record: ti.i32):
         self.alive[None] = 0
         ti.loop_config(block_dim=self.block_dim)
         for slot in range(self.n_cars * self.car_stride):
@@ -201,8 +208,15 @@ class Rollout:
         """Every car at its spawn pose (z from the surface), at rest, unfrozen, progress 0."""
         self._reset()
 
-    def run(self, genomes, keep_driving: bool = False, max_steps: int | None = None, record: bool = False,
-            on_chunk=None, chunk_steps: int | None = None) -> dict:
+    def run(
+        self,
+        genomes,
+        keep_driving: bool = False,
+        max_steps: int | None = None,
+        record: bool = False,
+        on_chunk=None,
+        chunk_steps: int | None = None,
+    ) -> dict:
         """Reset, then drive until every car is frozen or `max_steps` (default cfg.max_steps).
 
         genomes: a Taichi f32 field (>= n_genomes, n_weights); car i drives row i // n_spawns.
@@ -235,8 +249,7 @@ class Rollout:
                 break
         self._summarize()
         s = self.summary.to_numpy()
-        return {"sim_steps": int(s[0]), "car_steps": int(s[1]), "alive_at_end": int(s[2]),
-                "collisions": int(s[3])}
+        return {"sim_steps": int(s[0]), "car_steps": int(s[1]), "alive_at_end": int(s[2]), "collisions": int(s[3])}
 
     @ti.kernel
     def _log_start(self):
@@ -286,17 +299,23 @@ class Rollout:
         counts = np.empty((4, self.n_cars), np.int32)
         self._read_episodes(reals, counts)
         shape = (self.n_genomes, self.n_spawns)
-        return {"fitness": reals[0].reshape(shape), "progress_m": reals[1].reshape(shape),
-                "distance_m": reals[2].reshape(shape), "steps": counts[0].reshape(shape),
-                "end": counts[1].reshape(shape), "collisions": counts[2].reshape(shape),
-                "over_steps": counts[3].reshape(shape)}
+        return {
+            "fitness": reals[0].reshape(shape),
+            "progress_m": reals[1].reshape(shape),
+            "distance_m": reals[2].reshape(shape),
+            "steps": counts[0].reshape(shape),
+            "end": counts[1].reshape(shape),
+            "collisions": counts[2].reshape(shape),
+            "over_steps": counts[3].reshape(shape),
+        }
 
     def poses_now(self) -> dict[str, np.ndarray]:
         """Every car now, for a live view between launches: poses (n_cars, 5) x, y, z, heading,
         forward speed; end (n_cars,) `ends` code; fitness (n_cars,) so far. Seven bulk reads."""
         v = self.vehicles
-        poses = np.stack([v.x.to_numpy(), v.y.to_numpy(), v.z.to_numpy(), v.heading.to_numpy(),
-                          v.vx.to_numpy()], axis=1)
+        poses = np.stack(
+            [v.x.to_numpy(), v.y.to_numpy(), v.z.to_numpy(), v.heading.to_numpy(), v.vx.to_numpy()], axis=1
+        )
         return {"poses": poses, "end": self.frozen(), "fitness": self.fitness()}
 
     def recorded_poses(self, genome_rows) -> np.ndarray:

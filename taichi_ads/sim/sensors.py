@@ -6,7 +6,6 @@ directions are fixed offsets, kept in a small field, rotated by the heading each
 the geometry comes from a `TrackFields` passed in.
 """
 
-
 import math
 
 import numpy as np

@@ -7,7 +7,6 @@ point, `scenario.oneway`). Grid sizes are fixed for the object's life, so they a
 attributes baked into kernels. Imports only the scenario contract.
 """
 
-
 import numpy as np
 import taichi as ti
 
@@ -223,7 +222,9 @@ class TrackFields:
         self._pending.append((self.seg_vec, np.vstack([vec.astype(np.float32) for _, vec, *_ in parts])))
         self._pending.append((self.seg_len, np.concatenate([ln.astype(np.float32) for _, _, ln, *_ in parts])))
         self._pending.append((self.seg_turn, np.concatenate([tn.astype(np.float32) for _, _, _, tn, _ in parts])))
-        self._pending.append((self.seg_limit, np.concatenate([sc.limits_of(r) for r in range(sc.n_routes)]).astype(np.float32)))
+        self._pending.append(
+            (self.seg_limit, np.concatenate([sc.limits_of(r) for r in range(sc.n_routes)]).astype(np.float32))
+        )
         starts = lambda n: np.concatenate([[0], np.cumsum(n)[:-1]]).astype(np.int32)  # noqa: E731
         self._pending.append((self.route_wp0, starts(n_wp)))
         self._pending.append((self.route_nwp, np.asarray(n_wp, np.int32)))
@@ -403,8 +404,7 @@ class TrackFields:
                 if den < 0.0:
                     den, tn, un = -den, -tn, -un
                 # t = tn / den in [0, best), u = un / den in [0, 1]: divide only on a hit
-                if den > 0.0 and tn >= 0.0 and tn < best * den and un >= -_U_TOL * den \
-                        and un <= (1.0 + _U_TOL) * den:
+                if den > 0.0 and tn >= 0.0 and tn < best * den and un >= -_U_TOL * den and un <= (1.0 + _U_TOL) * den:
                     best = tn / den
         return best
 
@@ -499,14 +499,20 @@ class TrackFields:
                     w = self.wall_items[e]
                     zr = self.wall_z[w]
                     sg = self.wall_seg[w]
-                    if not hit and zr[0] <= z and z <= zr[1] \
-                            and ti.max(sg[0], sg[2]) >= cx - ex and ti.min(sg[0], sg[2]) <= cx + ex \
-                            and ti.max(sg[1], sg[3]) >= cy - ey and ti.min(sg[1], sg[3]) <= cy + ey:
+                    if (
+                        not hit
+                        and zr[0] <= z
+                        and z <= zr[1]
+                        and ti.max(sg[0], sg[2]) >= cx - ex
+                        and ti.min(sg[0], sg[2]) <= cx + ex
+                        and ti.max(sg[1], sg[3]) >= cy - ey
+                        and ti.min(sg[1], sg[3]) <= cy + ey
+                    ):
                         ax, ay = sg[0] - cx, sg[1] - cy
                         bx, by = sg[2] - cx, sg[3] - cy
-                        hit = self._segment_hits_box(ax * c + ay * s, -ax * s + ay * c,
-                                                     bx * c + by * s, -bx * s + by * c,
-                                                     half_len, half_wid)
+                        hit = self._segment_hits_box(
+                            ax * c + ay * s, -ax * s + ay * c, bx * c + by * s, -bx * s + by * c, half_len, half_wid
+                        )
                 if hit:
                     break
             if hit:

@@ -5,7 +5,6 @@ commands are arguments. Forward speed vx and lateral speed vy are in the car fra
 (x, y) is the car centre and heading 0 points east. Imports only `config`.
 """
 
-
 import math
 
 import numpy as np
@@ -18,13 +17,25 @@ G_MPS2 = 9.81
 BRAKE_ABOVE_MPS = 0.1  # accelerate < 0 brakes above this forward speed, reverses below [m/s]
 
 
-
 @ti.data_oriented
 class VehicleFields:
     """Per-car pose, velocities, steer angle, frozen reason and step count."""
 
-    STATE = ("x", "y", "z", "heading", "vx", "vy", "yaw_rate", "steer", "slope_x", "slope_y",
-             "frozen", "steps", "odometer")
+    STATE = (
+        "x",
+        "y",
+        "z",
+        "heading",
+        "vx",
+        "vy",
+        "yaw_rate",
+        "steer",
+        "slope_x",
+        "slope_y",
+        "frozen",
+        "steps",
+        "odometer",
+    )
 
     def __init__(self, cfg: RunConfig, n_cars: int):
         v = cfg.vehicle

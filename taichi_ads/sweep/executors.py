@@ -59,7 +59,8 @@ def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
                 lock_directory(run_dir)
                 if task.resume:
                     cfg = RunDir(run_dir).resume_config(
-                        [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"])
+                        [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"]
+                    )
                 else:
                     RunDir.create(run_dir, cfg, task.label)
                 jobs.append(evolve_mod.RunJob(cfg, task.label, run_dir, resume=task.resume))
@@ -93,6 +94,7 @@ def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
 def _evaluate_best(run_dir: Path, spec: dict) -> None:
     """The finished run's best driver on the sweep's test scenarios: its eval.csv."""
     from ..run import evaluate
+
     run = RunDir(run_dir)
     rows = evaluate.evaluate(run.config(), evaluate.saved_drivers(run, "best"), spec["scenarios"], spec["spawns"])
     atomic.write_atomic(run.file("eval.csv"), evaluate.eval_csv(rows))
@@ -145,6 +147,7 @@ def _init_local_worker(threads: int, arch: str = "cpu", parent: int | None = Non
     _die_with(parent if parent is not None else os.getppid())
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the sweep, which stops its workers
     from .. import runtime
+
     runtime.init(arch, threads=threads)
     _worker_threads, _worker_arch = threads, arch
 
@@ -161,8 +164,9 @@ def _run_local(batch) -> list[dict]:
     return outcomes
 
 
-def run_local(batches, workers: int, scheduler: str | None = None, arch: str = "cpu",
-              threads: int | None = None) -> Iterator[tuple]:
+def run_local(
+    batches, workers: int, scheduler: str | None = None, arch: str = "cpu", threads: int | None = None
+) -> Iterator[tuple]:
     """A process pool of `workers` (spawn), threads split so the cores are not oversubscribed
     (`threads` caps each worker's share).
 
@@ -177,6 +181,7 @@ def run_local(batches, workers: int, scheduler: str | None = None, arch: str = "
     share = min(share, threads) if threads else share
     if n == 1:
         from .. import runtime
+
         runtime.init(arch, threads)  # keeps the threads of a runtime already started
         interrupts.check()  # Ctrl-C while Taichi imported, which its catch-all handlers swallow
         for batch in batches:
@@ -186,8 +191,9 @@ def run_local(batches, workers: int, scheduler: str | None = None, arch: str = "
     # A fresh worker every RUNS_PER_WORKER batches: Taichi never frees a field's SNode tree and holds at
     # most 512 per process (a batch takes 2 or 3), so a long sweep must not run in one process forever.
     recycle = {"max_tasks_per_child": RUNS_PER_WORKER} if sys.version_info >= (3, 11) else {}
-    pool = cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx, initializer=_init_local_worker,
-                                  initargs=(share, arch, os.getpid()), **recycle)
+    pool = cf.ProcessPoolExecutor(
+        max_workers=n, mp_context=ctx, initializer=_init_local_worker, initargs=(share, arch, os.getpid()), **recycle
+    )
     try:
         futures = {pool.submit(_run_local, b): b for b in batches}
         for fut in cf.as_completed(futures):
@@ -230,14 +236,16 @@ def _threads_here(threads_by_host: dict) -> int | None:
     try:
         from dask.distributed import get_worker
         from urllib.parse import urlparse
+
         host = urlparse(get_worker().address).hostname
     except Exception:
         return None
     return max(1, (os.cpu_count() or 1) // max(1, threads_by_host.get(host, 1)))
 
 
-def run_dask_batch(tasks, files: list[dict], threads_by_host: dict, arch: str = "cpu",
-                   max_threads: int | None = None) -> list[dict]:
+def run_dask_batch(
+    tasks, files: list[dict], threads_by_host: dict, arch: str = "cpu", max_threads: int | None = None
+) -> list[dict]:
     """On a worker: run a batch, each task in its own scratch folder seeded with its `files`;
     return each task's outcome with its new files. max_threads: `--threads`, a cap on the worker's share."""
     with _task_lock, tempfile.TemporaryDirectory(prefix="taichi-ads-batch-") as scratch:
@@ -245,6 +253,7 @@ def run_dask_batch(tasks, files: list[dict], threads_by_host: dict, arch: str = 
         from dataclasses import replace
 
         from .. import runtime
+
         threads = _threads_here(threads_by_host)
         if max_threads:
             threads = min(threads, max_threads) if threads else max_threads
@@ -287,17 +296,20 @@ def check_scheduler_address(scheduler: str) -> None:
     """A ConfigError before anything starts when `scheduler` is no address a dask client could dial
     (reaching it is checked when the sweep connects)."""
     from distributed.comm.addressing import parse_address, parse_host_port
+
     try:
         protocol, location = parse_address(scheduler)
         if protocol in ("tcp", "tls"):
             parse_host_port(location)
     except ValueError as exc:
-        raise ConfigError(f"--scheduler {scheduler}: not a dask scheduler address, expected tcp://HOST:PORT "
-                          f"({_error_line(exc)})") from None
+        raise ConfigError(
+            f"--scheduler {scheduler}: not a dask scheduler address, expected tcp://HOST:PORT ({_error_line(exc)})"
+        ) from None
 
 
-def run_dask(batches, workers: int, scheduler: str | None = None, arch: str = "cpu",
-             threads: int | None = None) -> Iterator[tuple]:
+def run_dask(
+    batches, workers: int, scheduler: str | None = None, arch: str = "cpu", threads: int | None = None
+) -> Iterator[tuple]:
     """Submit every batch to a cluster at `scheduler`, or to a LocalCluster of `workers` processes."""
     dd = require_dask()
     if not batches:
@@ -307,32 +319,54 @@ def run_dask(batches, workers: int, scheduler: str | None = None, arch: str = "c
             try:
                 client = stack.enter_context(dd.Client(scheduler, timeout=30))
             except ValueError as exc:  # distributed's parser: no port, an unknown protocol, ...
-                raise ConfigError(f"--scheduler {scheduler}: not a dask scheduler address, expected "
-                                  f"tcp://HOST:PORT ({_error_line(exc)})") from None
+                raise ConfigError(
+                    f"--scheduler {scheduler}: not a dask scheduler address, expected "
+                    f"tcp://HOST:PORT ({_error_line(exc)})"
+                ) from None
             except (OSError, TimeoutError) as exc:
-                raise ConfigError(f"--scheduler {scheduler}: cannot reach the dask scheduler ({_error_line(exc)})") \
-                    from None
+                raise ConfigError(
+                    f"--scheduler {scheduler}: cannot reach the dask scheduler ({_error_line(exc)})"
+                ) from None
         else:
-            cluster = stack.enter_context(dd.LocalCluster(
-                n_workers=min(workers, len(batches)), threads_per_worker=1, processes=True,
-                dashboard_address=None, silence_logs=40))
+            cluster = stack.enter_context(
+                dd.LocalCluster(
+                    n_workers=min(workers, len(batches)),
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=40,
+                )
+            )
             client = stack.enter_context(dd.Client(cluster))
         hosts: dict = {}
         for addr in client.scheduler_info()["workers"]:
             from urllib.parse import urlparse
+
             host = urlparse(addr).hostname
             hosts[host] = hosts.get(host, 0) + 1
         token = uuid.uuid4().hex[:8]
-        futures = {client.submit(run_dask_batch, b, [_files_to_send(t) for t in b], hosts, arch, threads,
-                                 key=f"taichi-ads-{b[0].name}-{len(b)}-{token}", pure=False, retries=0): b
-                   for b in batches}
+        futures = {
+            client.submit(
+                run_dask_batch,
+                b,
+                [_files_to_send(t) for t in b],
+                hosts,
+                arch,
+                threads,
+                key=f"taichi-ads-{b[0].name}-{len(b)}-{token}",
+                pure=False,
+                retries=0,
+            ): b
+            for b in batches
+        }
         for fut in dd.as_completed(futures):
             batch = futures[fut]
             try:
                 outcomes = fut.result()
             except Exception as exc:  # the worker died or the task could not be unpickled
-                outcomes = [{"ok": False, "error": f"dask task failed: {_error_line(exc)}", "wall_s": 0.0}
-                            for _ in batch]
+                outcomes = [
+                    {"ok": False, "error": f"dask task failed: {_error_line(exc)}", "wall_s": 0.0} for _ in batch
+                ]
             for task, outcome in zip(batch, outcomes):
                 files = outcome.pop("files", {})
                 if files:

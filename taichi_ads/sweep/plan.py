@@ -39,7 +39,7 @@ SWEEP_KEYS = {
     "seeds": "list of seeds; every configuration runs once per seed",
     "replicates": "number of seeds, derived from the base seed: seed, seed + 1, ...",
     "eval": "after each run, drive its best driver elsewhere: {scenarios: [names or paths], spawns: K}; "
-            "writes the run's eval.csv, and the analysis a train x test matrix",
+    "writes the run's eval.csv, and the analysis a train x test matrix",
 }
 EVAL_KEYS = ("scenarios", "spawns")
 SAFE_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]*$")
@@ -68,14 +68,27 @@ class Sweep:
 
     def resolved(self) -> dict:
         """What DIR/sweep.yaml holds: the base config and every run with its full overrides."""
-        return {"name": self.name, "file": self.file, "swept": list(self.swept),
-                "base": self.base.to_dict(), "eval": self.eval,
-                "runs": [{"name": r.name, "label": r.label, "seed": r.seed,
-                          "overrides": {**r.overrides, "seed": r.seed}, "config_digest": r.config.digest()}
-                         for r in self.runs]}
+        return {
+            "name": self.name,
+            "file": self.file,
+            "swept": list(self.swept),
+            "base": self.base.to_dict(),
+            "eval": self.eval,
+            "runs": [
+                {
+                    "name": r.name,
+                    "label": r.label,
+                    "seed": r.seed,
+                    "overrides": {**r.overrides, "seed": r.seed},
+                    "config_digest": r.config.digest(),
+                }
+                for r in self.runs
+            ],
+        }
 
 
 # ---------------------------------------------------------------- small helpers
+
 
 def _slug(value: Any) -> str:
     if isinstance(value, bool):
@@ -113,12 +126,13 @@ def _apply_sets(data: dict, sets: list[str], file: str) -> tuple[dict, list[str]
         key, value = config_mod.parse_set(item)
         if key.startswith("base."):
             raw_key, raw_value = item.split("=", 1)
-            base_sets.append(f"{raw_key.strip()[len('base.'):]}={raw_value}")
+            base_sets.append(f"{raw_key.strip()[len('base.') :]}={raw_value}")
         elif key == "grid" or key.startswith("grid."):
             if key == "grid":
-                raise ConfigError(f"--set {item}: set one grid key at a time, "
-                                  "e.g. --set grid.selection=[elitist,roulette]")
-            data["grid"] = {**(data.get("grid") or {}), key[len("grid."):]: value}
+                raise ConfigError(
+                    f"--set {item}: set one grid key at a time, e.g. --set grid.selection=[elitist,roulette]"
+                )
+            data["grid"] = {**(data.get("grid") or {}), key[len("grid.") :]: value}
         elif key in ("name", "base", "seeds", "replicates"):
             # a base path typed on the command line is relative to the current folder
             data[key] = str(Path(value).resolve()) if key == "base" and isinstance(value, str) else value
@@ -130,13 +144,16 @@ def _apply_sets(data: dict, sets: list[str], file: str) -> tuple[dict, list[str]
                 data["eval"] = value
             else:  # eval.scenarios=[...] or eval.spawns=K, onto the file's block (checked with it)
                 block = data.get("eval")
-                data["eval"] = {**(block if isinstance(block, dict) else {}), key[len("eval."):]: value}
+                data["eval"] = {**(block if isinstance(block, dict) else {}), key[len("eval.") :]: value}
         elif key == "runs":
             raise ConfigError(f"--set {item}: runs cannot be set from the command line; edit the sweep file")
         else:
             tip = f"; did you mean 'base.{key}'?" if key in config_keys else _hint(key, SWEEP_KEYS)
-            raise ConfigError(f"--set {item}: unknown sweep key{tip} (sweep keys: {', '.join(SWEEP_KEYS)}; "
-                              "config keys go as base.KEY=VALUE)", file=file)
+            raise ConfigError(
+                f"--set {item}: unknown sweep key{tip} (sweep keys: {', '.join(SWEEP_KEYS)}; "
+                "config keys go as base.KEY=VALUE)",
+                file=file,
+            )
     return data, base_sets
 
 
@@ -177,8 +194,9 @@ def _grid_points(data: dict, file: str) -> tuple[list[dict], list[str]]:
         return [{}], []
     grid = data["grid"]
     if not isinstance(grid, dict) or not grid:
-        raise ConfigError("expected a mapping of dotted keys to lists of values; an empty grid has no runs",
-                          file=file, key="grid")
+        raise ConfigError(
+            "expected a mapping of dotted keys to lists of values; an empty grid has no runs", file=file, key="grid"
+        )
     for key, values in grid.items():
         if not isinstance(values, list):
             raise ConfigError(f"expected a list of values, got {values!r}", file=file, key=f"grid.{key}")
@@ -200,12 +218,16 @@ def _run_entries(data: dict, file: str) -> list[tuple[str | None, dict]]:
     out = []
     for i, entry in enumerate(runs):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
-            raise ConfigError("each run is a mapping with a name: {name: A, selection: elitist}",
-                              file=file, key=f"runs[{i}]")
+            raise ConfigError(
+                "each run is a mapping with a name: {name: A, selection: elitist}", file=file, key=f"runs[{i}]"
+            )
         name = entry["name"]
         if not SAFE_NAME.match(name):
-            raise ConfigError(f"run name {name!r} must be letters, digits and . _ + - (a folder name)",
-                              file=file, key=f"runs[{i}].name")
+            raise ConfigError(
+                f"run name {name!r} must be letters, digits and . _ + - (a folder name)",
+                file=file,
+                key=f"runs[{i}].name",
+            )
         over = config_mod.flatten({k: v for k, v in entry.items() if k != "name"})
         if "seed" in over:
             raise ConfigError("sweep seeds with seeds: or replicates:, not per run", file=file, key=f"runs[{i}].seed")
@@ -251,8 +273,11 @@ def load_sweep(path: str | Path | None, sets: list[str] = (), data: dict | None 
     for run_name, over in entries:
         both = set(over) & set(grid_keys)
         if both:
-            raise ConfigError(f"also set by run {run_name!r}; a key is either swept by the grid or set by runs",
-                              file=file, key=f"grid.{sorted(both)[0]}")
+            raise ConfigError(
+                f"also set by run {run_name!r}; a key is either swept by the grid or set by runs",
+                file=file,
+                key=f"grid.{sorted(both)[0]}",
+            )
     seeds = _seeds(data, base.seed, file)
 
     runs, seen = [], {}
@@ -263,8 +288,12 @@ def load_sweep(path: str | Path | None, sets: list[str] = (), data: dict | None 
             cfg = _resolve_named(base_data, {**overrides, "seed": seed}, file, None, f"run '{label}-s{seed}'")
             run = SweepRun(name=f"{label}-s{seed}", label=label, seed=seed, overrides=overrides, config=cfg)
             if run.name in seen:
-                raise ConfigError(f"duplicate run name {run.name!r} (from {seen[run.name]} and {overrides}); "
-                                  "give the runs distinct names", file=file, key="runs" if run_name else "grid")
+                raise ConfigError(
+                    f"duplicate run name {run.name!r} (from {seen[run.name]} and {overrides}); "
+                    "give the runs distinct names",
+                    file=file,
+                    key="runs" if run_name else "grid",
+                )
             seen[run.name] = overrides
             runs.append(run)
     _check_scenarios(runs, file)
@@ -281,22 +310,28 @@ def _eval_spec(data: dict, file: str) -> dict | None:
         raise ConfigError("expected {scenarios: [names or paths], spawns: K}", file=file, key="eval")
     for k in spec:
         if k not in EVAL_KEYS:
-            raise ConfigError(f"unknown key{_hint(k, EVAL_KEYS)} (allowed: {', '.join(EVAL_KEYS)})",
-                              file=file, key=f"eval.{k}")
+            raise ConfigError(
+                f"unknown key{_hint(k, EVAL_KEYS)} (allowed: {', '.join(EVAL_KEYS)})", file=file, key=f"eval.{k}"
+            )
     scen = spec.get("scenarios")
     if not isinstance(scen, list) or not scen or not all(isinstance(s, str) and s for s in scen):
-        raise ConfigError(f"expected a non-empty list of scenario names or paths, got {scen!r}",
-                          file=file, key="eval.scenarios")
+        raise ConfigError(
+            f"expected a non-empty list of scenario names or paths, got {scen!r}", file=file, key="eval.scenarios"
+        )
     if config_mod.shared_label(scen):
-        raise ConfigError("two scenarios would share a name in eval.csv (a path counts by its file stem)",
-                          file=file, key="eval.scenarios")
+        raise ConfigError(
+            "two scenarios would share a name in eval.csv (a path counts by its file stem)",
+            file=file,
+            key="eval.scenarios",
+        )
     from ..scenario.spawns import MAX_SPAWNS
+
     spawns = spec.get("spawns", 1)
     if isinstance(spawns, bool) or not isinstance(spawns, int) or not 1 <= spawns <= MAX_SPAWNS:
-        raise ConfigError(f"expected a whole number 1 to {MAX_SPAWNS}, got {spawns!r}", file=file,
-                          key="eval.spawns")
+        raise ConfigError(f"expected a whole number 1 to {MAX_SPAWNS}, got {spawns!r}", file=file, key="eval.spawns")
     from ..errors import ScenarioError
     from ..scenario.store import check_scenario_ref
+
     for ref in scen:
         try:
             check_scenario_ref(ref)
@@ -322,6 +357,7 @@ def _resolve_named(base_data: dict, overrides: dict, file: str, key: str | None,
 def _check_scenarios(runs: list[SweepRun], file: str) -> None:
     from ..errors import ScenarioError
     from ..scenario.store import check_scenario_ref
+
     for ref in dict.fromkeys(ref for r in runs for ref in r.config.scenarios):
         try:
             check_scenario_ref(ref)
@@ -364,7 +400,9 @@ def parse_batch(text: str) -> int | None:
     return value
 
 
-def make_batches(tasks: list[Task], per_batch: int | None, workers: int, cars_per_run: dict[str, int]) -> list[list[Task]]:
+def make_batches(
+    tasks: list[Task], per_batch: int | None, workers: int, cars_per_run: dict[str, int]
+) -> list[list[Task]]:
     """Runs that can share a simulation (same batch_key), in batches of `per_batch` runs; auto (None):
     as few batches as keep every worker busy, each at most BATCH_CARS_MAX cars, and when the batches
     queue (more than workers) the last one is spread over the workers: it starts last, so otherwise
@@ -389,7 +427,7 @@ def _even_batches(group: list[Task], n: int) -> list[list[Task]]:
     """`group` in at most n batches of ceil(len / n) runs, the last the rest (12 runs in 3: 4 + 4 + 4;
     5 in 2: 3 + 2)."""
     size = -(-len(group) // max(1, min(n, len(group))))
-    return [group[i:i + size] for i in range(0, len(group), size)]
+    return [group[i : i + size] for i in range(0, len(group), size)]
 
 
 def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
@@ -439,8 +477,11 @@ def plan(sweep: Sweep, out: Path, force: bool = False) -> list[tuple[SweepRun, s
             status, detail = "resume", "evaluation still to do"
         if status == "changed":
             if not force:
-                raise ConfigError(f"run '{run.name}' was made with another config ({detail}); "
-                                  "use another --out, or --force to start it over", file=str(run_dir / "config.yaml"))
+                raise ConfigError(
+                    f"run '{run.name}' was made with another config ({detail}); "
+                    "use another --out, or --force to start it over",
+                    file=str(run_dir / "config.yaml"),
+                )
             status, detail = "restart", f"forced: {detail}"
         out_plan.append((run, status, detail))
     return out_plan
@@ -450,15 +491,19 @@ def plan_lines(sweep: Sweep, out: Path, steps) -> list[str]:
     """`--dry-run`: the header with the resolved base config (one block), then one line per run with its
     status and every key where its resolved config differs from the base (the seed has its own column)."""
     base_yaml = config_mod.dump(sweep.base).rstrip("\n").replace("\n", "\n    ")
-    lines = [f"sweep {sweep.name}: {len(sweep.runs)} runs -> {out}\n"
-             f"  base config, resolved (code defaults, then the preset, then the base's keys and base.* --set):\n"
-             f"    {base_yaml}\n"
-             f"  runs: name, seed, status, what differs from the base (key: base -> run)"]
+    lines = [
+        f"sweep {sweep.name}: {len(sweep.runs)} runs -> {out}\n"
+        f"  base config, resolved (code defaults, then the preset, then the base's keys and base.* --set):\n"
+        f"    {base_yaml}\n"
+        f"  runs: name, seed, status, what differs from the base (key: base -> run)"
+    ]
     base = config_mod.flatten(sweep.base.to_dict())
     for run, status, detail in steps:
         mine = config_mod.flatten(run.config.to_dict())
-        diff = ", ".join(f"{k}: {base.get(k)!r} -> {v!r}" for k, v in mine.items()
-                         if k != "seed" and base.get(k) != v) or "(same as the base)"
+        diff = (
+            ", ".join(f"{k}: {base.get(k)!r} -> {v!r}" for k, v in mine.items() if k != "seed" and base.get(k) != v)
+            or "(same as the base)"
+        )
         lines.append(f"  {run.name:40s} seed {run.seed:<6d} {status:8s} {detail:24s} {diff}")
     return lines
 
@@ -505,10 +550,20 @@ def _stderr(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def run_sweep_command(path, overrides=(), out=None, executor: str = "local", workers: int | None = None,
-                      scheduler: str | None = None, dry_run: bool = False, force: bool = False,
-                      print_fn: Callable[[str], None] | None = None, batch: str = "auto", arch: str = "cpu",
-                      threads: int | None = None) -> int:
+def run_sweep_command(
+    path,
+    overrides=(),
+    out=None,
+    executor: str = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    dry_run: bool = False,
+    force: bool = False,
+    print_fn: Callable[[str], None] | None = None,
+    batch: str = "auto",
+    arch: str = "cpu",
+    threads: int | None = None,
+) -> int:
     """`taichi-ads sweep`: 0 when every run finished, 1 when any failed, 130 when interrupted.
 
     batch: auto, off or N runs simulated together (see `make_batches`); arch and threads: the Taichi
@@ -516,6 +571,7 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
     prints it and exits 2).
     """
     from . import executors
+
     print_fn = print_fn or _stderr
     per_batch = parse_batch(str(batch))
     sweep = load_sweep(path, list(overrides))
@@ -541,42 +597,63 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
     tasks = []
     unreadable = [(run, detail) for run, status, detail in steps if status == "unreadable"]
     for run, detail in unreadable:
-        print_fn(f"sweep {sweep.name}: run '{run.name}' left alone: {detail}; mend or delete "
-                 f"{out / 'runs' / run.name} and run the sweep again")
+        print_fn(
+            f"sweep {sweep.name}: run '{run.name}' left alone: {detail}; mend or delete "
+            f"{out / 'runs' / run.name} and run the sweep again"
+        )
     for run, status, _ in steps:
         run_dir = out / "runs" / run.name
         if status in ("done", "unreadable"):
             continue
         if status == "restart" and run_dir.exists():
             shutil.rmtree(run_dir)
-        tasks.append(Task(name=run.name, label=run.label, seed=run.seed, config=run.config.to_dict(),
-                          run_dir=str(run_dir), resume=status == "resume", eval=sweep.eval,
-                          batch_key=run.config.batch_key()))
+        tasks.append(
+            Task(
+                name=run.name,
+                label=run.label,
+                seed=run.seed,
+                config=run.config.to_dict(),
+                run_dir=str(run_dir),
+                resume=status == "resume",
+                eval=sweep.eval,
+                batch_key=run.config.batch_key(),
+            )
+        )
     n_done = len(steps) - len(tasks) - len(unreadable)
     n_resume = sum(t.resume for t in tasks)
     workers = workers or (1 if arch != "cpu" else os.cpu_count() or 1)  # one GPU: one worker drives it
     cars = {run.config.batch_key(): run.config.population * run.config.n_episodes for run, _, _ in steps}
     batches = make_batches(tasks, per_batch, workers, cars)
     where = f"dask at {scheduler}" if scheduler else f"{executor} x{workers}"
-    in_batches = (f", in {len(batches)} batch{'es' if len(batches) != 1 else ''} of up to "
-                  f"{max((len(b) for b in batches), default=0)} runs" if len(batches) < len(tasks) else "")
-    print_fn(f"sweep {sweep.name}: {len(steps)} runs ({len(tasks) - n_resume} to start, {n_resume} to resume, "
-             f"{n_done} already done) on {where}{in_batches} -> {out}")
+    in_batches = (
+        f", in {len(batches)} batch{'es' if len(batches) != 1 else ''} of up to "
+        f"{max((len(b) for b in batches), default=0)} runs"
+        if len(batches) < len(tasks)
+        else ""
+    )
+    print_fn(
+        f"sweep {sweep.name}: {len(steps)} runs ({len(tasks) - n_resume} to start, {n_resume} to resume, "
+        f"{n_done} already done) on {where}{in_batches} -> {out}"
+    )
     progress = Progress(len(tasks), print_fn)
     failed = 0
     try:
-        for task, outcome in executors.EXECUTORS[executor](batches, workers=workers, scheduler=scheduler,
-                                                           arch=arch, threads=threads):
+        for task, outcome in executors.EXECUTORS[executor](
+            batches, workers=workers, scheduler=scheduler, arch=arch, threads=threads
+        ):
             failed += not outcome["ok"]
             progress.finished(task, outcome)
     except KeyboardInterrupt:
         print_fn(f"sweep {sweep.name}: interrupted; run the same command with --out {out} to continue")
         return 130
     failed += len(unreadable)
-    print_fn(f"sweep {sweep.name}: {progress.done + n_done}/{len(steps)} runs done, {failed} failed"
-             f"{f' ({len(unreadable)} unreadable)' if unreadable else ''}, "
-             f"{_clock(time.perf_counter() - progress.started)}. Results in {out}")
+    print_fn(
+        f"sweep {sweep.name}: {progress.done + n_done}/{len(steps)} runs done, {failed} failed"
+        f"{f' ({len(unreadable)} unreadable)' if unreadable else ''}, "
+        f"{_clock(time.perf_counter() - progress.started)}. Results in {out}"
+    )
     from ..analysis import analyze
+
     try:  # the analysis of whatever finished, failed runs or not
         print_fn(f"sweep {sweep.name}: analysis in {analyze(out)}")
     except ConfigError as exc:
@@ -584,5 +661,16 @@ def run_sweep_command(path, overrides=(), out=None, executor: str = "local", wor
     return 1 if failed else 0
 
 
-__all__ = ["Sweep", "SweepRun", "Task", "load_sweep", "make_batches", "parse_batch", "plan", "plan_lines",
-           "point_name", "run_status", "run_sweep_command"]
+__all__ = [
+    "Sweep",
+    "SweepRun",
+    "Task",
+    "load_sweep",
+    "make_batches",
+    "parse_batch",
+    "plan",
+    "plan_lines",
+    "point_name",
+    "run_status",
+    "run_sweep_command",
+]

@@ -39,16 +39,16 @@ def route_arc(scenario: Scenario, xy: np.ndarray) -> np.ndarray:
     vectorised, in chunks of about 2 M point-segment pairs."""
     a, vec, length = scenario.route_segments
     a, vec = a[:, :2], vec[:, :2]
-    len2 = np.maximum(length ** 2, 1e-12)
+    len2 = np.maximum(length**2, 1e-12)
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     out = np.empty(len(xy))
     chunk = max(1, (1 << 21) // len(a))
     for lo in range(0, len(xy), chunk):
-        p = xy[lo:lo + chunk, None, :]  # (n, 1, 2)
+        p = xy[lo : lo + chunk, None, :]  # (n, 1, 2)
         t = np.clip(((p - a) * vec).sum(2) / len2, 0.0, 1.0)  # (n, M)
         d2 = ((a + t[:, :, None] * vec - p) ** 2).sum(2)
         k = np.argmin(d2, axis=1)
-        out[lo:lo + chunk] = scenario.route_s[k] + t[np.arange(len(k)), k] * length[k]
+        out[lo : lo + chunk] = scenario.route_s[k] + t[np.arange(len(k)), k] * length[k]
     return out
 
 
@@ -74,12 +74,11 @@ def route_progress(scenario: Scenario, poses: np.ndarray) -> np.ndarray:
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """"960x720" -> (960, 720): WIDTHxHEIGHT, each 64-4096 px."""
+    """ "960x720" -> (960, 720): WIDTHxHEIGHT, each 64-4096 px."""
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(text))
     lo, hi = SIZE_PX
     if not m or not all(lo <= int(v) <= hi for v in m.groups()):
-        raise ConfigError(f"expected WIDTHxHEIGHT with each {lo}-{hi} px (e.g. 960x720), got {text!r}",
-                          key="--size")
+        raise ConfigError(f"expected WIDTHxHEIGHT with each {lo}-{hi} px (e.g. 960x720), got {text!r}", key="--size")
     return int(m.group(1)), int(m.group(2))
 
 
@@ -103,8 +102,7 @@ def chosen_rows(rec: Recording, k: int | None) -> np.ndarray:
 
 
 def _shown(cars: str, n: int, follow: bool) -> str:
-    what = "best car" if n == 1 and cars != "all" else f"all {n} recorded cars" if cars == "all" \
-        else f"best {n} cars"
+    what = "best car" if n == 1 and cars != "all" else f"all {n} recorded cars" if cars == "all" else f"best {n} cars"
     return what + (", following the best" if follow and n > 1 else ", followed" if follow else "")
 
 
@@ -133,16 +131,28 @@ def default_fps(recordings: list[Recording], rows: list[np.ndarray], speed: floa
     to that many (frame skipping: each frame still shows the recorded step of its moment)."""
     if suffix != ".gif":
         return DEFAULT_FPS
-    seconds = sum(float(np.max(rec.steps[rs])) * rec.dt_s / speed + TITLE_S + HOLD_S
-                  for rec, rs in zip(recordings, rows))
+    seconds = sum(
+        float(np.max(rec.steps[rs])) * rec.dt_s / speed + TITLE_S + HOLD_S for rec, rs in zip(recordings, rows)
+    )
     return float(min(DEFAULT_FPS, max(MIN_AUTO_FPS, math.floor(GIF_FRAME_BUDGET / max(seconds, 1e-9)))))
 
 
-def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars: str = "best",
-            follow: str | None = None, fps: float | None = None, speed: float = 1.0, size: tuple[int, int] = (960, 720),
-            extent: str = "route", rays: RaySpec | None = None, title: str = "",
-            progress: Callable[[int, int], None] | None = None,
-            car_size_m: tuple[float, float] = CAR_SIZE_M) -> dict:
+def animate(
+    recordings: list[Recording],
+    scenario: Scenario,
+    out: Path,
+    *,
+    cars: str = "best",
+    follow: str | None = None,
+    fps: float | None = None,
+    speed: float = 1.0,
+    size: tuple[int, int] = (960, 720),
+    extent: str = "route",
+    rays: RaySpec | None = None,
+    title: str = "",
+    progress: Callable[[int, int], None] | None = None,
+    car_size_m: tuple[float, float] = CAR_SIZE_M,
+) -> dict:
     """Write recordings, one after another, as one GIF or MP4 (by `out`'s suffix), atomically.
 
     fps None: DEFAULT_FPS, fewer for a long GIF (`default_fps`). Each recording gets a title card
@@ -173,17 +183,22 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
     rows = [chosen_rows(rec, k) for rec in recordings]
     fps = default_fps(recordings, rows, speed, out.suffix.lower()) if fps is None else float(fps)
     from ..analysis import plots  # matplotlib.pyplot: only when animating, never for the live window
+
     paths = [rec.path(int(i)) for rec, rs in zip(recordings, rows) for i in rs]
     frame = plots.replay_frame(scenario, paths, extent)
+
     def on_route(rec):  # the scenario with the route the recording's cars drove
         return scenario.with_route(rec.route) if rec.route < scenario.n_routes else scenario
+
     renderers = {}  # route -> its renderer (the background carries the route band)
 
     def renderer_for(rec):
         if rec.route not in renderers:
-            renderers[rec.route] = FrameRenderer(on_route(rec), size, frame, follow=follow == "best", rays=rays,
-                                                 car_size_m=car_size_m)
+            renderers[rec.route] = FrameRenderer(
+                on_route(rec), size, frame, follow=follow == "best", rays=rays, car_size_m=car_size_m
+            )
         return renderers[rec.route]
+
     clips = [_clip(rec, rs, on_route(rec), fps, speed) for rec, rs in zip(recordings, rows)]
     n_title = max(1, round(TITLE_S * fps))
     gif = out.suffix.lower() == ".gif"
@@ -219,9 +234,12 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
                 if hud is None or not gif or f % hud_every == 0 or t == clip.steps[-1]:  # the end is exact
                     # a GIF stores only the rectangle that changed: its panel changes once a second, so
                     # most frames hold just the cars (a third of the bytes of a long city drive)
-                    hud = {"generation": str(rec.generation), "time": f"{t * rec.dt_s:.1f} s",
-                           "driving": f"{int((end_now == 0).sum())}/{n}",
-                           "best progress": f"{float(clip.progress[:, t].max()):.0f} m"}
+                    hud = {
+                        "generation": str(rec.generation),
+                        "time": f"{t * rec.dt_s:.1f} s",
+                        "driving": f"{int((end_now == 0).sum())}/{n}",
+                        "best progress": f"{float(clip.progress[:, t].max()):.0f} m",
+                    }
                 writer.add(renderer.render(poses[:, t], rank, end_now, follow_car=tracked, hud=hud))
                 done += 1
                 if progress is not None:
@@ -234,6 +252,11 @@ def animate(recordings: list[Recording], scenario: Scenario, out: Path, *, cars:
                 writer.abort()
         tmp.unlink(missing_ok=True)
         raise
-    return {"frames": writer.frames, "stored": writer.stored, "seconds": time.perf_counter() - t0,
-            "path": out, "bytes": out.stat().st_size, "fps": fps}
-
+    return {
+        "frames": writer.frames,
+        "stored": writer.stored,
+        "seconds": time.perf_counter() - t0,
+        "path": out,
+        "bytes": out.stat().st_size,
+        "fps": fps,
+    }

@@ -38,8 +38,9 @@ NO_WINDOW = "watch the run later with: taichi-ads replay RUN_DIR --animate --out
 def check_display() -> None:
     """One line and exit 2 when no window can open (a headless server), before the run starts."""
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        raise UserError(f"--view needs a display (no DISPLAY is set); on a headless machine record the run and "
-                        f"{NO_WINDOW}")
+        raise UserError(
+            f"--view needs a display (no DISPLAY is set); on a headless machine record the run and {NO_WINDOW}"
+        )
     try:
         import pygame
     except ImportError:
@@ -73,11 +74,17 @@ class LiveView(Reporter):
 
     def __init__(self, scenario, cfg, size=(960, 720), frames_dir: Path | None = None, realtime: bool = False):
         from .render import FrameRenderer, RaySpec
+
         self.cfg, self.size = cfg, tuple(size)
         self.frames_dir = Path(frames_dir) if frames_dir else None
         self.realtime = realtime
-        self.renderer = FrameRenderer(scenario, size=self.size, follow=True, rays=RaySpec.of(cfg.sensors),
-                                      car_size_m=(cfg.vehicle.length_m, cfg.vehicle.width_m))
+        self.renderer = FrameRenderer(
+            scenario,
+            size=self.size,
+            follow=True,
+            rays=RaySpec.of(cfg.sensors),
+            car_size_m=(cfg.vehicle.length_m, cfg.vehicle.width_m),
+        )
         self.follow, self.zoom, self.paused, self.closed = True, 1.0, False, False
         self.curve: list[float] = []
         self.frames = 0  # frames shown
@@ -155,6 +162,7 @@ class LiveView(Reporter):
     def _painter(self) -> None:
         try:
             import pygame
+
             pygame.display.init()  # the display only: no audio device is opened
             screen = pygame.display.set_mode(self.size)
             pygame.display.set_caption(self.caption)
@@ -211,11 +219,16 @@ class LiveView(Reporter):
         fitness = now["fitness"]
         order, rank = ranking(fitness)
         best = int(order[0])
-        hud = {"generation": str(generation), "time": f"{steps_done * self.cfg.episode.dt_s:.1f} s",
-               "driving": f"{cars_driving}/{len(fitness)}", "best fitness": f"{fitness[best]:.1f}",
-               "keys": "space f + - q"}
-        img = self.renderer.render(now["poses"], rank, now["end"], follow_car=best if self.follow else None,
-                                   hud=hud, zoom=self.zoom)
+        hud = {
+            "generation": str(generation),
+            "time": f"{steps_done * self.cfg.episode.dt_s:.1f} s",
+            "driving": f"{cars_driving}/{len(fitness)}",
+            "best fitness": f"{fitness[best]:.1f}",
+            "keys": "space f + - q",
+        }
+        img = self.renderer.render(
+            now["poses"], rank, now["end"], follow_car=best if self.follow else None, hud=hud, zoom=self.zoom
+        )
         _draw_curve(img, curve)
         return img
 
@@ -223,6 +236,7 @@ class LiveView(Reporter):
 def _draw_curve(img, curve: list[float]) -> None:
     """Max fitness per finished generation, a small chart in the bottom-left corner."""
     from .render import font
+
     w, h = CURVE_BOX
     x0, y0 = 10, img.height - h - 28
     d = ImageDraw.Draw(img)

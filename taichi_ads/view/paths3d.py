@@ -81,5 +81,7 @@ def export_paths(run, scenario, out: Path, generations: list[int]) -> tuple[Path
     scene.apply_transform(Y_UP)
     data = scene.export(file_type=out.suffix.lower().lstrip("."))
     atomic.write_atomic(out, data if isinstance(data, bytes) else str(data))
-    return out, (f"the road surface ({len(scenario.faces)} triangles) and {n_paths} recorded paths of "
-                 f"generation{'s' if len(recs) > 1 else ''} {', '.join(str(r.generation) for r in recs)}")
+    return out, (
+        f"the road surface ({len(scenario.faces)} triangles) and {n_paths} recorded paths of "
+        f"generation{'s' if len(recs) > 1 else ''} {', '.join(str(r.generation) for r in recs)}"
+    )

@@ -42,14 +42,45 @@ NO_ENTRY_MARK = (200, 16, 46)  # wrong way: a no-entry sign, a crimson disc with
 RAY = (220, 30, 140)
 VIEW_BOX = (228, 26, 28)
 # viridis at 9 stops (matplotlib's table); ranks sample it, best-but-one yellow, worst purple
-_VIRIDIS = np.array([(68, 1, 84), (71, 44, 122), (59, 81, 139), (44, 113, 142), (33, 144, 141),
-                     (39, 173, 129), (92, 200, 99), (170, 220, 50), (253, 231, 37)], np.float64)
+_VIRIDIS = np.array(
+    [
+        (68, 1, 84),
+        (71, 44, 122),
+        (59, 81, 139),
+        (44, 113, 142),
+        (33, 144, 141),
+        (39, 173, 129),
+        (92, 200, 99),
+        (170, 220, 50),
+        (253, 231, 37),
+    ],
+    np.float64,
+)
 N_RANK_COLOURS = 16
-RANK_COLOURS = [tuple(round(v) for v in c) for c in
-                (np.array([np.interp(np.linspace(0, 8, N_RANK_COLOURS), np.arange(9), _VIRIDIS[:, ch])
-                           for ch in range(3)]).T)]
-_NAMED = [BG, WALL, ROUTE, INSET_WALL, INSET_ROUTE, TEXT, PANEL, PANEL_EDGE, OUTLINE, BEST, GREY_CAR,
-          STALL_MARK, FLAG_MARK, NO_ENTRY_MARK, RAY, *RANK_COLOURS]
+RANK_COLOURS = [
+    tuple(round(v) for v in c)
+    for c in (
+        np.array([np.interp(np.linspace(0, 8, N_RANK_COLOURS), np.arange(9), _VIRIDIS[:, ch]) for ch in range(3)]).T
+    )
+]
+_NAMED = [
+    BG,
+    WALL,
+    ROUTE,
+    INSET_WALL,
+    INSET_ROUTE,
+    TEXT,
+    PANEL,
+    PANEL_EDGE,
+    OUTLINE,
+    BEST,
+    GREY_CAR,
+    STALL_MARK,
+    FLAG_MARK,
+    NO_ENTRY_MARK,
+    RAY,
+    *RANK_COLOURS,
+]
 
 
 @lru_cache(maxsize=1)
@@ -74,6 +105,7 @@ def gif_palette() -> Image.Image:
 def font(size: int) -> ImageFont.FreeTypeFont:
     """DejaVu Sans (shipped with matplotlib, so always there) at `size` px."""
     from matplotlib import font_manager
+
     return ImageFont.truetype(font_manager.findfont("DejaVu Sans"), size)
 
 
@@ -93,8 +125,13 @@ class RaySpec:
     @classmethod
     def of(cls, sensors) -> RaySpec:
         """From a config's `sensors` section (any object with these attributes)."""
-        return cls(int(sensors.count), float(sensors.spread_deg), float(sensors.length_m),
-                   float(sensors.origin_ahead_m), float(sensors.height_m))
+        return cls(
+            int(sensors.count),
+            float(sensors.spread_deg),
+            float(sensors.length_m),
+            float(sensors.origin_ahead_m),
+            float(sensors.height_m),
+        )
 
     def offsets_rad(self) -> np.ndarray:
         """(count,) ray angles from the heading, right to left (= sim.sensors.ray_offsets_rad)."""
@@ -104,8 +141,7 @@ class RaySpec:
         return np.linspace(-half, half, self.count)
 
 
-def ray_distances(walls: np.ndarray, ox: float, oy: float, z: float, dirs: np.ndarray,
-                  length_m: float) -> np.ndarray:
+def ray_distances(walls: np.ndarray, ox: float, oy: float, z: float, dirs: np.ndarray, length_m: float) -> np.ndarray:
     """(K,) distance along each unit direction (K, 2) from (ox, oy) to the nearest wall whose z range
     holds z, or `length_m`: the simulator's ray-segment test, vectorised over rays x walls."""
     w = walls[(walls[:, 4] <= z) & (z <= walls[:, 5])]
@@ -151,8 +187,7 @@ def _draw_no_entry(draw: ImageDraw.ImageDraw, cx: float, cy: float, r: float) ->
 def _draw_flag(draw: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
     top = cy - 2.0 * r
     draw.line([(cx, cy), (cx, top)], fill=OUTLINE, width=2)
-    draw.polygon([(cx + 1, top), (cx + 1 + 1.4 * r, top + 0.5 * r), (cx + 1, top + r)], fill=FLAG_MARK,
-                 outline=OUTLINE)
+    draw.polygon([(cx + 1, top), (cx + 1 + 1.4 * r, top + 0.5 * r), (cx + 1, top + r)], fill=FLAG_MARK, outline=OUTLINE)
 
 
 class FrameRenderer:
@@ -165,9 +200,16 @@ class FrameRenderer:
     a whole-`frame` inset; its background covers `frame` plus half a view, at the view's scale
     unless that exceeds MAX_BACKGROUND_PX pixels (then coarser, scaled up per frame)."""
 
-    def __init__(self, scenario: Scenario, size: tuple[int, int] = (960, 720), frame=None,
-                 follow: bool = False, view_m: float | None = None, rays: RaySpec | None = None,
-                 car_size_m: tuple[float, float] = CAR_SIZE_M):
+    def __init__(
+        self,
+        scenario: Scenario,
+        size: tuple[int, int] = (960, 720),
+        frame=None,
+        follow: bool = False,
+        view_m: float | None = None,
+        rays: RaySpec | None = None,
+        car_size_m: tuple[float, float] = CAR_SIZE_M,
+    ):
         self.scenario = scenario
         self.size = w, h = int(size[0]), int(size[1])
         if frame is None:
@@ -184,10 +226,15 @@ class FrameRenderer:
         self.big = font(max(14, round(h / 14)))
         self.title_font = font(max(11, round(h / 28)))
         self._walls = np.asarray(scenario.walls, np.float64)
-        self._wall_box = np.stack([np.minimum(self._walls[:, 0], self._walls[:, 2]),
-                                   np.minimum(self._walls[:, 1], self._walls[:, 3]),
-                                   np.maximum(self._walls[:, 0], self._walls[:, 2]),
-                                   np.maximum(self._walls[:, 1], self._walls[:, 3])], axis=1)
+        self._wall_box = np.stack(
+            [
+                np.minimum(self._walls[:, 0], self._walls[:, 2]),
+                np.minimum(self._walls[:, 1], self._walls[:, 3]),
+                np.maximum(self._walls[:, 0], self._walls[:, 2]),
+                np.maximum(self._walls[:, 1], self._walls[:, 3]),
+            ],
+            axis=1,
+        )
         if self.follow:
             self.view_m = float(view_m or DEFAULT_VIEW_M)
             self.px_per_m = w / self.view_m
@@ -206,9 +253,15 @@ class FrameRenderer:
             scale, bg_size = self.px_per_m, (w, h)
         self._bg_origin = (float(bg_lo[0]), float(bg_hi[1]))  # world (x, y) of the background's top-left
         self._bg_scale = float(scale)  # background [px/m]
-        self.background = self._draw_map(bg_size, self._bg_origin, scale, ROUTE, WALL,
-                                         wall_px=2 if scale >= 4.0 else 1,
-                                         route_px=min(14, max(4, round(ROUTE_WIDTH_M * scale))))
+        self.background = self._draw_map(
+            bg_size,
+            self._bg_origin,
+            scale,
+            ROUTE,
+            WALL,
+            wall_px=2 if scale >= 4.0 else 1,
+            route_px=min(14, max(4, round(ROUTE_WIDTH_M * scale))),
+        )
         self._inset = self._make_inset() if self.follow else None
         self._legend = self._make_legend()
         self._credit = self._make_credit()
@@ -223,8 +276,14 @@ class FrameRenderer:
         px = np.column_stack([(r[:, 0] - origin[0]) * scale, (origin[1] - r[:, 1]) * scale])
         draw.line(_xy_list(px), fill=route_col, width=route_px, joint="curve")
         w = self._walls
-        seg = np.column_stack([(w[:, 0] - origin[0]) * scale, (origin[1] - w[:, 1]) * scale,
-                               (w[:, 2] - origin[0]) * scale, (origin[1] - w[:, 3]) * scale])
+        seg = np.column_stack(
+            [
+                (w[:, 0] - origin[0]) * scale,
+                (origin[1] - w[:, 1]) * scale,
+                (w[:, 2] - origin[0]) * scale,
+                (origin[1] - w[:, 3]) * scale,
+            ]
+        )
         x_lo, y_lo = np.minimum(seg[:, 0], seg[:, 2]), np.minimum(seg[:, 1], seg[:, 3])
         x_hi, y_hi = np.maximum(seg[:, 0], seg[:, 2]), np.maximum(seg[:, 1], seg[:, 3])
         keep = (x_hi >= -2) & (y_hi >= -2) & (x_lo <= size[0] + 2) & (y_lo <= size[1] + 2)
@@ -246,8 +305,14 @@ class FrameRenderer:
 
     def _make_legend(self) -> Image.Image:
         f = self.small
-        rows = [("best car", "best"), ("collided", COLLIDED), ("stalled", STALLED), ("timed out", TIMED_OUT),
-                ("route end", ROUTE_END), ("wrong way", WRONG_WAY)]
+        rows = [
+            ("best car", "best"),
+            ("collided", COLLIDED),
+            ("stalled", STALLED),
+            ("timed out", TIMED_OUT),
+            ("route end", ROUTE_END),
+            ("wrong way", WRONG_WAY),
+        ]
         line = round(f.size * 1.5)
         icon = 2 * line
         width = icon + max(int(f.getlength(t)) for t, _ in rows) + 10
@@ -258,8 +323,14 @@ class FrameRenderer:
         for n, (text, kind) in enumerate(rows):
             cx, cy = 4 + icon / 2, 4 + line * (n + 0.5)
             col = BEST if kind == "best" else GREY_CAR if kind == TIMED_OUT else RANK_COLOURS[N_RANK_COLOURS // 2]
-            body = np.array([[cx - car_l / 2, cy - car_w / 2], [cx + car_l / 2, cy - car_w / 2],
-                             [cx + car_l / 2, cy + car_w / 2], [cx - car_l / 2, cy + car_w / 2]])
+            body = np.array(
+                [
+                    [cx - car_l / 2, cy - car_w / 2],
+                    [cx + car_l / 2, cy - car_w / 2],
+                    [cx + car_l / 2, cy + car_w / 2],
+                    [cx - car_l / 2, cy + car_w / 2],
+                ]
+            )
             draw.polygon(_xy_list(body), fill=col, outline=OUTLINE, width=2 if kind == "best" else 1)
             self._draw_mark(draw, kind, cx, cy, line * 0.36)
             draw.text((4 + icon, cy), text, fill=TEXT, font=f, anchor="lm")
@@ -378,8 +449,15 @@ class FrameRenderer:
         near = (b[:, 2] >= ox - L) & (b[:, 0] <= ox + L) & (b[:, 3] >= oy - L) & (b[:, 1] <= oy + L)
         return np.array([ox, oy]), dirs, ray_distances(self._walls[near], ox, oy, z + spec.height_m, dirs, L)
 
-    def render(self, poses: np.ndarray, rank: np.ndarray, end: np.ndarray, follow_car: int | None = None,
-               hud: dict[str, str] | None = None, zoom: float = 1.0) -> Image.Image:
+    def render(
+        self,
+        poses: np.ndarray,
+        rank: np.ndarray,
+        end: np.ndarray,
+        follow_car: int | None = None,
+        hud: dict[str, str] | None = None,
+        zoom: float = 1.0,
+    ) -> Image.Image:
         """One RGB frame of cars at `poses` (R, 5) x, y, z, heading, speed; `rank` (R,) 0 = best;
         `end` (R,) END code, 0 while driving. `follow_car` (a row) is centred in follow mode and
         gets the rays; `hud` lines are label -> value; `zoom` > 1 magnifies."""
@@ -475,11 +553,12 @@ class FrameRenderer:
         heights = [round(f.size * 1.5) for f in fonts]
         y = (h - sum(heights)) / 2
         half = max(f.getlength(t) for t, f in zip(lines, fonts)) / 2 + self.font.size
-        draw.rectangle([w / 2 - half, y - self.font.size / 2, w / 2 + half, y + sum(heights) + self.font.size / 2],
-                       fill=PANEL, outline=PANEL_EDGE)
+        draw.rectangle(
+            [w / 2 - half, y - self.font.size / 2, w / 2 + half, y + sum(heights) + self.font.size / 2],
+            fill=PANEL,
+            outline=PANEL_EDGE,
+        )
         for text, f, lh in zip(lines, fonts, heights):
             draw.text((w / 2, y + lh / 2), text, fill=TEXT, font=f, anchor="mm")
             y += lh
         return img
-
-

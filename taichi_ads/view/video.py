@@ -76,11 +76,20 @@ class Mp4Writer:
 
     def __init__(self, path: Path, size: tuple[int, int], fps: float):
         import imageio_ffmpeg
+
         self.frames = 0
         self.stored = 0
-        self._gen = imageio_ffmpeg.write_frames(str(path), size, fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-                                                macro_block_size=2, quality=6, ffmpeg_log_level="error",
-                                                output_params=["-preset", "veryfast"])
+        self._gen = imageio_ffmpeg.write_frames(
+            str(path),
+            size,
+            fps=fps,
+            codec="libx264",
+            pix_fmt_out="yuv420p",
+            macro_block_size=2,
+            quality=6,
+            ffmpeg_log_level="error",
+            output_params=["-preset", "veryfast"],
+        )
         self._gen.send(None)
 
     def add(self, frame: Image.Image) -> None:
@@ -97,8 +106,9 @@ class Mp4Writer:
 def writer_for(out: Path):
     suffix = out.suffix.lower()
     if suffix not in FORMATS:
-        raise ConfigError(f"unsupported extension {out.suffix or '(none)'!r}; allowed: {', '.join(FORMATS)}",
-                          file=str(out))
+        raise ConfigError(
+            f"unsupported extension {out.suffix or '(none)'!r}; allowed: {', '.join(FORMATS)}", file=str(out)
+        )
     if suffix == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401
@@ -106,5 +116,3 @@ def writer_for(out: Path):
             raise ConfigError("MP4 needs imageio-ffmpeg: pip install imageio-ffmpeg", key="--out") from None
         return Mp4Writer
     return GifWriter
-
-

@@ -49,15 +49,27 @@ def write_run(root, name, seed, overrides, best, diversity, generations_written=
     rows = []
     for g in range(generations_written):
         top = best * GEN_SHAPE[g]
-        rows.append({"generation": g, "max_fitness": top, "median_fitness": 0.3 * top, "mean_fitness": 0.5 * top,
-                     "min_fitness": 0.1 * top, "std_fitness": 0.2 * top, "alive_at_end": 2,
-                     "diversity": diversity * DIV_SHAPE[g], "sim_steps": 100 + g, "car_steps": 400 + g,
-                     "wall_s": 0.25})
+        rows.append(
+            {
+                "generation": g,
+                "max_fitness": top,
+                "median_fitness": 0.3 * top,
+                "mean_fitness": 0.5 * top,
+                "min_fitness": 0.1 * top,
+                "std_fitness": 0.2 * top,
+                "alive_at_end": 2,
+                "diversity": diversity * DIV_SHAPE[g],
+                "sim_steps": 100 + g,
+                "car_steps": 400 + g,
+                "wall_s": 0.25,
+            }
+        )
         if distinct is not None:
             rows[-1]["distinct_progress"] = distinct + (generations_written - 1 - g)
     (d / "history.csv").write_text(records.history_csv(rows))
-    (d / "summary.json").write_text(json.dumps({"config_name": name, "seed": seed,
-                                                "generations_done": generations_written, "generations": 4}))
+    (d / "summary.json").write_text(
+        json.dumps({"config_name": name, "seed": seed, "generations_done": generations_written, "generations": 4})
+    )
     return d
 
 
@@ -69,8 +81,15 @@ def sweep(tmp_path_factory):
         name = f"n{neurons}-r{rate}-{sel}"
         overrides = {"network.neurons_per_layer": neurons, "mutation_rate": rate, "selection": sel}
         for seed in (1, 2):
-            write_run(root, name, seed, overrides, best_fitness(neurons, seed, sel), final_diversity(seed, sel),
-                      distinct=distinct_progress(rate, seed))
+            write_run(
+                root,
+                name,
+                seed,
+                overrides,
+                best_fitness(neurons, seed, sel),
+                final_diversity(seed, sel),
+                distinct=distinct_progress(rate, seed),
+            )
             listing.append({"name": name, "seed": seed, "overrides": overrides, "dir": f"runs/{name}-s{seed}"})
     listing.append({"name": "broken", "seed": 1, "overrides": {}, "dir": "runs/broken-s1"})
     (root / "sweep.yaml").write_text(yaml.safe_dump({"runs": listing}, sort_keys=False))
@@ -96,8 +115,16 @@ def test_runs_csv_has_one_row_per_complete_run_with_swept_columns(sweep):
     root, out = sweep
     rows = read_csv(out / "runs.csv")
     assert len(rows) == 36
-    assert list(rows[0]) == ["name", "seed", "network.neurons_per_layer", "mutation_rate", "selection",
-                             *analysis.METRICS, "best_stop_route_m", "run_dir"]
+    assert list(rows[0]) == [
+        "name",
+        "seed",
+        "network.neurons_per_layer",
+        "mutation_rate",
+        "selection",
+        *analysis.METRICS,
+        "best_stop_route_m",
+        "run_dir",
+    ]
     row = next(r for r in rows if r["name"] == "n4-r2-elitist" and r["seed"] == "2")
     best = best_fitness(4, 2, "elitist")
     assert float(row["best_max_fitness"]) == pytest.approx(best)
@@ -176,8 +203,10 @@ def test_h2_no_effect_of_mutation_rate_says_no_evidence(sweep):
     assert "mutation_rate vs final mean population fitness: n = 36, rho = 0.000" in h2
     assert "mutation_rate vs final genome diversity (exploration in weights): n = 36, rho = 0.000" in h2
     assert h2.count("no evidence at alpha 0.05 of an association") == 2
-    assert "mutation_chance vs final mean population fitness: mutation possibility does not vary; " \
-           "the test could not be run" in h2
+    assert (
+        "mutation_chance vs final mean population fitness: mutation possibility does not vary; "
+        "the test could not be run" in h2
+    )
     assert "H2 is not supported" in h2
 
 
@@ -187,8 +216,9 @@ def test_h2_planted_exploration_effect_is_significant_after_holm(sweep):
     tests = {(t["factor"], t["outcome"]): t for t in analysis.h2_mutation(data).values["tests"]}
     assert len(tests) == 3  # mutation chance does not vary: its three tests cannot run
     rates = [d["mutation_rate"] for d in data]
-    assert [d["final_distinct_progress"] for d in data] == [distinct_progress(d["mutation_rate"], d["seed"])
-                                                            for d in data]
+    assert [d["final_distinct_progress"] for d in data] == [
+        distinct_progress(d["mutation_rate"], d["seed"]) for d in data
+    ]
     ref = stats.spearmanr(rates, [d["final_distinct_progress"] for d in data])
     t = tests[("mutation_rate", "final_distinct_progress")]
     assert t["rho"] == pytest.approx(ref.statistic) and t["rho"] > 0.8
@@ -200,8 +230,15 @@ def test_h2_planted_exploration_effect_is_significant_after_holm(sweep):
 
 def test_h2_leaves_out_runs_recorded_before_distinct_progress(tmp_path):
     for i, chance in enumerate((10, 20, 30, 40, 50, 60, 70)):
-        write_run(tmp_path, f"c{chance}", 1, {"mutation_chance": chance}, 20.0 + i, 0.1 * (i + 1),
-                  distinct=(i if i < 5 else None))
+        write_run(
+            tmp_path,
+            f"c{chance}",
+            1,
+            {"mutation_chance": chance},
+            20.0 + i,
+            0.1 * (i + 1),
+            distinct=(i if i < 5 else None),
+        )
     data = [{**r.params, **r.metrics()} for r in analysis.load_sweep(tmp_path).runs]
     assert sum(np.isnan(d["final_distinct_progress"]) for d in data) == 2
     tests = {t["outcome"]: t for t in analysis.h2_mutation(data).values["tests"]}
@@ -214,8 +251,10 @@ def test_h3_selection_diversity_with_holm_corrected_pairs(sweep):
     s = analysis.load_sweep(root)
     data = [{**r.params, **r.metrics()} for r in s.runs]
     finding = analysis.h3_selection_diversity(data)
-    groups = {sel: [d["final_diversity"] for d in data if d["selection"] == sel]
-              for sel in ("tournament", "elitist", "roulette")}
+    groups = {
+        sel: [d["final_diversity"] for d in data if d["selection"] == sel]
+        for sel in ("tournament", "elitist", "roulette")
+    }
     kw = stats.kruskal(*groups.values())
     assert finding.values["H"] == pytest.approx(kw.statistic) and finding.values["p"] < 0.001
     assert finding.values["epsilon2"] == pytest.approx(kw.statistic / 35)
@@ -244,13 +283,19 @@ def test_correlation_matrix_is_factors_against_outcomes_matching_numpy(sweep):
     pear = {r["factor"]: r for r in read_csv(out / "correlation_pearson.csv")}
     spear = {r["factor"]: r for r in read_csv(out / "correlation_spearman.csv")}
     assert float(pear["network.neurons_per_layer"]["best max fitness"]) == pytest.approx(
-        np.corrcoef(neurons, best)[0, 1])
+        np.corrcoef(neurons, best)[0, 1]
+    )
     assert float(spear["network.neurons_per_layer"]["best max fitness"]) == pytest.approx(
-        stats.spearmanr(neurons, best).statistic)
+        stats.spearmanr(neurons, best).statistic
+    )
     # factors only down, outcomes only across: no factor-factor cell (the design's, not a finding)
     assert set(pear) == {"network.neurons_per_layer", "mutation_rate"}  # 3-level selection has no order
     assert list(read_csv(out / "correlation_pearson.csv")[0])[1:] == [
-        "best max fitness", "final median fitness", "final mean fitness", "final diversity"]
+        "best max fitness",
+        "final median fitness",
+        "final mean fitness",
+        "final diversity",
+    ]
     assert "network.hidden_layers" not in pear  # constant parameters are left out
     _, r2 = analysis.r_squared(neurons, best, 1)
     lin = np.polyfit(neurons, best, 1)
@@ -264,9 +309,18 @@ def test_figures_are_nontrivial_pngs_linked_from_report(sweep):
 
     root, out = sweep
     report = (out / "report.md").read_text()
-    names = ["fitness_curves.png", "fitness_curves_2.png", "diversity_by_selection.png", "correlation.png",
-             "regression_neurons_per_layer.png", "regression_mutation_rate.png", "boxplots_selection.png",
-             "boxplots_network_neurons_per_layer.png", "boxplots_mutation_rate.png", "exploration_by_mutation.png"]
+    names = [
+        "fitness_curves.png",
+        "fitness_curves_2.png",
+        "diversity_by_selection.png",
+        "correlation.png",
+        "regression_neurons_per_layer.png",
+        "regression_mutation_rate.png",
+        "boxplots_selection.png",
+        "boxplots_network_neurons_per_layer.png",
+        "boxplots_mutation_rate.png",
+        "exploration_by_mutation.png",
+    ]
     for name in names:
         path = out / name
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -319,12 +373,19 @@ def test_sweep_yaml_with_run_labels_names_configurations_in_listed_order(tmp_pat
     listing = []
     for label, chance in (("zeta", 30), ("alpha", 70)):
         for seed in (1, 2, 3):
-            listing.append({"name": f"{label}-s{seed}", "label": label, "seed": seed,
-                            "overrides": {"mutation_chance": chance, "seed": seed}})
+            listing.append(
+                {
+                    "name": f"{label}-s{seed}",
+                    "label": label,
+                    "seed": seed,
+                    "overrides": {"mutation_chance": chance, "seed": seed},
+                }
+            )
             if (label, seed) != ("alpha", 3):
                 write_run(tmp_path, label, seed, {"mutation_chance": chance}, 10.0 * seed, 0.1 * seed)
-    (tmp_path / "sweep.yaml").write_text(yaml.safe_dump({"name": "t", "swept": ["mutation_chance"],
-                                                         "runs": listing}, sort_keys=False))
+    (tmp_path / "sweep.yaml").write_text(
+        yaml.safe_dump({"name": "t", "swept": ["mutation_chance"], "runs": listing}, sort_keys=False)
+    )
     out = analysis.analyze(tmp_path)
     rows = read_csv(out / "runs.csv")
     assert list(rows[0])[:3] == ["name", "seed", "mutation_chance"]
@@ -336,9 +397,11 @@ def test_sweep_yaml_with_run_labels_names_configurations_in_listed_order(tmp_pat
 def test_h3_flags_tournament_random_and_repeats_the_test_without_it():
     # Only tournament_random differs: the full test finds it, the test without it must not.
     rng = np.random.default_rng(4)
-    data = [{"selection": sel, "final_diversity": float(base + rng.normal(0, 0.01))}
-            for sel, base in (("tournament", 0.2), ("elitist", 0.2), ("roulette", 0.2), ("tournament_random", 0.9))
-            for _ in range(5)]
+    data = [
+        {"selection": sel, "final_diversity": float(base + rng.normal(0, 0.01))}
+        for sel, base in (("tournament", 0.2), ("elitist", 0.2), ("roulette", 0.2), ("tournament_random", 0.9))
+        for _ in range(5)
+    ]
     finding = analysis.h3_selection_diversity(data)
     assert finding.values["p"] < 0.01
     rest = [[d["final_diversity"] for d in data if d["selection"] == s] for s in ("tournament", "elitist", "roulette")]

@@ -13,8 +13,9 @@ from ..conftest import REPO
 from .test_analysis import write_run
 
 
-@pytest.mark.parametrize("fitness, unit", [("route", "fitness [m of route progress]"),
-                                           ("seed", "fitness [thesis waypoint score, unitless]")])
+@pytest.mark.parametrize(
+    "fitness, unit", [("route", "fitness [m of route progress]"), ("seed", "fitness [thesis waypoint score, unitless]")]
+)
 def test_plot_names_the_unit_of_the_runs_fitness_formula(tmp_path, monkeypatch, fitness, unit):
     run = write_run(tmp_path, "r", 1, {"fitness": fitness}, 10.0, 0.1, distinct=1)
     seen = {}
@@ -29,8 +30,9 @@ def test_plot_names_the_unit_of_the_runs_fitness_formula(tmp_path, monkeypatch, 
 
 
 def test_pooled_fitness_kinds_say_both_units():
-    assert figures.fitness_unit(["seed", "route"]) == ("mixed: route: m of route progress; "
-                                                        "seed: thesis waypoint score, unitless")
+    assert figures.fitness_unit(["seed", "route"]) == (
+        "mixed: route: m of route progress; seed: thesis waypoint score, unitless"
+    )
 
 
 def test_bootstrap_band_never_leaves_the_range_of_the_runs():
@@ -63,10 +65,12 @@ def test_band_is_nan_with_one_run():
 
 
 def test_analysis_and_plots_import_no_taichi_and_replay_figures_no_scipy():
-    code = ("import sys; import taichi_ads.analysis.plots, taichi_ads.analysis.figures; "
-            "assert 'scipy' not in sys.modules, 'scipy'; "
-            "import taichi_ads.analysis.report, taichi_ads.analysis.places; "
-            "assert not [m for m in sys.modules if m == 'taichi' or m.startswith('taichi.')], 'taichi'")
+    code = (
+        "import sys; import taichi_ads.analysis.plots, taichi_ads.analysis.figures; "
+        "assert 'scipy' not in sys.modules, 'scipy'; "
+        "import taichi_ads.analysis.report, taichi_ads.analysis.places; "
+        "assert not [m for m in sys.modules if m == 'taichi' or m.startswith('taichi.')], 'taichi'"
+    )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
     assert proc.returncode == 0, proc.stderr
 
@@ -74,14 +78,21 @@ def test_analysis_and_plots_import_no_taichi_and_replay_figures_no_scipy():
 def test_stop_figure_labels_stay_whole_and_distinct():
     """Configuration names that differ only at the end (a 30-character cut made two rows read the
     same) wrap after underscores into lines that put the whole name back together."""
-    names = ["selection-elitist_mutation_chance-30", "selection-elitist_mutation_chance-70", "TSim1",
-             "wide_hidden_layers-2_selection-tournament_random", "no_underscore_" + "x" * 40]
+    names = [
+        "selection-elitist_mutation_chance-30",
+        "selection-elitist_mutation_chance-70",
+        "TSim1",
+        "wide_hidden_layers-2_selection-tournament_random",
+        "no_underscore_" + "x" * 40,
+    ]
     wrapped = [figures.wrap_label(n) for n in names]
     assert [w.replace("\n", "") for w in wrapped] == names
     assert len(set(wrapped)) == len(names)
     for w in wrapped:
         lines = w.split("\n")
-        assert all(lines) and all(len(ln) <= 26 or "_" not in ln.rstrip("_") for ln in lines)  # only an unbreakable piece is longer
+        assert all(lines) and all(
+            len(ln) <= 26 or "_" not in ln.rstrip("_") for ln in lines
+        )  # only an unbreakable piece is longer
 
 
 def test_plateau_labels_too_close_go_on_separate_levels():
@@ -114,7 +125,7 @@ def test_generalisation_tick_labels_never_overlap_under_long_names(tmp_path):
         for axis, labels in (("x", ax.get_xticklabels()), ("y", ax.get_yticklabels())):
             boxes = [t.get_window_extent(renderer) for t in labels]
             seen[axis] = [t.get_text().replace("\n", "") for t in labels]
-            assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:]), axis
+            assert not any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1 :]), axis
         return figures.save(fig, out)
 
     generalisation.figure(Matrix(), tmp_path / "g.png", save)

@@ -38,6 +38,7 @@ def test_a_child_that_hangs_is_ended_and_its_part_done_here(monkeypatch):
     monkeypatch.setattr(forked, "can_fork", lambda: True)
     monkeypatch.setattr(forked, "CHILD_TIMEOUT_S", 1.0)
     import time
+
     here = os.getpid()
 
     def hangs_in_the_child():
@@ -60,6 +61,7 @@ def test_without_fork_the_part_runs_here(monkeypatch):
 def test_close_ends_a_child_whose_result_is_not_wanted(monkeypatch):
     monkeypatch.setattr(forked, "can_fork", lambda: True)
     import time
+
     part = forked.Forked(lambda: time.sleep(60))
     pid = part.pid
     part.close()
@@ -69,11 +71,19 @@ def test_close_ends_a_child_whose_result_is_not_wanted(monkeypatch):
 
 def test_the_analysis_is_byte_identical_with_and_without_the_second_core(tmp_path, monkeypatch):
     from .test_analysis import write_run
+
     root = tmp_path / "sweep"
     for rate in (2, 4):
         for seed in (1, 2, 3):
-            write_run(root, f"r{rate}", seed, {"mutation_rate": rate, "selection": "tournament"},
-                      100.0 + 10 * rate + seed, 0.1 * seed, distinct=3 + rate)
+            write_run(
+                root,
+                f"r{rate}",
+                seed,
+                {"mutation_rate": rate, "selection": "tournament"},
+                100.0 + 10 * rate + seed,
+                0.1 * seed,
+                distinct=3 + rate,
+            )
     files = {}
     for fork in (True, False):
         monkeypatch.setattr(forked, "can_fork", lambda fork=fork: fork)

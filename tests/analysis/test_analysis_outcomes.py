@@ -9,13 +9,24 @@ from taichi_ads.analysis.outcomes import episode_rates, markdown_table, mean_ci,
 
 
 def _row(driver, scenario, end, fraction):
-    return {"driver": driver, "scenario": scenario, "route": 0, "spawn": 0, "end": end, "route_fraction": fraction,
-            "progress_m": 500.0 * fraction}
+    return {
+        "driver": driver,
+        "scenario": scenario,
+        "route": 0,
+        "spawn": 0,
+        "end": end,
+        "route_fraction": fraction,
+        "progress_m": 500.0 * fraction,
+    }
 
 
 def test_rates_count_each_end_and_cap_the_route_fraction():
-    rows = [_row(0, "a", "route_end", 1.0), _row(0, "a", "collided", 0.2), _row(0, "a", "timed_out", 1.3),
-            _row(0, "a", "stalled", 0.5)]
+    rows = [
+        _row(0, "a", "route_end", 1.0),
+        _row(0, "a", "collided", 0.2),
+        _row(0, "a", "timed_out", 1.3),
+        _row(0, "a", "stalled", 0.5),
+    ]
     r = episode_rates(rows)
     assert r["success"] == 0.5  # the route's end, and a loop's lap (fraction >= 1) with a timeout
     assert (r["crash"], r["stalled"], r["timeout"], r["wrong_way"]) == (0.25, 0.25, 0.25, 0.0)

@@ -34,16 +34,35 @@ def record_stop(run_dir, generation, s_end, fitness, heading_flip=False, off_m=0
     xy = end[:2] + off_m * normal
     heading = start[3] + (np.pi if heading_flip else 0.0)
     poses = np.array([[[start[0], start[1], 0.0, heading, 0.0], [xy[0], xy[1], 0.0, heading, 0.0]]], np.float32)
-    rec = recordings.Recording(generation=generation, dt_s=0.02, genome=np.zeros(1, np.int32),
-                               rank=np.zeros(1, np.int32), fitness=np.array([fitness], np.float32),
-                               end=np.array([1], np.int8), steps=np.array([1], np.int32), poses=poses)
+    rec = recordings.Recording(
+        generation=generation,
+        dt_s=0.02,
+        genome=np.zeros(1, np.int32),
+        rank=np.zeros(1, np.int32),
+        fitness=np.array([fitness], np.float32),
+        end=np.array([1], np.int8),
+        steps=np.array([1], np.int32),
+        poses=poses,
+    )
     rec.save(run_dir)
 
 
-BEST = {("elitist", 1): 618.02, ("elitist", 2): 618.04, ("elitist", 3): 618.03, ("tournament", 1): 618.03,
-        ("tournament", 2): 500.0, ("tournament", 3): 560.0}
-STOP = {("elitist", 1): 612.0, ("elitist", 2): 612.4, ("elitist", 3): 611.8, ("tournament", 1): 612.2,
-        ("tournament", 2): 300.0, ("tournament", 3): 420.0}
+BEST = {
+    ("elitist", 1): 618.02,
+    ("elitist", 2): 618.04,
+    ("elitist", 3): 618.03,
+    ("tournament", 1): 618.03,
+    ("tournament", 2): 500.0,
+    ("tournament", 3): 560.0,
+}
+STOP = {
+    ("elitist", 1): 612.0,
+    ("elitist", 2): 612.4,
+    ("elitist", 3): 611.8,
+    ("tournament", 1): 612.2,
+    ("tournament", 2): 300.0,
+    ("tournament", 3): 420.0,
+}
 
 
 @pytest.fixture(scope="module")

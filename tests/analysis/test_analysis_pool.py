@@ -32,8 +32,9 @@ def thesis_sweep(root, scenario="tampa", names=OURS, seeds=(0, 1)):
             over = {"scenario": scenario, "mutation_chance": 50 + 10 * (i % 2)}
             write_run(root, name, seed, over, OURS[name][0] + seed, 0.1 + 0.01 * i, distinct=seed)
             listing.append({"name": f"{name}-s{seed}", "label": name, "seed": seed, "overrides": over})
-    (root / "sweep.yaml").write_text(yaml.safe_dump({"name": f"thesis-{scenario}", "swept": ["mutation_chance"],
-                                                     "runs": listing}, sort_keys=False))
+    (root / "sweep.yaml").write_text(
+        yaml.safe_dump({"name": f"thesis-{scenario}", "swept": ["mutation_chance"], "runs": listing}, sort_keys=False)
+    )
     return root
 
 
@@ -57,7 +58,7 @@ def test_kendall_tau_per_city_equals_scipys_on_the_means(tmp_path):
     assert "the thesis TSim2 > TSim3 > TSim1 > TSim4" in section
     assert "no ranking can give p below 0.0833" in section
     assert "Absolute values are not comparable" in section
-    assert "\"max\" is the best car over all generations of a run and \"median\" the final generation's" in section
+    assert '"max" is the best car over all generations of a run and "median" the final generation\'s' in section
 
 
 def test_a_sweep_without_thesis_names_has_no_thesis_columns(tmp_path):
@@ -111,8 +112,9 @@ def test_shipped_reference_holds_the_thesis_tables():
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO, timeout=300
+    )
 
 
 @pytest.mark.slow
@@ -136,7 +138,9 @@ def test_analyze_out_never_writes_over_a_users_folder_or_the_current_one(tmp_pat
     (mine / "report.md").write_text("my own report")
     with pytest.raises(ConfigError, match="did not write"):
         analyze(a, out=mine)
-    assert (mine / "report.md").read_text() == "my own report" and sorted(p.name for p in mine.iterdir()) == ["report.md"]
+    assert (mine / "report.md").read_text() == "my own report" and sorted(p.name for p in mine.iterdir()) == [
+        "report.md"
+    ]
     out = analyze(a, out=tmp_path / "fresh")
     assert analyze(a, out=out) == out  # an analysis folder is ours to rewrite
     proc = cli("analyze", str(a), "--out", "")
@@ -152,8 +156,15 @@ def test_cli_bad_reference_is_one_line_and_exit_2(tmp_path):
 
 def test_dry_run_prints_the_resolved_base_and_each_runs_differences(tmp_path):
     sweep = tmp_path / "s.yaml"
-    sweep.write_text(yaml.safe_dump({"name": "dry", "base": {"population": 20, "generations": 3},
-                                     "grid": {"selection": ["elitist", "tournament"]}}))
+    sweep.write_text(
+        yaml.safe_dump(
+            {
+                "name": "dry",
+                "base": {"population": 20, "generations": 3},
+                "grid": {"selection": ["elitist", "tournament"]},
+            }
+        )
+    )
     proc = cli("sweep", str(sweep), "--dry-run", "--out", str(tmp_path / "o"))
     assert proc.returncode == 0, proc.stderr
     text = proc.stderr + proc.stdout
@@ -162,5 +173,6 @@ def test_dry_run_prints_the_resolved_base_and_each_runs_differences(tmp_path):
     assert base["mutation"] == "multiplicative"  # the code default: an inline base is not configs/default.yaml
     line = next(ln for ln in text.splitlines() if "selection-elitist-s0" in ln)
     assert f"selection: {base['selection']!r} -> 'elitist'" in line or (
-        base["selection"] == "elitist" and "(same as the base)" in line)
+        base["selection"] == "elitist" and "(same as the base)" in line
+    )
     assert not (tmp_path / "o").exists()

@@ -119,11 +119,15 @@ def rows_of(table):
 
 
 def test_factor_tests_holm_over_every_test_and_a_two_level_factor_is_mann_whitney():
-    rows = rows_of({"selection": ["elitist"] * 3 + ["tournament"] * 3,
-                    "best_max_fitness": [618.03, 618.03, 640.0, 618.03, 500.0, 510.0],
-                    "final_median_fitness": [5.0, 6.0, 7.0, 1.0, 2.0, 3.0],
-                    "final_mean_fitness": [9.0, 8.0, 7.0, 3.0, 2.0, 1.0],
-                    "final_diversity": [0.1, 0.2, 0.15, 0.5, 0.6, 0.55]})
+    rows = rows_of(
+        {
+            "selection": ["elitist"] * 3 + ["tournament"] * 3,
+            "best_max_fitness": [618.03, 618.03, 640.0, 618.03, 500.0, 510.0],
+            "final_median_fitness": [5.0, 6.0, 7.0, 1.0, 2.0, 3.0],
+            "final_mean_fitness": [9.0, 8.0, 7.0, 3.0, 2.0, 1.0],
+            "final_diversity": [0.1, 0.2, 0.15, 0.5, 0.6, 0.55],
+        }
+    )
     fx = effects.factor_tests(rows, ["selection"])
     assert [e.outcome for e in fx.tests] == list(effects.OUTCOMES)
     for e in fx.tests:
@@ -139,14 +143,22 @@ def test_factor_tests_holm_over_every_test_and_a_two_level_factor_is_mann_whitne
 
 
 def test_factors_that_split_runs_alike_are_tested_once_and_named():
-    rows = rows_of({"network.hidden_layers": [1, 1, 3, 3, 6, 6], "selection": ["a", "a", "b", "b", "c", "c"],
-                    "mutation_rate": [2.0, 4.0, 2.0, 4.0, 2.0, 4.0],
-                    "best_max_fitness": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]})
+    rows = rows_of(
+        {
+            "network.hidden_layers": [1, 1, 3, 3, 6, 6],
+            "selection": ["a", "a", "b", "b", "c", "c"],
+            "mutation_rate": [2.0, 4.0, 2.0, 4.0, 2.0, 4.0],
+            "best_max_fitness": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0],
+        }
+    )
     fx = effects.factor_tests(rows, ["network.hidden_layers", "selection", "mutation_rate"], ("best_max_fitness",))
     assert fx.aliases == {"network.hidden_layers, selection": ["network.hidden_layers", "selection"]}
     tests = [(e.factor, e.result.test) for e in fx.tests]
-    assert tests == [("network.hidden_layers, selection", "Kruskal-Wallis H"),
-                     ("network.hidden_layers", "Spearman rho"), ("mutation_rate", "Mann-Whitney U")]
+    assert tests == [
+        ("network.hidden_layers, selection", "Kruskal-Wallis H"),
+        ("network.hidden_layers", "Spearman rho"),
+        ("mutation_rate", "Mann-Whitney U"),
+    ]
     assert fx.confounded == {}  # mutation_rate crosses the other two evenly: a full grid
 
 
@@ -164,10 +176,17 @@ def test_a_level_with_one_run_is_not_tested_and_says_why():
 
 
 def test_correlation_matrix_codes_booleans_and_two_level_categoricals_and_leaves_out_unordered():
-    rows = rows_of({"normalize_inputs": [True, False, True, False], "selection": ["e", "t", "t", "e"],
-                    "sel3": ["a", "b", "c", "a"], "best_max_fitness": [4.0, 1.0, 3.0, 2.0],
-                    "final_median_fitness": [1.0, 2.0, 3.0, 4.0], "final_mean_fitness": [1.0, 1.0, 2.0, 2.0],
-                    "final_diversity": [0.1, 0.2, 0.3, 0.5]})
+    rows = rows_of(
+        {
+            "normalize_inputs": [True, False, True, False],
+            "selection": ["e", "t", "t", "e"],
+            "sel3": ["a", "b", "c", "a"],
+            "best_max_fitness": [4.0, 1.0, 3.0, 2.0],
+            "final_median_fitness": [1.0, 2.0, 3.0, 4.0],
+            "final_mean_fitness": [1.0, 1.0, 2.0, 2.0],
+            "final_diversity": [0.1, 0.2, 0.3, 0.5],
+        }
+    )
     labels, names, pear, spear, note = effects.correlation_matrices(rows, ["normalize_inputs", "selection", "sel3"])
     assert labels == ["normalize_inputs (true = 1)", "selection = t"]
     assert pear[0, 0] == pytest.approx(np.corrcoef([1, 0, 1, 0], [4, 1, 3, 2])[0, 1])
@@ -178,11 +197,13 @@ def test_correlation_matrix_codes_booleans_and_two_level_categoricals_and_leaves
 def test_fits_through_too_few_points_are_not_made_and_say_why():
     """Issue 26, item 6: a quadratic through 3-4 points (R^2 = 0.975) was printed without a caveat."""
     from taichi_ads.analysis.stats import polynomial_fits
+
     x, y = [16, 32, 48, 64], [10.0, 30.0, 35.0, 33.0]  # four configurations, one run each
     fits, skipped = polynomial_fits(x, y)
     assert fits == {} and skipped == [
         "no linear fit (4 points leave 2 residual degrees of freedom; it needs 3)",
-        "no quadratic fit (4 points leave 1 residual degrees of freedom; it needs 3)"]
+        "no quadratic fit (4 points leave 1 residual degrees of freedom; it needs 3)",
+    ]
     fits, skipped = polynomial_fits(x * 2, y + [12.0, 29.0, 36.0, 31.0])  # two seeds each: 8 points
     assert set(fits) == {"linear", "quadratic"} and fits["quadratic"]["df"] == 5 and fits["linear"]["values"] == 4
     assert polynomial_fits([1, 1, 1, 1, 1], [1, 2, 3, 4, 5])[1][0] == "no linear fit (1 distinct value)"

@@ -18,13 +18,15 @@ SLOW = ["--set", "population=20", "--set", "generations=100000", "--set", "episo
 
 
 def start(*args):
-    return subprocess.Popen([sys.executable, "-m", "taichi_ads", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=REPO)
+    return subprocess.Popen(
+        [sys.executable, "-m", "taichi_ads", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO
+    )
 
 
 def run(*args):
-    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO, timeout=300
+    )
 
 
 def wait_for(path, timeout=120):
@@ -57,8 +59,9 @@ def test_a_second_writer_is_refused_naming_the_first_and_a_killed_one_releases(t
 @pytest.mark.slow
 def test_a_second_sweep_into_the_same_directory_is_refused(tmp_path):
     sweep = tmp_path / "s.yaml"
-    sweep.write_text("name: lock\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\n"
-                     "runs:\n  - {name: a}\n")
+    sweep.write_text(
+        "name: lock\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\nruns:\n  - {name: a}\n"
+    )
     out = tmp_path / "out"
     first = start("sweep", str(sweep), "--out", str(out), "--workers", "1")
     try:
@@ -110,8 +113,13 @@ def test_a_users_own_name_and_config_are_not_taken_for_a_killed_start(tmp_path):
 def test_temp_files_of_killed_writes_go_from_recordings_and_analysis_too(tmp_path):
     """Issue 26, item 13: only the top level was cleaned."""
     from taichi_ads.files.rundir import lock_directory, unlock_directory
+
     d = tmp_path / "run"
-    stale = [d / ".history.csv.a1.tmp", d / "recordings" / ".gen_000003.npz.b2.tmp", d / "analysis" / ".report.md.c3.tmp"]
+    stale = [
+        d / ".history.csv.a1.tmp",
+        d / "recordings" / ".gen_000003.npz.b2.tmp",
+        d / "analysis" / ".report.md.c3.tmp",
+    ]
     for p in stale:
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_text("half")
@@ -196,9 +204,15 @@ def test_an_interrupt_caught_inside_a_string_exec_still_exits_130_under_python_m
         "def hit(args):\n"
         "    exec('raise KeyboardInterrupt', {})\n"
         "cli.COMMANDS['keys'] = hit\n"
-        "raise SystemExit(cli.main(['keys']))\n")
-    proc = subprocess.run([sys.executable, "-m", "exec_hit"], capture_output=True, text=True, cwd=tmp_path,
-                          env={**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"})
+        "raise SystemExit(cli.main(['keys']))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-m", "exec_hit"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": f"{REPO}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"},
+    )
     assert proc.returncode == 130, (proc.returncode, proc.stderr[-2000:])
     assert "interrupted" in proc.stderr
 
@@ -258,9 +272,14 @@ def test_eval_plot_replay_and_analyze_refuse_a_directory_a_run_is_writing(tmp_pa
 def test_no_command_takes_an_empty_out_for_the_current_directory(tmp_path, monkeypatch, capsys):
     """Issue 26, item 10: `scenario show --out ""` wrote a hidden .png into the current directory."""
     from taichi_ads import cli
+
     monkeypatch.chdir(tmp_path)
-    for command in (["scenario", "show", "town", "--out", ""], ["scenario", "check", "town", "--out", ""],
-                    ["analyze", str(tmp_path), "--out", ""], ["run", "--out", ""]):
+    for command in (
+        ["scenario", "show", "town", "--out", ""],
+        ["scenario", "check", "town", "--out", ""],
+        ["analyze", str(tmp_path), "--out", ""],
+        ["run", "--out", ""],
+    ):
         assert cli.main(command) == 2, command
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "--out" in err, (command, err)

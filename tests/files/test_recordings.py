@@ -11,18 +11,32 @@ from taichi_ads.files import recordings
 
 def recording(poses, steps, generation=3):
     r = len(poses)
-    return recordings.Recording(generation=generation, dt_s=0.02, genome=np.arange(r, dtype=np.int32)[::-1],
-                                rank=np.arange(r, dtype=np.int32), fitness=np.linspace(9, 1, r, dtype=np.float32),
-                                end=np.full(r, 1, np.int8), steps=np.asarray(steps, np.int32),
-                                poses=np.asarray(poses, np.float32))
+    return recordings.Recording(
+        generation=generation,
+        dt_s=0.02,
+        genome=np.arange(r, dtype=np.int32)[::-1],
+        rank=np.arange(r, dtype=np.int32),
+        fitness=np.linspace(9, 1, r, dtype=np.float32),
+        end=np.full(r, 1, np.int8),
+        steps=np.asarray(steps, np.int32),
+        poses=np.asarray(poses, np.float32),
+    )
 
 
 def circling(n=400, radius=30.0, speed=12.0, dt=0.02):
     """A car driving circles: its heading wraps through +-pi twice."""
     t = np.arange(n + 1) * dt
     a = speed / radius * t
-    return np.stack([1500.0 + radius * np.sin(a), -800.0 - radius * np.cos(a), 2.0 + 0.01 * t,
-                     np.arctan2(np.sin(a), np.cos(a)), np.full_like(t, speed)], axis=1)
+    return np.stack(
+        [
+            1500.0 + radius * np.sin(a),
+            -800.0 - radius * np.cos(a),
+            2.0 + 0.01 * t,
+            np.arctan2(np.sin(a), np.cos(a)),
+            np.full_like(t, speed),
+        ],
+        axis=1,
+    )
 
 
 def test_a_round_trip_is_exact_to_the_quanta(tmp_path):
@@ -86,13 +100,16 @@ def test_chosen_cars_come_best_first_ties_by_index():
     assert list(recordings.chosen_genomes(fit, "all")) == [1, 2, 4, 0, 3]
 
 
-@pytest.mark.parametrize("sets, every, gens, cars", [
-    ([], 1, (), "best"),
-    (["record.every=10"], 10, (), "best"),
-    (["record.generations={every: 5}"], 5, (), "best"),
-    (["record.generations=[40, 0, 10]", "record.cars=top:20"], 0, (0, 10, 40), "top:20"),
-    (["record.every=25", "record.generations=[3]", "record.cars=all"], 25, (3,), "all"),
-])
+@pytest.mark.parametrize(
+    "sets, every, gens, cars",
+    [
+        ([], 1, (), "best"),
+        (["record.every=10"], 10, (), "best"),
+        (["record.generations={every: 5}"], 5, (), "best"),
+        (["record.generations=[40, 0, 10]", "record.cars=top:20"], 0, (0, 10, 40), "top:20"),
+        (["record.every=25", "record.generations=[3]", "record.cars=all"], 25, (3,), "all"),
+    ],
+)
 def test_record_block_forms(sets, every, gens, cars):
     cfg = config.resolve({}, sets)
     assert (cfg.record.every, cfg.record.generations, cfg.record.cars) == (every, gens, cars)
@@ -104,14 +121,17 @@ def test_which_generations_are_recorded():
     assert [g for g in range(50) if r.records(g, 49)] == [0, 3, 10, 20, 30, 40, 49]
 
 
-@pytest.mark.parametrize("data, key", [
-    ({"record": {"cars": "top:0"}}, "record.cars"),
-    ({"record": {"cars": "worst"}}, "record.cars"),
-    ({"record": {"generations": [1, -2]}}, "record.generations"),
-    ({"record": {"generations": {"each": 3}}}, "record.generations"),
-    ({"record": {"every": -1}}, "record.every"),
-    ({"record": {"evry": 3}}, "record.evry"),
-])
+@pytest.mark.parametrize(
+    "data, key",
+    [
+        ({"record": {"cars": "top:0"}}, "record.cars"),
+        ({"record": {"cars": "worst"}}, "record.cars"),
+        ({"record": {"generations": [1, -2]}}, "record.generations"),
+        ({"record": {"generations": {"each": 3}}}, "record.generations"),
+        ({"record": {"every": -1}}, "record.every"),
+        ({"record": {"evry": 3}}, "record.evry"),
+    ],
+)
 def test_bad_record_blocks_are_named(data, key):
     with pytest.raises(ConfigError) as e:
         config.resolve(data, file="run.yaml")

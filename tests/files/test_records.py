@@ -28,8 +28,10 @@ def test_generation_row_uses_the_true_median():
 
 
 def test_history_csv_round_trips(tmp_path):
-    rows = [records.generation_row(g, np.array([g, g + 1.25]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
-            for g in range(3)]
+    rows = [
+        records.generation_row(g, np.array([g, g + 1.25]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
+        for g in range(3)
+    ]
     atomic.write_atomic(tmp_path / "history.csv", records.history_csv(rows))
     assert records.read_history(tmp_path / "history.csv") == rows
 
@@ -50,10 +52,17 @@ def test_history_written_before_distinct_progress_reads_it_as_nan(tmp_path):
 
 
 def test_checkpoint_round_trips(tmp_path):
-    ck = records.Checkpoint(generation=4, genomes=np.random.default_rng(0).random((5, 3), dtype=np.float32),
-                            fitness=np.arange(5, dtype=np.float32), config_digest="abc",
-                            history=[{"generation": 0, "max_fitness": 1.5}], best_genome=np.ones(3, np.float32),
-                            best_fitness=9.5, best_generation=2, wall_s=1.25)
+    ck = records.Checkpoint(
+        generation=4,
+        genomes=np.random.default_rng(0).random((5, 3), dtype=np.float32),
+        fitness=np.arange(5, dtype=np.float32),
+        config_digest="abc",
+        history=[{"generation": 0, "max_fitness": 1.5}],
+        best_genome=np.ones(3, np.float32),
+        best_fitness=9.5,
+        best_generation=2,
+        wall_s=1.25,
+    )
     ck.save(tmp_path)
     back = records.Checkpoint.load(tmp_path)
     assert back.generation == 4 and back.config_digest == "abc" and back.history == ck.history
@@ -65,9 +74,21 @@ def test_history_log_keeps_the_same_text_as_formatting_every_row_again():
     import json
 
     rng = np.random.default_rng(3)
-    rows = [records.generation_row(g, rng.normal(size=20).astype(np.float32), rng.uniform(0, 300, 20), 3,
-                                   float(rng.uniform()), 500, 4000 + g, float(rng.uniform()), float(rng.uniform()),
-                                   float(rng.uniform())) for g in range(7)]
+    rows = [
+        records.generation_row(
+            g,
+            rng.normal(size=20).astype(np.float32),
+            rng.uniform(0, 300, 20),
+            3,
+            float(rng.uniform()),
+            500,
+            4000 + g,
+            float(rng.uniform()),
+            float(rng.uniform()),
+            float(rng.uniform()),
+        )
+        for g in range(7)
+    ]
     log = records.HistoryLog(rows[:2])
     for row in rows[2:]:
         log.append(row)

@@ -16,8 +16,9 @@ SMALL = ["population=12", "generations=3", "episode.max_s=6", "record_best=false
 
 
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO, timeout=300
+    )
 
 
 def truncate_history(run_dir, keep_rows):

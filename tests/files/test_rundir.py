@@ -21,10 +21,18 @@ CFG = config.resolve({}, ["population=4", "generations=5", "record_best=true"])
 
 def ckpt(generation=3, evaluated=None, pop=4, weights=6):
     rng = np.random.default_rng(0)
-    return records.Checkpoint(generation=generation, genomes=rng.random((pop, weights), dtype=np.float32),
-                              fitness=np.arange(pop, dtype=np.float32), config_digest=CFG.digest(),
-                              history=[{"generation": 0, "max_fitness": 1.5}], best_genome=np.ones(weights, np.float32),
-                              best_fitness=9.5, best_generation=2, wall_s=1.25, evaluated_genomes=evaluated)
+    return records.Checkpoint(
+        generation=generation,
+        genomes=rng.random((pop, weights), dtype=np.float32),
+        fitness=np.arange(pop, dtype=np.float32),
+        config_digest=CFG.digest(),
+        history=[{"generation": 0, "max_fitness": 1.5}],
+        best_genome=np.ones(weights, np.float32),
+        best_fitness=9.5,
+        best_generation=2,
+        wall_s=1.25,
+        evaluated_genomes=evaluated,
+    )
 
 
 @pytest.fixture
@@ -32,8 +40,10 @@ def run(tmp_path):
     """A run of 3 finished generations: config, name, history, checkpoint, best, summary, trajectories."""
     d = tmp_path / "run"
     r = RunDir.create(d, CFG, "tiny")
-    rows = [records.generation_row(g, np.array([g, g + 1.0]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
-            for g in range(3)]
+    rows = [
+        records.generation_row(g, np.array([g, g + 1.0]), np.array([0.0, 20.0 * g]), 1, 0.1, 5, 9, 0.01, 0.25, 0.5)
+        for g in range(3)
+    ]
     atomic.write_atomic(d / "history.csv", records.history_csv(rows))
     ckpt().save(d)
     records.save_best(d, np.ones(6, np.float32), 9.5, 2, (2, 2))
@@ -83,13 +93,16 @@ def test_missing_history_csv_is_named(run):
     assert_names(e, "history.csv")
 
 
-@pytest.mark.parametrize("damage, says", [
-    (lambda t: "", "empty file"),
-    (lambda t: t.replace("max_fitness", "maximum", 1), "unknown column 'maximum'"),
-    (lambda t: t.replace("min_fitness,", "", 1), "no column min_fitness"),
-    (lambda t: t.replace("\n2,", "\n2,x", 1), "line 4: column max_fitness is '[x0-9.]+', expected a number"),
-    (lambda t: t.rstrip("\n").rsplit(",", 3)[0], "line 4: 11 cells, the header has 14"),  # cut mid-row
-])
+@pytest.mark.parametrize(
+    "damage, says",
+    [
+        (lambda t: "", "empty file"),
+        (lambda t: t.replace("max_fitness", "maximum", 1), "unknown column 'maximum'"),
+        (lambda t: t.replace("min_fitness,", "", 1), "no column min_fitness"),
+        (lambda t: t.replace("\n2,", "\n2,x", 1), "line 4: column max_fitness is '[x0-9.]+', expected a number"),
+        (lambda t: t.rstrip("\n").rsplit(",", 3)[0], "line 4: 11 cells, the header has 14"),  # cut mid-row
+    ],
+)
 def test_corrupt_history_csv_is_named(run, damage, says):
     path = run.file("history.csv")
     path.write_text(damage(path.read_text()))
@@ -115,8 +128,12 @@ def _bad_json(raw):
     return records.npz_bytes(**arrays)
 
 
-NPZ_DAMAGE = {"truncated": _truncated, "empty": lambda raw: b"",
-              "random bytes": lambda raw: np.random.default_rng(1).bytes(len(raw)), "missing key": _without_key}
+NPZ_DAMAGE = {
+    "truncated": _truncated,
+    "empty": lambda raw: b"",
+    "random bytes": lambda raw: np.random.default_rng(1).bytes(len(raw)),
+    "missing key": _without_key,
+}
 
 
 @pytest.mark.parametrize("kind", [*NPZ_DAMAGE, "bad JSON"])
@@ -169,7 +186,9 @@ def test_resume_may_extend_generations_and_saves_the_config(run):
 
 
 def test_resume_refuses_any_other_change(run):
-    with pytest.raises(ConfigError, match=r"accepts only generations=, checkpoint_every=, record\.\* and record_best=") as e:
+    with pytest.raises(
+        ConfigError, match=r"accepts only generations=, checkpoint_every=, record\.\* and record_best="
+    ) as e:
         run.resume_config(["population=30"])
     assert_names(e, "config.yaml")
     assert RunDir(run.path).config() == CFG  # nothing written
@@ -259,6 +278,7 @@ def test_plot_draws_a_good_run(run, capsys):
 def test_replay_frames_the_route_and_paths_or_the_whole_map(run, tmp_path, capsys):
     from taichi_ads.analysis.plots import REPLAY_MARGIN_M, replay_frame
     from taichi_ads.scenario.store import load_scenario
+
     town = load_scenario("town")
     path = np.array([[500.0, 30.0, 0, 0, 0], [520.0, 40.0, 0, 0, 0]])  # a car that left the map east
     lo, hi = replay_frame(town, [path], "route")

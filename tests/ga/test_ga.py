@@ -45,21 +45,24 @@ def generations(draw, selection=None, mutation_chance=None, quirks=None):
     """(cfg, pop, genomes, fitness, gen) with the population loaded and ranked."""
     n, w = draw(st.sampled_from(SHAPES))
     sel = selection or draw(st.sampled_from(SELECTIONS))
-    cfg = config.resolve({
-        "population": n,
-        "seed": draw(st.integers(0, 2**31 - 1)),
-        "selection": sel,
-        "tournament_size": draw(st.integers(2, n)),
-        "elitist_fraction": draw(st.floats(2.5 / n, 1.0)),
-        "random_fraction": draw(st.sampled_from([0.0, 0.2, 0.5])),
-        "elites": draw(st.integers(0, min(3, n - 1))),
-        "mutation": draw(st.sampled_from(["multiplicative", "gaussian"])),
-        "mutation_chance": (draw(st.sampled_from([0.0, 10.0, 50.0, 100.0]))
-                            if mutation_chance is None else mutation_chance),
-        "mutation_rate": draw(st.floats(0.0, 50.0)),
-        "network": {"init_range": draw(st.floats(0.1, 10.0))},
-        "thesis_quirks": draw(st.booleans()) if quirks is None else quirks,
-    })
+    cfg = config.resolve(
+        {
+            "population": n,
+            "seed": draw(st.integers(0, 2**31 - 1)),
+            "selection": sel,
+            "tournament_size": draw(st.integers(2, n)),
+            "elitist_fraction": draw(st.floats(2.5 / n, 1.0)),
+            "random_fraction": draw(st.sampled_from([0.0, 0.2, 0.5])),
+            "elites": draw(st.integers(0, min(3, n - 1))),
+            "mutation": draw(st.sampled_from(["multiplicative", "gaussian"])),
+            "mutation_chance": (
+                draw(st.sampled_from([0.0, 10.0, 50.0, 100.0])) if mutation_chance is None else mutation_chance
+            ),
+            "mutation_rate": draw(st.floats(0.0, 50.0)),
+            "network": {"init_range": draw(st.floats(0.1, 10.0))},
+            "thesis_quirks": draw(st.booleans()) if quirks is None else quirks,
+        }
+    )
     gen = draw(st.integers(0, 10_000))
     genomes = ref.uniform_genomes(draw(st.integers(0, 1000)), 0, n, w, 3.0, rng.INIT)
     fitness = draw(fitnesses(n))
@@ -155,8 +158,9 @@ def test_tournament_parents_equal_reference(data):
     cfg, pop, _, fitness, gen = data.draw(generations("tournament"))
     configure(pop, cfg, gen)
     select.select_parents(pop)
-    np.testing.assert_array_equal(pop.parents.to_numpy(),
-                                  ref.select_tournament(fitness, cfg.tournament_size, cfg.seed, gen))
+    np.testing.assert_array_equal(
+        pop.parents.to_numpy(), ref.select_tournament(fitness, cfg.tournament_size, cfg.seed, gen)
+    )
 
 
 @EXAMPLES
@@ -179,7 +183,9 @@ def test_roulette_parents_equal_reference(data):
     cfg, pop, _, fitness, gen = data.draw(generations("roulette"))
     configure(pop, cfg, gen)
     select.select_parents(pop)
-    np.testing.assert_array_equal(pop.parents.to_numpy(), ref.select_roulette(fitness, cfg.seed, gen, cfg.thesis_quirks))
+    np.testing.assert_array_equal(
+        pop.parents.to_numpy(), ref.select_roulette(fitness, cfg.seed, gen, cfg.thesis_quirks)
+    )
 
 
 @pytest.mark.parametrize("value", [0.0, -7.5, 123.0])
@@ -191,8 +197,9 @@ def test_roulette_all_equal_fitness_falls_back_to_uniform(value):
     configure(pop, cfg, 5)
     select.select_parents(pop)
     i = np.arange(n)
-    expect = np.stack([rng.np_randint(n, 11, 5, i, 0, rng.ROULETTE_A),
-                       rng.np_randint(n, 11, 5, i, 0, rng.ROULETTE_B)], axis=1)
+    expect = np.stack(
+        [rng.np_randint(n, 11, 5, i, 0, rng.ROULETTE_A), rng.np_randint(n, 11, 5, i, 0, rng.ROULETTE_B)], axis=1
+    )
     np.testing.assert_array_equal(pop.parents.to_numpy(), expect)
 
 
@@ -206,7 +213,7 @@ def test_roulette_frequencies_follow_fitness_shares():
     pop.set_fitness(fitness)
     configure(pop, cfg, 0)
     select.select_parents(pop)
-    classes = (pop.parents.to_numpy().ravel() % 5)
+    classes = pop.parents.to_numpy().ravel() % 5
     counts = np.bincount(classes, minlength=5)
     draws = 2 * n
     for c in range(5):
@@ -242,7 +249,7 @@ def test_offspring_with_mutation_equal_reference_within_1e6(data):
 def test_elitism_keeps_best_genomes_bit_for_bit(data):
     cfg, pop, genomes, fitness, gen = data.draw(generations())
     breed(pop, cfg, gen)
-    elite = ref.ranking(fitness)[0][:cfg.elites]
+    elite = ref.ranking(fitness)[0][: cfg.elites]
     np.testing.assert_array_equal(bits(pop.genomes_numpy()[elite]), bits(genomes[elite]))
 
 
@@ -313,9 +320,18 @@ def test_quirk_tournament_random_resets_the_last_slots_by_index():
     genomes = ref.uniform_genomes(5, 0, n, w, 3.0, rng.INIT)
     reset = ref.uniform_genomes(9, 3, n, w, 1.0, rng.RESET)
     for quirks, expect in ((False, range(0, 4)), (True, range(n - 4, n - 1))):  # slot 23 is the elite
-        cfg = config.resolve({"population": n, "selection": "tournament_random", "random_fraction": 0.2,
-                              "elites": 1, "seed": 9, "mutation_chance": 0.0, "thesis_quirks": quirks,
-                              "network": {"init_range": 1.0}})
+        cfg = config.resolve(
+            {
+                "population": n,
+                "selection": "tournament_random",
+                "random_fraction": 0.2,
+                "elites": 1,
+                "seed": 9,
+                "mutation_chance": 0.0,
+                "thesis_quirks": quirks,
+                "network": {"init_range": 1.0},
+            }
+        )
         pop = population(n, w)
         pop.load_genomes(genomes)
         pop.set_fitness(fitness)
@@ -330,9 +346,18 @@ def test_quirk_mutation_chance_is_mc_plus_one_over_101():
     n, w = 4000, 20
     genomes = np.ones((n, w), np.float32)
     for quirks in (False, True):
-        cfg = config.resolve({"population": n, "selection": "elitist", "elites": 0, "seed": 4,
-                              "mutation": "gaussian", "mutation_chance": 0.0, "mutation_rate": 10.0,
-                              "thesis_quirks": quirks})
+        cfg = config.resolve(
+            {
+                "population": n,
+                "selection": "elitist",
+                "elites": 0,
+                "seed": 4,
+                "mutation": "gaussian",
+                "mutation_chance": 0.0,
+                "mutation_rate": 10.0,
+                "thesis_quirks": quirks,
+            }
+        )
         pop = population(n, w)
         pop.load_genomes(genomes)
         pop.set_fitness(np.zeros(n, np.float32))
@@ -352,14 +377,26 @@ def test_runs_bred_in_one_batch_equal_each_run_bred_alone(data):
     seeds and generations share launches; each run's parents, ranking, offspring and diversity equal
     that run's own, bit for bit."""
     n, w = 13, 7
-    cfgs = [config.resolve({
-        "population": n, "selection": sel, "seed": data.draw(st.integers(0, 2**31 - 1)),
-        "tournament_size": data.draw(st.integers(2, n)), "elitist_fraction": data.draw(st.floats(0.2, 1.0)),
-        "random_fraction": data.draw(st.sampled_from([0.0, 0.2, 0.5])), "elites": data.draw(st.integers(0, 3)),
-        "mutation": mutation, "mutation_chance": data.draw(st.sampled_from([0.0, 10.0, 50.0, 100.0])),
-        "mutation_rate": data.draw(st.floats(0.0, 50.0)), "thesis_quirks": data.draw(st.booleans()),
-        "network": {"init_range": data.draw(st.floats(0.1, 10.0))}})
-        for sel in SELECTIONS for mutation in ("multiplicative", "gaussian")]
+    cfgs = [
+        config.resolve(
+            {
+                "population": n,
+                "selection": sel,
+                "seed": data.draw(st.integers(0, 2**31 - 1)),
+                "tournament_size": data.draw(st.integers(2, n)),
+                "elitist_fraction": data.draw(st.floats(0.2, 1.0)),
+                "random_fraction": data.draw(st.sampled_from([0.0, 0.2, 0.5])),
+                "elites": data.draw(st.integers(0, 3)),
+                "mutation": mutation,
+                "mutation_chance": data.draw(st.sampled_from([0.0, 10.0, 50.0, 100.0])),
+                "mutation_rate": data.draw(st.floats(0.0, 50.0)),
+                "thesis_quirks": data.draw(st.booleans()),
+                "network": {"init_range": data.draw(st.floats(0.1, 10.0))},
+            }
+        )
+        for sel in SELECTIONS
+        for mutation in ("multiplicative", "gaussian")
+    ]
     genomes = [ref.uniform_genomes(k + 1, 0, n, w, 3.0, rng.INIT) for k in range(len(cfgs))]
     fitness = [data.draw(fitnesses(n)) for _ in cfgs]
     gens = [data.draw(st.integers(0, 10_000)) for _ in cfgs]
@@ -373,7 +410,7 @@ def test_runs_bred_in_one_batch_equal_each_run_bred_alone(data):
         alone.load_genomes(genomes[r])
         alone.set_fitness(fitness[r])
         assert alone.diversity() == div[r]
-        np.testing.assert_array_equal(batch.order.to_numpy()[r * n:(r + 1) * n], alone.order.to_numpy())
+        np.testing.assert_array_equal(batch.order.to_numpy()[r * n : (r + 1) * n], alone.order.to_numpy())
         breed(alone, cfg, gens[r])
         rows = slice(r * n, (r + 1) * n)
         np.testing.assert_array_equal(batch.parents.to_numpy()[rows], alone.parents.to_numpy())
@@ -402,10 +439,13 @@ def test_set_runs_uploads_every_member_of_every_run():
     """The one settings kernel writes each run's own value of each member (distinct values, so a
     swapped member or run shows)."""
     from taichi_ads.ga.population import RunSettings
+
     pop = PopulationFields(4, 3, n_runs=3)
     members = list(RunSettings.members)
-    settings = [{k: (100 * r + m + 0.5 if RunSettings.members[k] == ti.f32 else 100 * r + m)
-                 for m, k in enumerate(members)} for r in range(3)]
+    settings = [
+        {k: (100 * r + m + 0.5 if RunSettings.members[k] == ti.f32 else 100 * r + m) for m, k in enumerate(members)}
+        for r in range(3)
+    ]
     pop.set_runs(settings, [7, 8, 9])
     got = pop.runs.to_numpy()
     for k in members:

@@ -74,7 +74,11 @@ def test_one_runs_bad_start_leaves_the_others_running(tmp_path):
     good, bad = _cfg({"generations": 2}, 1), _cfg({"generations": 2, "seed": 9}, 1)
     RunDir.create(tmp_path / "good", good, "good")
     RunDir.create(tmp_path / "bad", bad, "bad")
-    outcomes = evolve_batch([RunJob(bad, "bad", tmp_path / "bad", resume=True),  # no checkpoint to resume
-                             RunJob(good, "good", tmp_path / "good")])
+    outcomes = evolve_batch(
+        [
+            RunJob(bad, "bad", tmp_path / "bad", resume=True),  # no checkpoint to resume
+            RunJob(good, "good", tmp_path / "good"),
+        ]
+    )
     assert isinstance(outcomes[0], Exception) and "checkpoint" in str(outcomes[0]).lower()
     assert outcomes[1]["generations_done"] == 2

@@ -13,17 +13,46 @@ from taichi_ads.run.bench import WALL_PARTS, format_table
 from ..conftest import REPO
 
 # the keys `bench --json` gave before it explained itself: other tools read them
-RESULT_KEYS = {"population", "episodes", "cars", "car_steps_per_s", "steps", "seconds", "rays", "layers",
-               "collisions", "scenario", "threads"}
+RESULT_KEYS = {
+    "population",
+    "episodes",
+    "cars",
+    "car_steps_per_s",
+    "steps",
+    "seconds",
+    "rays",
+    "layers",
+    "collisions",
+    "scenario",
+    "threads",
+}
 MACHINE_KEYS = {"cpu", "cores", "threads", "arch", "python", "taichi", "platform"}
 
 
 @pytest.fixture(scope="module")
 def report():
     """One `bench --json` in its own process (so its start-up counts), two populations, few steps."""
-    out = subprocess.run([sys.executable, "-m", "taichi_ads", "bench", "--population", "2", "3", "--steps", "20",
-                          "--threads", "1", "--json"], cwd=REPO, capture_output=True, text=True, timeout=300,
-                         env={**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0"})
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "bench",
+            "--population",
+            "2",
+            "3",
+            "--steps",
+            "20",
+            "--threads",
+            "1",
+            "--json",
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0"},
+    )
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout)
 
@@ -78,7 +107,19 @@ def test_table_prints_the_scenario_the_collisions_note_and_the_wall(report):
 
 def test_table_of_an_old_report_still_prints():
     """A report without the new keys (an older --json saved by a tool) formats as before."""
-    old = {"machine": {"cpu": "x", "cores": 2, "threads": 2, "arch": "cpu", "taichi": "1.7.4"},
-           "results": [{"population": 2, "episodes": 1, "cars": 2, "steps": 20, "rays": 5, "seconds": 0.1,
-                        "car_steps_per_s": 400.0, "collisions": 0}]}
+    old = {
+        "machine": {"cpu": "x", "cores": 2, "threads": 2, "arch": "cpu", "taichi": "1.7.4"},
+        "results": [
+            {
+                "population": 2,
+                "episodes": 1,
+                "cars": 2,
+                "steps": 20,
+                "rays": 5,
+                "seconds": 0.1,
+                "car_steps_per_s": 400.0,
+                "collisions": 0,
+            }
+        ],
+    }
     assert len(format_table(old).splitlines()) == 3

@@ -22,7 +22,9 @@ from .. import ga_reference as ref
 from ..conftest import REPO
 from .. import sim_helpers as H
 
-EVAL_HEADER = "driver,scenario,route,spawn,fitness,progress_m,distance_m,time_s,end,collisions,route_fraction,speeding_share"
+EVAL_HEADER = (
+    "driver,scenario,route,spawn,fitness,progress_m,distance_m,time_s,end,collisions,route_fraction,speeding_share"
+)
 SMALL = ["population=12", "generations=3", "episode.max_s=12"]
 
 
@@ -39,6 +41,7 @@ def main_rc(capsys, *argv):
 
 
 # ---------------------------------------------------------------- spawns along the route
+
 
 def test_spawns_divide_a_loop_evenly_from_the_scenarios_own_spawn():
     sc = H.ring(half_m=45.0)  # a 360 m square loop, spawn at (0, -45) heading east
@@ -69,6 +72,7 @@ def test_spawn_count_is_bounded():
 
 # ---------------------------------------------------------------- episodes of one launch
 
+
 def _genomes(cfg, n, seed=5):
     g = np.random.default_rng(seed).uniform(-1, 1, (n, config_weights(cfg))).astype(np.float32)
     return g
@@ -76,6 +80,7 @@ def _genomes(cfg, n, seed=5):
 
 def config_weights(cfg):
     from taichi_ads.sim.policy import genome_size
+
     return genome_size(cfg.layer_sizes)
 
 
@@ -89,8 +94,9 @@ def test_every_episode_of_one_launch_equals_that_episode_driven_alone():
     together.run(to_field(g))
     ep = together.episodes()
     for k in range(3):
-        one = dataclasses.replace(sp, poses=sp.poses[k:k + 1], segments=sp.segments[k:k + 1],
-                                  route_s=sp.route_s[k:k + 1])
+        one = dataclasses.replace(
+            sp, poses=sp.poses[k : k + 1], segments=sp.segments[k : k + 1], route_s=sp.route_s[k : k + 1]
+        )
         alone = Rollout(cfg, sc, 6, spawns=one)
         alone.run(to_field(g))
         single = alone.episodes()
@@ -106,13 +112,19 @@ def test_aggregate_fitness_is_the_mean_or_min_of_the_separate_episodes():
     both = EpisodeSet(cfg, scenarios, 5, 2)
     both.run(to_field(g))
     per = both.results()["fitness"]
-    assert per.shape == (5, 4) and both.labels == [("ring", 0, 0), ("ring", 0, 1), ("corridor", 0, 0), ("corridor", 0, 1)]
+    assert per.shape == (5, 4) and both.labels == [
+        ("ring", 0, 0),
+        ("ring", 0, 1),
+        ("corridor", 0, 0),
+        ("corridor", 0, 1),
+    ]
     separate = []
     for name, sc in scenarios:
         for k in range(2):
             sp = route_spawns(sc, 2)
-            one = dataclasses.replace(sp, poses=sp.poses[k:k + 1], segments=sp.segments[k:k + 1],
-                                      route_s=sp.route_s[k:k + 1])
+            one = dataclasses.replace(
+                sp, poses=sp.poses[k : k + 1], segments=sp.segments[k : k + 1], route_s=sp.route_s[k : k + 1]
+            )
             ro = Rollout(cfg, sc, 5, spawns=one)
             ro.run(to_field(g))
             separate.append(ro.fitness())
@@ -125,6 +137,7 @@ def test_aggregate_fitness_is_the_mean_or_min_of_the_separate_episodes():
 
 # ---------------------------------------------------------------- training on many places
 
+
 @pytest.mark.slow
 def test_a_multi_episode_run_records_each_episode_and_resumes_identically(tmp_path):
     over = SMALL + ["episode.spawns=3", "record_best=false"]
@@ -133,8 +146,9 @@ def test_a_multi_episode_run_records_each_episode_and_resumes_identically(tmp_pa
     RunDir.create(full, cfg, "full")
     evolve(cfg, "full", full)
     rows = list(csv.DictReader(open(full / "history_by_episode.csv")))
-    assert [(int(r["generation"]), r["scenario"], int(r["spawn"])) for r in rows] == \
-        [(gen, "town", k) for gen in range(3) for k in range(3)]
+    assert [(int(r["generation"]), r["scenario"], int(r["spawn"])) for r in rows] == [
+        (gen, "town", k) for gen in range(3) for k in range(3)
+    ]
     hist = records.read_history(full / "history.csv")
     for gen, h in enumerate(hist):  # the aggregate (mean) of the best genome is at most the best episode
         best_episode = max(float(r["max_fitness"]) for r in rows if int(r["generation"]) == gen)
@@ -168,6 +182,7 @@ def test_scenario_lists_are_validated_and_a_single_one_keeps_its_digest():
 
 # ---------------------------------------------------------------- eval
 
+
 @pytest.fixture(scope="module")
 def saved_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("eval") / "run"
@@ -200,6 +215,7 @@ def test_repeated_evaluations_reuse_their_fields_and_give_what_fresh_ones_give(s
     """A process keeps an evaluation's fields (a sweep's eval block drives every run's best on the same
     test scenarios): other drivers, then the first again, give exactly the rows of fresh fields."""
     from taichi_ads.run import evaluate
+
     run = RunDir(saved_run)
     cfg = run.config()
     first = evaluate.saved_drivers(run, "top:3")
@@ -220,12 +236,28 @@ def test_eval_rows_come_in_driver_scenario_spawn_order(saved_run, tmp_path, caps
     out, png = tmp_path / "e.csv", tmp_path / "e.png"
     town2 = tmp_path / "town2.yaml"
     town2.write_text((REPO / "scenarios" / "town.yaml").read_text())
-    rc, text, err = main_rc(capsys, "eval", saved_run, "--drivers", "top:3", "--spawns", "2",
-                            "--scenario", "town", "--scenario", town2, "--out", out, "--plot", png)
+    rc, text, err = main_rc(
+        capsys,
+        "eval",
+        saved_run,
+        "--drivers",
+        "top:3",
+        "--spawns",
+        "2",
+        "--scenario",
+        "town",
+        "--scenario",
+        town2,
+        "--out",
+        out,
+        "--plot",
+        png,
+    )
     assert rc == 0, err
     rows = records.read_eval(out)
-    assert [(r["driver"], r["scenario"], r["spawn"]) for r in rows] == \
-        [(d, s, k) for d in [*range(3), "follower"] for s in ("town", "town2") for k in range(2)]
+    assert [(r["driver"], r["scenario"], r["spawn"]) for r in rows] == [
+        (d, s, k) for d in [*range(3), "follower"] for s in ("town", "town2") for k in range(2)
+    ]
     rows = rows[:-4]
     # the same scenario twice, by name and from a copy of its file, drives identically
     for d in range(3):
@@ -237,15 +269,18 @@ def test_eval_rows_come_in_driver_scenario_spawn_order(saved_run, tmp_path, caps
     assert png.stat().st_size > 10_000
 
 
-@pytest.mark.parametrize("argv, needle", [
-    (["--drivers", "top:0"], "--drivers"),
-    (["--drivers", "top:13"], "population is 12"),
-    (["--drivers", "worst"], "allowed: best, all, top:K"),
-    (["--spawns", "0"], "--spawns"),
-    (["--spawns", "65"], "1 to 64"),
-    (["--scenario", "atlantis"], "no scenario named"),
-    (["--scenario", "town", "--scenario", "scenarios/town.yaml"], "both named 'town'"),
-])
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--drivers", "top:0"], "--drivers"),
+        (["--drivers", "top:13"], "population is 12"),
+        (["--drivers", "worst"], "allowed: best, all, top:K"),
+        (["--spawns", "0"], "--spawns"),
+        (["--spawns", "65"], "1 to 64"),
+        (["--scenario", "atlantis"], "no scenario named"),
+        (["--scenario", "town", "--scenario", "scenarios/town.yaml"], "both named 'town'"),
+    ],
+)
 def test_eval_bad_input_is_one_line_and_exit_2(saved_run, capsys, argv, needle):
     rc, _, err = main_rc(capsys, "eval", saved_run, *argv)
     assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1
@@ -268,6 +303,7 @@ def test_eval_of_a_folder_without_a_run_or_its_files_is_exit_2(saved_run, tmp_pa
 
 # ---------------------------------------------------------------- --init-from
 
+
 def test_seed_from_driver_keeps_it_and_mutates_copies_as_the_plain_reference():
     cfg = config.resolve({}, ["population=6", "mutation_chance=40", "mutation_rate=10", "seed=3"])
     w = 17
@@ -288,38 +324,90 @@ def test_seed_from_driver_keeps_it_and_mutates_copies_as_the_plain_reference():
 @pytest.mark.slow
 def test_init_from_puts_the_best_driver_in_generation_0(saved_run, tmp_path, capsys):
     out = tmp_path / "child"
-    rc, _, err = main_rc(capsys, "run", "--init-from", saved_run, "--out", out, "--quiet",
-                         "--set", "population=8", "--set", "generations=1", "--set", "episode.max_s=12")
+    rc, _, err = main_rc(
+        capsys,
+        "run",
+        "--init-from",
+        saved_run,
+        "--out",
+        out,
+        "--quiet",
+        "--set",
+        "population=8",
+        "--set",
+        "generations=1",
+        "--set",
+        "episode.max_s=12",
+    )
     assert rc == 0, err
     assert "unchanged plus 7 copies" in err
     best = float(np.load(saved_run / "best.npz")["fitness"])
     assert records.read_history(out / "history.csv")[0]["max_fitness"] >= best  # a copy may do better
     # without mutation every copy is the best driver: generation 0's max is its fitness, bit for bit
-    rc, _, err = main_rc(capsys, "run", "--init-from", saved_run, "--out", tmp_path / "plain", "--quiet",
-                         "--set", "population=8", "--set", "generations=1", "--set", "episode.max_s=12",
-                         "--set", "mutation_chance=0")
+    rc, _, err = main_rc(
+        capsys,
+        "run",
+        "--init-from",
+        saved_run,
+        "--out",
+        tmp_path / "plain",
+        "--quiet",
+        "--set",
+        "population=8",
+        "--set",
+        "generations=1",
+        "--set",
+        "episode.max_s=12",
+        "--set",
+        "mutation_chance=0",
+    )
     assert rc == 0, err
     assert records.read_history(tmp_path / "plain" / "history.csv")[0]["max_fitness"] == best
     saved = config.load(out / "config.yaml")[0]
     assert saved.init_from.run == str(saved_run.resolve()) and len(saved.init_from.genomes_sha256) == 32
     # the same population size: the source's checkpoint population, the best driver among it
     same = tmp_path / "same"
-    rc, _, err = main_rc(capsys, "run", "--init-from", saved_run, "--out", same, "--quiet",
-                         *[x for s in SMALL for x in ("--set", s)], "--set", "generations=1")
+    rc, _, err = main_rc(
+        capsys,
+        "run",
+        "--init-from",
+        saved_run,
+        "--out",
+        same,
+        "--quiet",
+        *[x for s in SMALL for x in ("--set", s)],
+        "--set",
+        "generations=1",
+    )
     assert rc == 0 and "checkpoint population" in err
     assert records.read_history(same / "history.csv")[0]["max_fitness"] >= best
 
 
 @pytest.mark.slow
 def test_init_from_refuses_another_network_shape_and_a_changed_source(saved_run, tmp_path, capsys):
-    rc, _, err = main_rc(capsys, "run", "--init-from", saved_run, "--out", tmp_path / "a",
-                         "--set", "network.hidden_layers=2")
+    rc, _, err = main_rc(
+        capsys, "run", "--init-from", saved_run, "--out", tmp_path / "a", "--set", "network.hidden_layers=2"
+    )
     assert rc == 2 and "(6, 6, 6, 6, 2)" in err and "(6, 6, 6, 2)" in err
     assert not (tmp_path / "a").exists()
     # a config made from a source whose drivers then changed is refused on re-run
     child = tmp_path / "child"
-    assert main_rc(capsys, "run", "--init-from", saved_run, "--out", child, "--quiet",
-                   "--set", "population=8", "--set", "generations=1")[0] == 0
+    assert (
+        main_rc(
+            capsys,
+            "run",
+            "--init-from",
+            saved_run,
+            "--out",
+            child,
+            "--quiet",
+            "--set",
+            "population=8",
+            "--set",
+            "generations=1",
+        )[0]
+        == 0
+    )
     src = tmp_path / "src"
     src.mkdir()
     for name in ("config.yaml", "best.npz", "checkpoint.npz"):
@@ -338,19 +426,30 @@ def test_init_from_refuses_another_network_shape_and_a_changed_source(saved_run,
 
 # ---------------------------------------------------------------- a generalisation sweep
 
+
 @pytest.mark.slow
 def test_a_sweep_with_an_eval_block_writes_each_runs_eval_and_the_train_test_matrix(tmp_path):
     import yaml
     from taichi_ads.sweep.plan import run_sweep_command
+
     base = {"population": 8, "generations": 2, "episode": {"max_s": 6}, "record_best": False}
     path = tmp_path / "gen.yaml"
     town2 = str(tmp_path / "town2.yaml")
     (tmp_path / "town2.yaml").write_text((REPO / "scenarios" / "town.yaml").read_text())
-    path.write_text(yaml.safe_dump({
-        "name": "gen", "base": base, "replicates": 2,
-        "runs": [{"name": "town", "scenario": "town"},
-                 {"name": "both", "scenario": ["town", town2], "episode.spawns": 2}],
-        "eval": {"scenarios": ["town", town2], "spawns": 2}}))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "name": "gen",
+                "base": base,
+                "replicates": 2,
+                "runs": [
+                    {"name": "town", "scenario": "town"},
+                    {"name": "both", "scenario": ["town", town2], "episode.spawns": 2},
+                ],
+                "eval": {"scenarios": ["town", town2], "spawns": 2},
+            }
+        )
+    )
     out, lines = tmp_path / "out", []
     assert run_sweep_command(path, [], out=out, workers=1, print_fn=lines.append) == 0
     for run in ("town-s0", "town-s1", "both-s0", "both-s1"):
@@ -360,8 +459,12 @@ def test_a_sweep_with_an_eval_block_writes_each_runs_eval_and_the_train_test_mat
             assert rows[0]["fitness"] == float(np.load(out / "runs" / run / "best.npz")["fitness"])
     assert (out / "runs" / "both-s0" / "history_by_episode.csv").exists()
     table = list(csv.DictReader(open(out / "analysis" / "generalisation.csv")))
-    assert [(r["trained_on"], r["tested_on"], r["seeds"]) for r in table] == \
-        [("town", "town", "2"), ("town", "town2", "2"), ("both", "town", "2"), ("both", "town2", "2")]
+    assert [(r["trained_on"], r["tested_on"], r["seeds"]) for r in table] == [
+        ("town", "town", "2"),
+        ("town", "town2", "2"),
+        ("both", "town", "2"),
+        ("both", "town2", "2"),
+    ]
     report = (out / "analysis" / "report.md").read_text()
     assert "## Generalisation" in report and (out / "analysis" / "generalisation.png").stat().st_size > 5000
     # a finished run whose eval.csv was lost is evaluated again on a re-run, not retrained
@@ -374,27 +477,36 @@ def test_a_sweep_with_an_eval_block_writes_each_runs_eval_and_the_train_test_mat
     assert "1 to resume, 3 already done" in lines[0]
 
 
-@pytest.mark.parametrize("block, key", [
-    ("nope", "eval"), ({"scenario": ["town"]}, "eval.scenario"), ({"scenarios": []}, "eval.scenarios"),
-    ({"scenarios": ["atlantis"]}, "eval.scenarios"), ({"scenarios": ["town"], "spawns": 0}, "eval.spawns"),
-    ({"scenarios": ["town", "scenarios/town.yaml"]}, "eval.scenarios"),
-])
+@pytest.mark.parametrize(
+    "block, key",
+    [
+        ("nope", "eval"),
+        ({"scenario": ["town"]}, "eval.scenario"),
+        ({"scenarios": []}, "eval.scenarios"),
+        ({"scenarios": ["atlantis"]}, "eval.scenarios"),
+        ({"scenarios": ["town"], "spawns": 0}, "eval.spawns"),
+        ({"scenarios": ["town", "scenarios/town.yaml"]}, "eval.scenarios"),
+    ],
+)
 def test_a_bad_eval_block_names_its_key(tmp_path, block, key):
     from taichi_ads.sweep.plan import load_sweep
+
     with pytest.raises(config.ConfigError) as e:
-        load_sweep(None, data={"base": {}, "grid": {"population": [4]},
-                               "eval": block})
+        load_sweep(None, data={"base": {}, "grid": {"population": [4]}, "eval": block})
     assert e.value.key == key
 
 
 # ---------------------------------------------------------------- learning a junction
 
+
 @pytest.mark.slow
 def test_the_city_setup_learns_the_first_junction_turn_of_the_town_junctions_route(tmp_path):
     """configs/city.yaml, smaller: on town_junctions the route turns left 80 m after the start; a car
     that drove straight through the crossing stops near 85 m of progress, one that turned goes on."""
-    cfg = config.load(config.CONFIG_DIR / "city.yaml", ["scenario=town_junctions", "population=30", "generations=20",
-                                                        "episode.max_s=30", "episode.spawns=2"])[0]
+    cfg = config.load(
+        config.CONFIG_DIR / "city.yaml",
+        ["scenario=town_junctions", "population=30", "generations=20", "episode.max_s=30", "episode.spawns=2"],
+    )[0]
     out = tmp_path / "tj"
     RunDir.create(out, cfg, "tj")
     evolve(cfg, "tj", out)
@@ -419,6 +531,7 @@ def test_eval_without_the_follower_and_of_the_follower_alone(saved_run, tmp_path
 @pytest.mark.slow
 def test_eval_of_a_map_with_several_routes_has_a_row_per_route(saved_run, tmp_path, capsys):
     from ..scenario.test_explored_routes import grid, write_osm
+
     write_osm(tmp_path / "grid.osm", grid(3, 200.0))
     spec = tmp_path / "grid.yaml"
     spec.write_text("kind: osm\nsource: grid.osm\nroute: {random: {count: 3, length_m: 400, seed: 1}}\n")
@@ -426,8 +539,9 @@ def test_eval_of_a_map_with_several_routes_has_a_row_per_route(saved_run, tmp_pa
     rc, text, err = main_rc(capsys, "eval", saved_run, "--scenario", spec, "--spawns", "2", "--out", out)
     assert rc == 0, err
     rows = records.read_eval(out)
-    assert [(r["driver"], r["route"], r["spawn"]) for r in rows] == \
-        [(d, r, k) for d in (0, "follower") for r in range(3) for k in range(2)]
+    assert [(r["driver"], r["route"], r["spawn"]) for r in rows] == [
+        (d, r, k) for d in (0, "follower") for r in range(3) for k in range(2)
+    ]
     assert all(r["collisions"] == 0 and r["end"] in ("route_end", "timed_out") for r in rows[6:])
     rc, _, err = main_rc(capsys, "eval", saved_run, "--scenario", spec, "--routes", "2", "--no-follower", "--out", out)
     assert rc == 0, err
@@ -460,8 +574,20 @@ def test_an_atomic_write_that_fails_names_the_file_not_its_temp_file(tmp_path):
 def test_the_eval_table_keeps_its_columns_under_a_long_scenario_name():
     """Issue 26, item 6: console tables misaligned on long names."""
     from taichi_ads.run.evaluate import summary_table
-    row = {"driver": 0, "route": 0, "spawn": 0, "fitness": 1.0, "progress_m": 10.0, "distance_m": 10.0,
-           "time_s": 1.0, "end": "collided", "collisions": 1, "route_fraction": 0.1, "speeding_share": 0.0}
+
+    row = {
+        "driver": 0,
+        "route": 0,
+        "spawn": 0,
+        "fitness": 1.0,
+        "progress_m": 10.0,
+        "distance_m": 10.0,
+        "time_s": 1.0,
+        "end": "collided",
+        "collisions": 1,
+        "route_fraction": 0.1,
+        "speeding_share": 0.0,
+    }
     rows = [{**row, "scenario": "a_very_long_scenario_name_from_somewhere"}, {**row, "scenario": "town"}]
     lines = summary_table(rows).splitlines()
     at = lines[0].index("drivers")

@@ -31,8 +31,14 @@ def history_without_timing(run_dir):
 
 
 def cli(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True,
-                          cwd=REPO, timeout=kw.pop("timeout", 300), **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", *args],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=kw.pop("timeout", 300),
+        **kw,
+    )
 
 
 def run_in_process(tmp_path, name, overrides, config_file=None):
@@ -48,9 +54,11 @@ def test_history_has_the_documented_columns(tmp_path):
     _, out, summary = run_in_process(tmp_path, "cols", TINY)
     with open(out / "history.csv") as f:
         header = f.readline().strip()
-    assert header == ("generation,max_fitness,median_fitness,mean_fitness,min_fitness,std_fitness,"
-                      "alive_at_end,diversity,sim_steps,car_steps,wall_s,distinct_progress,speeding_share,"
-                      "max_route_fraction")
+    assert header == (
+        "generation,max_fitness,median_fitness,mean_fitness,min_fitness,std_fitness,"
+        "alive_at_end,diversity,sim_steps,car_steps,wall_s,distinct_progress,speeding_share,"
+        "max_route_fraction"
+    )
     rows = records.read_history(out / "history.csv")
     assert [r["generation"] for r in rows] == [0, 1, 2, 3]
     for r in rows:
@@ -76,8 +84,18 @@ def test_recording_changes_no_result(tmp_path):
 
 @pytest.mark.slow
 def test_recordings_hold_the_chosen_cars_of_the_chosen_generations(tmp_path):
-    cfg, out, _ = run_in_process(tmp_path, "rec", ["population=12", "generations=6", "episode.max_s=8",
-                                                   "record.every=4", "record.generations=[1]", "record.cars=top:3"])
+    cfg, out, _ = run_in_process(
+        tmp_path,
+        "rec",
+        [
+            "population=12",
+            "generations=6",
+            "episode.max_s=8",
+            "record.every=4",
+            "record.generations=[1]",
+            "record.cars=top:3",
+        ],
+    )
     assert sorted(recordings.recorded_generations(out)) == [0, 1, 4, 5]  # every 4th, the list, the last
     history = records.read_history(out / "history.csv")
     ck = RunDir(out).checkpoint()
@@ -128,6 +146,7 @@ def test_resume_equals_uninterrupted(tmp_path):
 
 def test_resume_refuses_other_settings(tmp_path, capsys):
     from taichi_ads.cli import main
+
     _, part, _ = run_in_process(tmp_path, "part", TINY)
     code = main(["run", "--resume", str(part), "--set", "population=30"])
     err = capsys.readouterr().err
@@ -137,9 +156,25 @@ def test_resume_refuses_other_settings(tmp_path, capsys):
 @pytest.mark.slow
 def test_ctrl_c_writes_checkpoint_exits_130_and_resume_finishes(tmp_path):
     out = tmp_path / "int"
-    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "run", "--set", "population=50",
-                             "--set", "generations=200", "--set", "episode.max_s=8", "--out", str(out)],
-                            cwd=REPO, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "run",
+            "--set",
+            "population=50",
+            "--set",
+            "generations=200",
+            "--set",
+            "episode.max_s=8",
+            "--out",
+            str(out),
+        ],
+        cwd=REPO,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.time() + 240
     while time.time() < deadline and not (out / "history.csv").exists():
         time.sleep(0.2)
@@ -158,8 +193,9 @@ def test_ctrl_c_writes_checkpoint_exits_130_and_resume_finishes(tmp_path):
 @pytest.mark.parametrize("selection", ["tournament", "elitist", "tournament_random", "roulette"])
 @pytest.mark.parametrize("mutation", ["multiplicative", "gaussian"])
 def test_every_selection_and_mutation_runs(tmp_path, selection, mutation):
-    _, out, summary = run_in_process(tmp_path, f"{selection}-{mutation}",
-                                     TINY + [f"selection={selection}", f"mutation={mutation}"])
+    _, out, summary = run_in_process(
+        tmp_path, f"{selection}-{mutation}", TINY + [f"selection={selection}", f"mutation={mutation}"]
+    )
     rows = records.read_history(out / "history.csv")
     assert len(rows) == 4 and all(np.isfinite(r["max_fitness"]) for r in rows)
     # the best kept is the best any generation drove, and breeding changed the population each time
@@ -180,8 +216,12 @@ def test_best_genome_replays_to_its_recorded_fitness(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_default_config_learns_on_the_town(tmp_path, seed):
-    _, out, _ = run_in_process(tmp_path, f"learn{seed}", [f"seed={seed}", "generations=30", "record_best=false"],
-                               config_file=config.DEFAULT_CONFIG)
+    _, out, _ = run_in_process(
+        tmp_path,
+        f"learn{seed}",
+        [f"seed={seed}", "generations=30", "record_best=false"],
+        config_file=config.DEFAULT_CONFIG,
+    )
     rows = records.read_history(out / "history.csv")
     first, last = rows[0]["max_fitness"], rows[-1]["max_fitness"]
     assert len(rows) == 30
@@ -203,6 +243,7 @@ def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_
     run goes; an interrupt writes everything done so far, so a resume still repeats the whole run."""
     from taichi_ads.run import evolve as evolve_mod
     from taichi_ads.run.reporters import Reporter
+
     monkeypatch.setattr(evolve_mod, "RECORDS_EVERY_S", 1e9)
     overrides = ["population=12", "generations=6", "episode.max_s=4", "record.every=1"]
     _, full, _ = run_in_process(tmp_path, "full", overrides)
@@ -210,8 +251,9 @@ def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_
 
     class Watch(Reporter):  # what is on disk as each generation starts
         def on_generation_start(self, gen):
-            seen.append(len(records.read_history(gen.out_dir / "history.csv"))
-                        if (gen.out_dir / "history.csv").exists() else 0)
+            seen.append(
+                len(records.read_history(gen.out_dir / "history.csv")) if (gen.out_dir / "history.csv").exists() else 0
+            )
             if gen.index == 4:
                 raise KeyboardInterrupt
 
@@ -235,6 +277,7 @@ def test_an_interrupt_a_library_swallowed_still_stops_the_run_at_the_next_genera
     from taichi_ads.run import evolve as evolve_mod
     from taichi_ads import interrupts
     from taichi_ads.run.reporters import Reporter
+
     monkeypatch.setattr(interrupts, "SEEN", [])
 
     class SwallowedCtrlC(Reporter):
@@ -258,6 +301,7 @@ def test_a_one_worker_sweep_stops_on_a_ctrl_c_that_taichis_import_swallowed(monk
     sweep before its first batch (it ran on for ever in CI, 2026-12-21)."""
     from taichi_ads.sweep import executors
     from taichi_ads import interrupts, runtime
+
     monkeypatch.setattr(interrupts, "SEEN", [])
 
     def init_hit_by_ctrl_c(arch, threads=None):

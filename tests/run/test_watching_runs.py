@@ -27,16 +27,32 @@ def test_a_run_that_recorded_nothing_says_so_and_a_resume_can_switch_recording_o
     assert cli.main(["replay", str(out)]) == 2
     assert "--resume" in capsys.readouterr().err  # the refusal says how to record from now on
 
-    assert cli.main(["run", "--resume", str(out), "--set", "generations=4", "--set", "record_best=true",
-                     "--set", "record.every=1", "--quiet"]) == 0
+    assert (
+        cli.main(
+            [
+                "run",
+                "--resume",
+                str(out),
+                "--set",
+                "generations=4",
+                "--set",
+                "record_best=true",
+                "--set",
+                "record.every=1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     hint = capsys.readouterr().err.splitlines()[-1]
     assert f"taichi-ads replay {out}" in hint
     assert RunDir(out).recorded() == [2, 3]  # from the resume on
     assert cli.main(["replay", str(out), "--out", str(tmp_path / "g3.png")]) == 0
     assert (tmp_path / "g3.png").stat().st_size > 0
     # and back off again: recording never changes the results, so the checkpoint still belongs
-    assert cli.main(["run", "--resume", str(out), "--set", "generations=5", "--set", "record_best=false",
-                     "--quiet"]) == 0
+    assert (
+        cli.main(["run", "--resume", str(out), "--set", "generations=5", "--set", "record_best=false", "--quiet"]) == 0
+    )
     assert len(RunDir(out).history()) == 5
 
 

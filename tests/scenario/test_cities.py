@@ -25,8 +25,13 @@ from taichi_ads.scenario.routing import WayIndex
 from ..conftest import osm_dir
 from .test_fetch import extract, serve  # noqa: F401  (fixtures: the loopback Overpass stand-in)
 
-EXTRACTS = ["tampa_heights.osm", "san_diego_utc.osm", "austin_downtown.osm", "greenville_downtown.osm",
-            "tampa_ybor_arterials.osm.gz"]
+EXTRACTS = [
+    "tampa_heights.osm",
+    "san_diego_utc.osm",
+    "austin_downtown.osm",
+    "greenville_downtown.osm",
+    "tampa_ybor_arterials.osm.gz",
+]
 
 
 @pytest.fixture(autouse=True)
@@ -54,8 +59,10 @@ def test_every_wall_lies_on_the_union_of_the_buffered_ways(built, name):
     scenario = built[name]
     roadmap = read_osm(osm_dir() / name)
     index, levels, _, _ = city_parts(roadmap, 6.0, 80.0)
-    boundaries = [unary_union(list(buffer_ways(index, np.flatnonzero(levels.level == lv)))).boundary
-                  for lv in sorted(set(levels.level.tolist()))]
+    boundaries = [
+        unary_union(list(buffer_ways(index, np.flatnonzero(levels.level == lv)))).boundary
+        for lv in sorted(set(levels.level.tolist()))
+    ]
     walls = scenario.walls
     mids = [Point((w[0] + w[2]) / 2, (w[1] + w[3]) / 2) for w in walls]
     # cleaning seals notches and slivers of 0.05 m, which moves acute corners by up to ~0.2 m
@@ -120,8 +127,9 @@ def test_second_build_comes_from_the_cache_and_a_new_extract_rebuilds(tmp_path, 
 @pytest.mark.parametrize("name", EXTRACTS)
 @pytest.mark.slow
 def test_a_20_car_5_generation_run_completes(tmp_path, shared_osm_dir, name):
-    cfg = config.resolve({"scenario": str(shared_osm_dir / name), "population": 20, "generations": 5,
-                          "record_best": False})
+    cfg = config.resolve(
+        {"scenario": str(shared_osm_dir / name), "population": 20, "generations": 5, "record_best": False}
+    )
     out = tmp_path / "run"
     RunDir.create(out, cfg, out.name)
     summary = evolve(cfg, name, out)
@@ -229,8 +237,18 @@ def direct_http(monkeypatch):
 
 def test_fetch_bbox_against_a_loopback_server_then_run(tmp_path, shared_osm_dir, serve, direct_http, capsys):
     server = serve(["ok"])
-    code = main(["scenario", "fetch", "--bbox", "32.8548,-117.2361,32.8764,-117.2052", "--name", "utc_fetched",
-                 "--endpoint", server.endpoint])
+    code = main(
+        [
+            "scenario",
+            "fetch",
+            "--bbox",
+            "32.8548,-117.2361,32.8764,-117.2052",
+            "--name",
+            "utc_fetched",
+            "--endpoint",
+            server.endpoint,
+        ]
+    )
     assert code == 0, capsys.readouterr().err
     cache = tmp_path / "cache"
     assert (cache / "utc_fetched.osm").read_bytes() == (shared_osm_dir / "san_diego_utc.osm").read_bytes()
@@ -239,12 +257,24 @@ def test_fetch_bbox_against_a_loopback_server_then_run(tmp_path, shared_osm_dir,
     assert scenario.route_length_m > 300
 
 
-@pytest.mark.parametrize("name, taken", [("tampa", "name"), ("san_diego_utc", "extract file san_diego_utc.osm"),
-                                         ("a b", "not a usable scenario name")])
+@pytest.mark.parametrize(
+    "name, taken",
+    [("tampa", "name"), ("san_diego_utc", "extract file san_diego_utc.osm"), ("a b", "not a usable scenario name")],
+)
 def test_fetch_bbox_refuses_names_a_shipped_scenario_would_shadow(tmp_path, serve, direct_http, capsys, name, taken):
     server = serve(["ok"])
-    code = main(["scenario", "fetch", "--bbox", "32.8548,-117.2361,32.8764,-117.2052", "--name", name,
-                 "--endpoint", server.endpoint])
+    code = main(
+        [
+            "scenario",
+            "fetch",
+            "--bbox",
+            "32.8548,-117.2361,32.8764,-117.2052",
+            "--name",
+            name,
+            "--endpoint",
+            server.endpoint,
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 2 and len(err.strip().splitlines()) == 1 and "--name" in err and taken in err, err
     assert server.requests == []  # refused before anything was downloaded
@@ -262,8 +292,13 @@ def build_error(tmp_path, capsys, name: str, yaml_text: str) -> tuple[str, Path]
 
 
 def test_via_point_far_from_any_road_names_it_and_the_road(tmp_path, shared_osm_dir, capsys):
-    err, _ = build_error(tmp_path, capsys, "far", f"name: far\nkind: osm\nsource: {shared_osm_dir / 'san_diego_utc.osm'}\n"
-                         "route:\n  via: [[32.8724177, -117.2141305], [32.9000, -117.1000], [32.8724177, -117.2141305]]\n")
+    err, _ = build_error(
+        tmp_path,
+        capsys,
+        "far",
+        f"name: far\nkind: osm\nsource: {shared_osm_dir / 'san_diego_utc.osm'}\n"
+        "route:\n  via: [[32.8724177, -117.2141305], [32.9000, -117.1000], [32.8724177, -117.2141305]]\n",
+    )
     assert "via point 1" in err and "m from the nearest road" in err
 
 
@@ -294,8 +329,7 @@ def test_default_config_learns_on_tampa(tmp_path):
 
 
 @pytest.mark.slow
-def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, serve, direct_http, monkeypatch,
-                                                                     capsys):
+def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, serve, direct_http, monkeypatch, capsys):
     monkeypatch.delenv("TAICHI_ADS_OSM_DIR")  # the build must use the download
     server = serve([(503, {}), "ok"])
     code = main(["scenario", "fetch", "san_diego", "--endpoint", server.endpoint])
@@ -308,9 +342,14 @@ def test_fetch_a_shipped_scenario_by_name_against_a_loopback_server(tmp_path, se
 
 
 def test_spawn_far_from_any_road_is_one_line(tmp_path, shared_osm_dir, capsys):
-    err, _ = build_error(tmp_path, capsys, "farspawn", f"name: farspawn\nkind: osm\nsource: "
-                         f"{shared_osm_dir / 'san_diego_utc.osm'}\n"
-                         "spawn: {lat: 32.9000, lon: -117.1000, heading_deg: 0}\nroute: explore\n")
+    err, _ = build_error(
+        tmp_path,
+        capsys,
+        "farspawn",
+        f"name: farspawn\nkind: osm\nsource: "
+        f"{shared_osm_dir / 'san_diego_utc.osm'}\n"
+        "spawn: {lat: 32.9000, lon: -117.1000, heading_deg: 0}\nroute: explore\n",
+    )
     assert "spawn" in err
 
 

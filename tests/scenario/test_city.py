@@ -35,8 +35,21 @@ class MapMaker:
     def way(self, pts, width_m=8.0, highway="residential", layer=0, bridge=False, name=None):
         pts = np.asarray(pts, dtype=np.float64)
         ids = np.array([self.ids.setdefault((round(x, 3), round(y, 3)), len(self.ids) + 1) for x, y in pts])
-        self.ways.append(Way(len(self.ways) + 1, name or f"road {len(self.ways) + 1}", highway, ids, pts,
-                             float(width_m), "class_default", layer, bridge, False, False))
+        self.ways.append(
+            Way(
+                len(self.ways) + 1,
+                name or f"road {len(self.ways) + 1}",
+                highway,
+                ids,
+                pts,
+                float(width_m),
+                "class_default",
+                layer,
+                bridge,
+                False,
+                False,
+            )
+        )
 
     def roadmap(self) -> RoadMap:
         return RoadMap("synthetic.osm", 32.87, -117.21, self.ways)
@@ -77,8 +90,7 @@ def motorway_map() -> RoadMap:
 
 
 MAPS = {"grid": grid_map, "overpass": overpass_map, "motorway": motorway_map}
-ROUTES = {"grid": ("explore",), "overpass": ("via", [(0, -200), (0, 200)]),
-          "motorway": ("via", [(-300, 0), (300, 0)])}
+ROUTES = {"grid": ("explore",), "overpass": ("via", [(0, -200), (0, 200)]), "motorway": ("via", [(-300, 0), (300, 0)])}
 
 
 @pytest.fixture(scope="module")
@@ -164,10 +176,13 @@ def test_untagged_motorway_over_street_is_lifted_and_ramps_to_its_neighbours(bui
     assert heights(4, [index.s_nodes[4][-1]])[0] == 0.0
 
 
-@pytest.mark.parametrize("name, deck_xy, street_line", [
-    ("overpass", (0.0, 0.0), ((-150, 0), (150, 0))),
-    ("motorway", (0.0, 0.0), ((0, -200), (0, 200))),
-])
+@pytest.mark.parametrize(
+    "name, deck_xy, street_line",
+    [
+        ("overpass", (0.0, 0.0), ((-150, 0), (150, 0))),
+        ("motorway", (0.0, 0.0), ((0, -200), (0, 200))),
+    ],
+)
 def test_crossing_has_two_stacked_surfaces(built, name, deck_xy, street_line):
     sc = built[name][0]
     zs = surface_zs(sc, *deck_xy)
@@ -189,12 +204,15 @@ def test_walls_of_each_level_are_invisible_from_the_other_at_the_crossing(built)
     assert len(walls_crossing(sc, LineString([(-30, 0), (30, 0)]), 0.0 + RAY_DZ_M)) == 0
 
 
-@pytest.mark.parametrize("name, along", [
-    ("overpass", ((0.0, -115.0), (0.0, -85.0))),  # street -> bridge ramp, end to end
-    ("overpass", ((0.0, 85.0), (0.0, 115.0))),
-    ("motorway", ((100.0, 0.0), (125.0, 16.67))),  # exit link leaving the ramped I-5 sideways
-    ("motorway", ((-165.0, 0.0), (-135.0, 0.0))),  # I-5 ground -> I-5 span
-])
+@pytest.mark.parametrize(
+    "name, along",
+    [
+        ("overpass", ((0.0, -115.0), (0.0, -85.0))),  # street -> bridge ramp, end to end
+        ("overpass", ((0.0, 85.0), (0.0, 115.0))),
+        ("motorway", ((100.0, 0.0), (125.0, 16.67))),  # exit link leaving the ramped I-5 sideways
+        ("motorway", ((-165.0, 0.0), (-135.0, 0.0))),  # I-5 ground -> I-5 span
+    ],
+)
 def test_ramp_joins_its_road_without_a_wall_across_the_joint(built, name, along):
     sc = built[name][0]
     for t in np.linspace(0.0, 1.0, 11):  # short probes across the joint at the local road height
@@ -218,8 +236,9 @@ class RayProbe:
     @ti.kernel
     def _cast(self):
         for r in range(self.out.shape[0]):
-            self.out[r] = self.track.ray_distance(self.rays[r, 0], self.rays[r, 1], self.rays[r, 2],
-                                                  self.rays[r, 3], self.rays[r, 4], self.rays[r, 5])
+            self.out[r] = self.track.ray_distance(
+                self.rays[r, 0], self.rays[r, 1], self.rays[r, 2], self.rays[r, 3], self.rays[r, 4], self.rays[r, 5]
+            )
 
     def cast(self, rays) -> np.ndarray:
         buf = np.zeros(self.rays.shape, np.float32)
@@ -237,12 +256,14 @@ def test_simulator_rays_see_only_their_own_level(built, name):
     deck_half, street_half = (5.0, 4.0) if name == "overpass" else (7.0, 4.0)
     sx, sy = -np.asarray(deck_dir) * 20.0  # on the deck, 20 m before the crossing
     tx, ty = -np.asarray(street_dir) * 20.0  # on the street, 20 m before it
-    got = probe.cast([
-        [sx, sy, *deck_dir, 40.0, 6.0 + RAY_DZ_M],  # along the deck over the street: clear
-        [tx, ty, *street_dir, 40.0, 0.0 + RAY_DZ_M],  # along the street under the deck: clear
-        [0.0, 0.0, *street_dir, 40.0, 6.0 + RAY_DZ_M],  # across the deck: its own kerb
-        [0.0, 0.0, *deck_dir, 40.0, 0.0 + RAY_DZ_M],  # across the street: its own kerb
-    ])
+    got = probe.cast(
+        [
+            [sx, sy, *deck_dir, 40.0, 6.0 + RAY_DZ_M],  # along the deck over the street: clear
+            [tx, ty, *street_dir, 40.0, 0.0 + RAY_DZ_M],  # along the street under the deck: clear
+            [0.0, 0.0, *street_dir, 40.0, 6.0 + RAY_DZ_M],  # across the deck: its own kerb
+            [0.0, 0.0, *deck_dir, 40.0, 0.0 + RAY_DZ_M],  # across the street: its own kerb
+        ]
+    )
     np.testing.assert_allclose(got, [40.0, 40.0, deck_half, street_half], atol=1e-3)
 
 
@@ -312,6 +333,7 @@ def test_explore_on_a_grid_returns_a_loop():
 
 def test_explore_without_loops_returns_the_longest_path():
     from taichi_ads.scenario.routing import DEAD_END_TRIM_M
+
     rt = explore_route(overpass_map())
     # 500 m between two dead ends, each end stopping short of the road's end cap
     assert not rt.closed and rt.length_m == pytest.approx(500.0 - 2 * DEAD_END_TRIM_M)
@@ -347,8 +369,9 @@ def test_a_sloped_levels_cells_follow_its_ways_not_its_bounding_box(tmp_path):
     from tests.scenario.test_osm import osm_xml, write
 
     nodes = {1: (27.95, -82.46), 2: (27.95, -82.459), 3: (28.13, -82.26), 4: (28.13, -82.259)}
-    path = write(tmp_path, "far.osm", osm_xml(nodes, [(1, [1, 2], {"highway": "primary"}),
-                                                       (2, [3, 4], {"highway": "primary"})]))
+    path = write(
+        tmp_path, "far.osm", osm_xml(nodes, [(1, [1, 2], {"highway": "primary"}), (2, [3, 4], {"highway": "primary"})])
+    )
     index = WayIndex(read_osm(path))
     levels = way_levels(index)
     surface = LevelSurface(index, WayHeights(index, levels), np.arange(2))

@@ -20,8 +20,13 @@ from taichi_ads.scenario.explore import MAX_TURN_DEG, TURN_SPANS_M
 
 from ..conftest import osm_dir
 
-EXTRACTS = ["tampa_heights.osm", "san_diego_utc.osm", "austin_downtown.osm", "greenville_downtown.osm",
-            "tampa_ybor_arterials.osm.gz"]
+EXTRACTS = [
+    "tampa_heights.osm",
+    "san_diego_utc.osm",
+    "austin_downtown.osm",
+    "greenville_downtown.osm",
+    "tampa_ybor_arterials.osm.gz",
+]
 MIN_ROUTE_M = 500.0  # an explored route on a real extract is at least this long [m]
 SPAWN_HEADING_TOL_DEG = 15.0  # spawn heading vs the route's direction at the spawn [deg]
 STRAIGHT_M = 20.0  # the route must run straight this far either side of the spawn [m] ...
@@ -137,18 +142,23 @@ def write_osm(path, ways) -> None:
             refs.append(f'    <nd ref="{ids[key]}"/>')
         tags = [f'    <tag k="highway" v="{highway}"/>'] + (['    <tag k="oneway" v="yes"/>'] if oneway else [])
         body.append(f'  <way id="{n}" version="1">\n' + "\n".join(refs + tags) + "\n  </way>")
-    path.write_text('<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="test">\n'
-                    + "\n".join(nodes + body) + "\n</osm>\n")
+    path.write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="test">\n'
+        + "\n".join(nodes + body)
+        + "\n</osm>\n"
+    )
 
 
 def divided_road(crossover: bool) -> list:
     """A primary road that splits into two one-way carriageways 16 m apart for 600 m and joins again:
     the loop out along one and back along the other turns by 165 degrees at each end (and by 180
     through the optional median crossover, 16 m long, in the middle)."""
-    ways = [("primary", False, [(-300, 0), (-60, 0)]),
-            ("primary", True, [(-60, 0), (0, -8), (300, -8), (600, -8), (660, 0)]),
-            ("primary", True, [(660, 0), (600, 8), (300, 8), (0, 8), (-60, 0)]),
-            ("primary", False, [(660, 0), (900, 0)])]
+    ways = [
+        ("primary", False, [(-300, 0), (-60, 0)]),
+        ("primary", True, [(-60, 0), (0, -8), (300, -8), (600, -8), (660, 0)]),
+        ("primary", True, [(660, 0), (600, 8), (300, 8), (0, 8), (-60, 0)]),
+        ("primary", False, [(660, 0), (900, 0)]),
+    ]
     if crossover:
         ways.append(("service", False, [(300, -8), (300, 8)]))
     return ways
@@ -180,9 +190,13 @@ def test_divided_road_hairpin_loop_is_not_chosen_and_the_note_says_so(tmp_path, 
 
 def test_a_one_km_block_loop_is_chosen_with_no_note(tmp_path):
     """A 250 m square block with a spur out of each corner."""
-    ways = [("secondary", False, [(0, 0), (250, 0), (250, 250), (0, 250), (0, 0)][k:k + 2]) for k in range(4)]
-    ways += [("residential", False, [(0, 0), (-80, -80)]), ("residential", False, [(250, 0), (330, -80)]),
-             ("residential", False, [(250, 250), (330, 330)]), ("residential", False, [(0, 250), (-80, 330)])]
+    ways = [("secondary", False, [(0, 0), (250, 0), (250, 250), (0, 250), (0, 0)][k : k + 2]) for k in range(4)]
+    ways += [
+        ("residential", False, [(0, 0), (-80, -80)]),
+        ("residential", False, [(250, 0), (330, -80)]),
+        ("residential", False, [(250, 250), (330, 330)]),
+        ("residential", False, [(0, 250), (-80, 330)]),
+    ]
     path = tmp_path / "block.osm"
     write_osm(path, ways)
     sc = store.build_scenario_file(path)
@@ -210,13 +224,16 @@ def test_a_bare_grid_gets_the_default_length(tmp_path):
     assert sc.route_closed and sc.route_length_m == pytest.approx(1000.0, rel=0.1)
 
 
-@pytest.mark.parametrize("route, why", [
-    ("{length_m: 50}", "from 200 to 5000"),
-    ("{length_m: 90000}", "from 200 to 5000"),
-    ("{length_m: far}", "from 200 to 5000"),
-    ("{length_m: true}", "from 200 to 5000"),
-    ("{length_m: 1000, via: [[35.0, -80.0], [35.001, -80.0]]}", "via route"),
-])
+@pytest.mark.parametrize(
+    "route, why",
+    [
+        ("{length_m: 50}", "from 200 to 5000"),
+        ("{length_m: 90000}", "from 200 to 5000"),
+        ("{length_m: far}", "from 200 to 5000"),
+        ("{length_m: true}", "from 200 to 5000"),
+        ("{length_m: 1000, via: [[35.0, -80.0], [35.001, -80.0]]}", "via route"),
+    ],
+)
 def test_bad_route_length_names_the_file_and_the_key(tmp_path, route, why):
     write_osm(tmp_path / "grid.osm", grid(1, 100.0))
     spec = tmp_path / "bad.yaml"
@@ -237,6 +254,7 @@ def test_unknown_route_key_is_named(tmp_path):
 
 def test_out_and_back_spurs_are_dropped_from_a_node_path():
     from taichi_ads.scenario.routing import drop_spurs
+
     assert drop_spurs([0, 1, 2, 1, 3], closed=False) == [0, 1, 3]
     assert drop_spurs([0, 1, 2, 3, 4, 3, 2, 5], closed=False) == [0, 1, 2, 5]  # a longer spur folds away
     assert drop_spurs(["v0", 1, 2, 3, 2, 4, 5, "v0"], closed=True) == ["v0", 1, 2, 4, 5, "v0"]
@@ -249,5 +267,6 @@ def test_out_and_back_spurs_are_dropped_from_a_node_path():
 @pytest.mark.parametrize("name", ["tampa", "san_diego"])
 def test_shipped_city_routes_have_no_u_turn(name, shared_osm_dir):
     from taichi_ads.scenario.store import load_scenario
+
     sc = load_scenario(name)
     assert sharpest_turn(sc) <= MAX_TURN_DEG

@@ -21,9 +21,11 @@ from taichi_ads.errors import ScenarioError
 from taichi_ads.scenario import fetch
 
 BBOX = (32.8548, -117.2361, 32.8764, -117.2052)  # University Town Center, as in san_diego_utc.osm
-RUNTIME_ERROR = (b'<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="Overpass API">\n'
-                 b'<remark> runtime error: Query timed out in "query" at line 1 after 121 seconds. </remark>\n'
-                 b"</osm>\n")
+RUNTIME_ERROR = (
+    b'<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="Overpass API">\n'
+    b'<remark> runtime error: Query timed out in "query" at line 1 after 121 seconds. </remark>\n'
+    b"</osm>\n"
+)
 
 
 class Overpass(http.server.HTTPServer):
@@ -115,8 +117,10 @@ def get(sleeps):
 
     def run(endpoint, dest, **kw):
         kw.setdefault("retries", 3)
-        return fetch.fetch_bbox(BBOX, dest, endpoint=endpoint, backoff_s=0.5, timeout_s=10,
-                                opener=opener, sleep=sleeps.append, **kw)
+        return fetch.fetch_bbox(
+            BBOX, dest, endpoint=endpoint, backoff_s=0.5, timeout_s=10, opener=opener, sleep=sleeps.append, **kw
+        )
+
     return run
 
 
@@ -233,9 +237,22 @@ def test_failed_fetch_keeps_existing_good_file(serve, get, extract, tmp_path):
     assert_no_leftovers(tmp_path, ["a.osm", "a.osm.json"])
 
 
-@pytest.mark.parametrize("text", ["", "1,2,3", "1,2,3,4,5", "a,b,c,d", "32.9,-117.2,32.8,-117.1",
-                                  "32.8,-117.1,32.9,-117.2", "95,0,96,0.1", "0,190,0.1,191",
-                                  "30,-118,31,-117", "nan,0,1,1", "1,,2,3"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "",
+        "1,2,3",
+        "1,2,3,4,5",
+        "a,b,c,d",
+        "32.9,-117.2,32.8,-117.1",
+        "32.8,-117.1,32.9,-117.2",
+        "95,0,96,0.1",
+        "0,190,0.1,191",
+        "30,-118,31,-117",
+        "nan,0,1,1",
+        "1,,2,3",
+    ],
+)
 def test_bad_bbox_strings_name_the_option(text):
     with pytest.raises(ScenarioError) as err:
         fetch.parse_bbox(text)
@@ -244,8 +261,7 @@ def test_bad_bbox_strings_name_the_option(text):
 
 def test_bbox_is_checked_before_any_request(tmp_path):
     with pytest.raises(ScenarioError, match="--bbox"):
-        fetch.fetch_bbox((1, 2, 0, 3), tmp_path / "a.osm", endpoint=closed_port_endpoint(),
-                         sleep=pytest.fail)
+        fetch.fetch_bbox((1, 2, 0, 3), tmp_path / "a.osm", endpoint=closed_port_endpoint(), sleep=pytest.fail)
     assert_no_leftovers(tmp_path)
 
 

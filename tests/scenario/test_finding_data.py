@@ -11,7 +11,9 @@ def test_a_missing_extract_names_every_place_and_how_to_point_at_one(tmp_path, m
     assert cli.main(["scenario", "list"]) == 0
     out = capsys.readouterr().out
     tampa = next(line for line in out.splitlines() if line.startswith("tampa "))
-    assert "missing: looked in" in tampa and "$TAICHI_ADS_OSM_DIR (not set)" in tampa and str(tmp_path / "cache") in tampa
+    assert (
+        "missing: looked in" in tampa and "$TAICHI_ADS_OSM_DIR (not set)" in tampa and str(tmp_path / "cache") in tampa
+    )
     assert "export TAICHI_ADS_OSM_DIR=" in out
     assert cli.main(["run", "--set", "scenario=tampa", "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err.strip()

@@ -55,13 +55,16 @@ def test_inline_blocks_in_a_run_config_become_references():
     assert config.scenario_label(named) == "small"
 
 
-@pytest.mark.parametrize("ref, key", [
-    ("procedural:x", "scenario"),
-    ('procedural:{"seed": 1, "pool": 0}', "scenario.pool"),
-    ('procedural:{"seed": 1, "blocks": 99}', "scenario.blocks"),
-    ('procedural:{"seed": 1, "route": {"via": [[0, 0], [1, 1]]}}', "scenario.route"),
-    ('procedural:{"pool": 2}', "scenario.seed"),
-])
+@pytest.mark.parametrize(
+    "ref, key",
+    [
+        ("procedural:x", "scenario"),
+        ('procedural:{"seed": 1, "pool": 0}', "scenario.pool"),
+        ('procedural:{"seed": 1, "blocks": 99}', "scenario.blocks"),
+        ('procedural:{"seed": 1, "route": {"via": [[0, 0], [1, 1]]}}', "scenario.route"),
+        ('procedural:{"pool": 2}', "scenario.seed"),
+    ],
+)
 def test_bad_generated_references_name_the_key(ref, key):
     with pytest.raises(ScenarioError) as e:
         load_scenario(ref)
@@ -79,6 +82,7 @@ def test_a_procedural_scenario_file(tmp_path):
 @pytest.mark.slow
 def test_scenario_commands_take_a_generated_map(tmp_path, capsys):
     from taichi_ads import cli
+
     assert cli.main(["scenario", "show", "procedural:5", "--out", str(tmp_path / "p.png")]) == 0
     assert (tmp_path / "p.png").stat().st_size > 10_000
     assert cli.main(["scenario", "check", "procedural:5"]) == 0

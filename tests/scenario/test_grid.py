@@ -60,8 +60,15 @@ def assert_same(grid, ref):
 
 
 def _boxes(seg):
-    return np.stack([np.minimum(seg[:, 0], seg[:, 2]), np.minimum(seg[:, 1], seg[:, 3]),
-                     np.maximum(seg[:, 0], seg[:, 2]), np.maximum(seg[:, 1], seg[:, 3])], axis=1)
+    return np.stack(
+        [
+            np.minimum(seg[:, 0], seg[:, 2]),
+            np.minimum(seg[:, 1], seg[:, 3]),
+            np.maximum(seg[:, 0], seg[:, 2]),
+            np.maximum(seg[:, 1], seg[:, 3]),
+        ],
+        axis=1,
+    )
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -79,8 +86,10 @@ def test_random_segments_and_boxes_index_as_the_loop_does(seed):
     b[110:130] = a[110:130] + rng.choice([-10.0, 10.0], (20, 2))  # corner to corner, diagonally
     seg = np.concatenate([a, b], axis=1)
     for cell_m in (10.0, 7.3):
-        assert_same(build_grid(bounds, cell_m, _boxes(seg), segments=seg),
-                    reference_grid(bounds, cell_m, _boxes(seg), segments=seg))
+        assert_same(
+            build_grid(bounds, cell_m, _boxes(seg), segments=seg),
+            reference_grid(bounds, cell_m, _boxes(seg), segments=seg),
+        )
         boxes = _boxes(seg) + np.array([-3.0, -3.0, 3.0, 3.0])  # boxes alone (faces, way-piece bands)
         assert_same(build_grid(bounds, cell_m, boxes), reference_grid(bounds, cell_m, boxes))
 
@@ -95,8 +104,10 @@ def _scenario_grids_match(sc):
     w = sc.walls
     assert_same(sc.wall_grid, reference_grid(sc.bounds, sc.cell_m, _boxes(w[:, :4]), segments=w[:, :4]))
     tri = sc.vertices[sc.faces][:, :, :2]
-    assert_same(sc.surface_grid, reference_grid(sc.bounds, sc.cell_m,
-                                                np.concatenate([tri.min(axis=1), tri.max(axis=1)], axis=1)))
+    assert_same(
+        sc.surface_grid,
+        reference_grid(sc.bounds, sc.cell_m, np.concatenate([tri.min(axis=1), tri.max(axis=1)], axis=1)),
+    )
     p = np.asarray(sc.way_pieces, dtype=np.float64).reshape(-1, 8)
     r = p[:, 6:7]
     assert_same(sc.way_piece_grid, reference_grid(sc.bounds, sc.cell_m, _boxes(p[:, :4]) + np.hstack([-r, -r, r, r])))

@@ -48,8 +48,11 @@ def write_osm(path, ways) -> None:
             refs.append(f'    <nd ref="{ids[key]}"/>')
         tag_lines = [f"    <tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in tags.items()]
         body.append(f'  <way id="{n}" version="1">\n' + "\n".join(refs + tag_lines) + "\n  </way>")
-    path.write_text('<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="test">\n'
-                    + "\n".join(nodes + body) + "\n</osm>\n")
+    path.write_text(
+        '<?xml version="1.0" encoding="UTF-8"?>\n<osm version="0.6" generator="test">\n'
+        + "\n".join(nodes + body)
+        + "\n</osm>\n"
+    )
 
 
 def street(name, **tags) -> dict:
@@ -68,8 +71,10 @@ def build(tmp_path, ways, via, spawn=("auto",), closed=None):
 def one_way_street(tmp_path, tags):
     """Main Street from x = 0 to 400 m (nodes drawn west to east) with `tags`, crossed by a two-way
     Cross Street at x = 200; the route runs along Main Street, east (westward for oneway=-1)."""
-    ways = [(street("Main Street", **tags), [(0, 0), (100, 0), (200, 0), (300, 0), (400, 0)]),
-            (street("Cross Street"), [(200, -150), (200, 0), (200, 150)])]
+    ways = [
+        (street("Main Street", **tags), [(0, 0), (100, 0), (200, 0), (300, 0), (400, 0)]),
+        (street("Cross Street"), [(200, -150), (200, 0), (200, 150)]),
+    ]
     via = [(10, 0), (390, 0)]
     return build(tmp_path, ways, via[::-1] if tags.get("oneway") == "-1" else via)
 
@@ -92,10 +97,21 @@ def drive(sc, poses, rule="freeze", steps=50, accel=0.5):
 
 # ---------------------------------------------------------------- tags and pieces
 
-@pytest.mark.parametrize("tags, one", [
-    ({"oneway": "yes"}, True), ({"oneway": "true"}, True), ({"oneway": "1"}, True),
-    ({"oneway": "-1"}, True), ({"junction": "roundabout"}, True),
-    ({"oneway": "no"}, False), ({"oneway:bus": "yes"}, False), ({"oneway:bicycle": "no"}, False), ({}, False)])
+
+@pytest.mark.parametrize(
+    "tags, one",
+    [
+        ({"oneway": "yes"}, True),
+        ({"oneway": "true"}, True),
+        ({"oneway": "1"}, True),
+        ({"oneway": "-1"}, True),
+        ({"junction": "roundabout"}, True),
+        ({"oneway": "no"}, False),
+        ({"oneway:bus": "yes"}, False),
+        ({"oneway:bicycle": "no"}, False),
+        ({}, False),
+    ],
+)
 def test_oneway_tags_decide_whether_a_way_carries_one_way_pieces(tmp_path, tags, one):
     sc = one_way_street(tmp_path, tags)
     assert sc.metadata["n_oneway_ways"] == int(one)
@@ -132,17 +148,26 @@ def test_junction_area_is_where_the_cross_streets_band_meets_the_one_way_street(
 def test_rule_reads_the_piece_under_the_car(tmp_path):
     sc = one_way_street(tmp_path, {"oneway": "yes"})
     p = sc.way_pieces
-    cases = [((60, 0), WEST, True), ((60, 0), EAST, False), ((60, 3.5), WEST, True),  # within the half width
-             ((60, 4.5), WEST, False),  # beyond it: off the road
-             ((60, 0), NORTH + 0.01, True), ((60, 0), NORTH - 0.01, False),  # 90 degrees is the limit
-             ((200, 0), WEST, False), ((204, 2), WEST, False),  # in the junction area
-             ((200, 60), SOUTH, False), ((200, 60), NORTH, False),  # the two-way cross street
-             ((240, 0), WEST, True), ((60, 0, 6.0), WEST, False)]  # a car 6 m up is on another level
+    cases = [
+        ((60, 0), WEST, True),
+        ((60, 0), EAST, False),
+        ((60, 3.5), WEST, True),  # within the half width
+        ((60, 4.5), WEST, False),  # beyond it: off the road
+        ((60, 0), NORTH + 0.01, True),
+        ((60, 0), NORTH - 0.01, False),  # 90 degrees is the limit
+        ((200, 0), WEST, False),
+        ((204, 2), WEST, False),  # in the junction area
+        ((200, 60), SOUTH, False),
+        ((200, 60), NORTH, False),  # the two-way cross street
+        ((240, 0), WEST, True),
+        ((60, 0, 6.0), WEST, False),
+    ]  # a car 6 m up is on another level
     for (x, y, *z), heading, want in cases:
         assert oneway.wrong_way(p, x, y, z[0] if z else 0.0, heading) == want, (x, y, z, heading)
 
 
 # ---------------------------------------------------------------- the kernel
+
 
 @ti.data_oriented
 class WrongWayProbe:
@@ -154,8 +179,9 @@ class WrongWayProbe:
     @ti.kernel
     def _run(self):
         for r in range(self.wrong.shape[0]):
-            self.wrong[r] = ti.cast(self.track.wrong_way(self.pose[r, 0], self.pose[r, 1], self.pose[r, 2],
-                                                         self.pose[r, 3]), ti.i32)
+            self.wrong[r] = ti.cast(
+                self.track.wrong_way(self.pose[r, 0], self.pose[r, 1], self.pose[r, 2], self.pose[r, 3]), ti.i32
+            )
 
     def run(self, poses):
         self.pose.from_numpy(poses.astype(np.float32))
@@ -180,8 +206,11 @@ def test_kernel_agrees_with_the_numpy_rule_on_random_poses(tmp_path):
     assert (p[:, 7] == 1).sum() > 10 and (p[:, 4] > 3.0).any()  # the ring and the raised bridge
     rng = np.random.default_rng(7)
     n = 4000
-    xy = np.where(rng.uniform(0, 1, (n, 1)) < 0.5, rng.uniform(-45, 45, (n, 2)),
-                  np.stack([rng.uniform(90, 110, n), rng.uniform(-60, 60, n)], 1))
+    xy = np.where(
+        rng.uniform(0, 1, (n, 1)) < 0.5,
+        rng.uniform(-45, 45, (n, 2)),
+        np.stack([rng.uniform(90, 110, n), rng.uniform(-60, 60, n)], 1),
+    )
     z = rng.choice([0.0, 6.0], n)
     poses = np.stack([xy[:, 0], xy[:, 1], z, rng.uniform(-math.pi, math.pi, n)], 1)
     poses = poses.astype(np.float32).astype(np.float64)  # the kernel's inputs, exactly
@@ -251,6 +280,7 @@ def test_a_car_crossing_the_junction_area_or_under_a_bridge_does_not_freeze(tmp_
 
 
 # ---------------------------------------------------------------- routes and spawns
+
 
 def block(one_way_side: str, clockwise: bool = False) -> list:
     """A 250 m square block of two-way streets with one side one-way (counter-clockwise round the
@@ -325,9 +355,12 @@ def test_given_spawn_against_a_one_way_is_an_error_naming_the_way(tmp_path):
 def test_divided_road_via_points_take_the_carriageway_of_their_direction(tmp_path):
     """Two one-way carriageways 20 m apart (eastbound south, westbound north) joined at both ends;
     via points on the westbound one, listed eastward, snap to the eastbound one."""
-    ways = [(street("West End"), [(-200, 0), (0, 0)]), (street("East End"), [(600, 0), (800, 0)]),
-            (street("Avenue", oneway="yes"), [(0, 0), (50, -10), (550, -10), (600, 0)]),
-            (street("Avenue", oneway="yes"), [(600, 0), (550, 10), (50, 10), (0, 0)])]
+    ways = [
+        (street("West End"), [(-200, 0), (0, 0)]),
+        (street("East End"), [(600, 0), (800, 0)]),
+        (street("Avenue", oneway="yes"), [(0, 0), (50, -10), (550, -10), (600, 0)]),
+        (street("Avenue", oneway="yes"), [(600, 0), (550, 10), (50, 10), (0, 0)]),
+    ]
     sc = build(tmp_path, ways, [(-150, 0), (300, 12), (750, 0)])
     assert route_is_right_way(sc)[0] == 0
     mid = sc.route[np.abs(sc.route[:, 0] - 300) < 20]
@@ -335,6 +368,7 @@ def test_divided_road_via_points_take_the_carriageway_of_their_direction(tmp_pat
 
 
 # ---------------------------------------------------------------- Tampa
+
 
 @pytest.mark.shared
 def test_tampa_has_one_way_streets_and_its_route_keeps_to_them(shared_osm_dir):

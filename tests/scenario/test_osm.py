@@ -66,7 +66,7 @@ def osm_xml(nodes: dict, ways: list[tuple[int, list[int], dict]], bounds=None) -
     for wid, refs, tags in ways:
         lines.append(f'  <way id="{wid}" version="1">')
         lines += [f'    <nd ref="{r}"/>' for r in refs]
-        lines += [f'    <tag k={quoteattr(k)} v={quoteattr(v)}/>' for k, v in tags.items()]
+        lines += [f"    <tag k={quoteattr(k)} v={quoteattr(v)}/>" for k, v in tags.items()]
         lines.append("  </way>")
     lines.append("</osm>")
     return "\n".join(lines) + "\n"
@@ -74,14 +74,17 @@ def osm_xml(nodes: dict, ways: list[tuple[int, list[int], dict]], bounds=None) -
 
 def overpass_json(nodes: dict, ways: list, geometry: bool = False) -> str:
     """The same extract as Overpass writes it: `out;` (node elements) or `out geom;` (geometry)."""
-    elements = [] if geometry else [
-        {"type": "node", "id": nid, "lat": round(lat, 7), "lon": round(lon, 7)}
-        for nid, (lat, lon) in nodes.items()]
+    elements = (
+        []
+        if geometry
+        else [
+            {"type": "node", "id": nid, "lat": round(lat, 7), "lon": round(lon, 7)} for nid, (lat, lon) in nodes.items()
+        ]
+    )
     for wid, refs, tags in ways:
         el = {"type": "way", "id": wid, "nodes": refs, "tags": tags}
         if geometry:
-            el["geometry"] = [{"lat": round(nodes[r][0], 7), "lon": round(nodes[r][1], 7)}
-                              for r in refs]
+            el["geometry"] = [{"lat": round(nodes[r][0], 7), "lon": round(nodes[r][1], 7)} for r in refs]
         elements.append(el)
     return json.dumps({"version": 0.6, "generator": "test", "elements": elements})
 
@@ -108,6 +111,7 @@ def read_ways(tmp_path: Path, ways: list, **kw) -> dict[int, osm.Way]:
 
 # --- the shared real extracts -----------------------------------------------------------------
 
+
 def test_every_shared_file_reads_with_documented_counts(shared_osm_dir):
     files = sorted(p for p in shared_osm_dir.iterdir() if ".osm" in p.name)
     assert {p.name for p in files} == set(SHARED_DRIVABLE), "SOURCES.md and the folder disagree"
@@ -127,8 +131,14 @@ def test_every_shared_file_reads_with_documented_counts(shared_osm_dir):
 def test_tampa_heights_classes_and_tags_match_sources(shared_osm_dir):
     road_map = read_cached(str(shared_file(shared_osm_dir, "tampa_heights.osm")))
     classes = collections.Counter(w.highway for w in road_map.ways)
-    assert classes == {"residential": 136, "service": 99, "tertiary": 9, "primary": 7,
-                       "secondary": 6, "motorway_link": 1}
+    assert classes == {
+        "residential": 136,
+        "service": 99,
+        "tertiary": 9,
+        "primary": 7,
+        "secondary": 6,
+        "motorway_link": 1,
+    }
     assert sum(w.width_rule == "lanes" for w in road_map.ways) == 24  # "lanes 24"
     assert sum(bool(w.name) for w in road_map.ways) >= 160  # "name 160" (ref fills a few more)
     assert (27.9649, -82.4730, 27.9786, -82.4539) == pytest.approx(road_map.bounds_latlon)
@@ -155,9 +165,11 @@ def test_compressed_and_pbf_copies_read_the_same_ways(shared_osm_dir, tmp_path):
     source = shared_file(shared_osm_dir, "san_diego_utc.osm")
     plain = read_cached(str(source))
     data = source.read_bytes()
-    copies = [write(tmp_path, "utc.osm.bz2", bz2.compress(data)),
-              write(tmp_path, "utc.osm.xz", lzma.compress(data)),
-              write(tmp_path, "utc.osm.gz", gzip.compress(data))]
+    copies = [
+        write(tmp_path, "utc.osm.bz2", bz2.compress(data)),
+        write(tmp_path, "utc.osm.xz", lzma.compress(data)),
+        write(tmp_path, "utc.osm.gz", gzip.compress(data)),
+    ]
     pbf = write_pbf(source, tmp_path / "utc.osm.pbf")  # PBF drops the <bounds>: same frame below
     for path in copies + [pbf]:
         other = read_osm(path, origin=(plain.origin_lat, plain.origin_lon))
@@ -170,10 +182,21 @@ def test_compressed_and_pbf_copies_read_the_same_ways(shared_osm_dir, tmp_path):
 
 # --- width, layer and direction rules ---------------------------------------------------------
 
-@pytest.mark.parametrize("text, metres", [
-    ("7.5", 7.5), ("7.5 m", 7.5), ("7.5m", 7.5), ("7,5", 7.5), ("12 metres", 12.0),
-    ("24'", 24 * 0.3048), ("24 ft", 24 * 0.3048), ("7'6\"", 7.5 * 0.3048), ("40'", 40 * 0.3048),
-])
+
+@pytest.mark.parametrize(
+    "text, metres",
+    [
+        ("7.5", 7.5),
+        ("7.5 m", 7.5),
+        ("7.5m", 7.5),
+        ("7,5", 7.5),
+        ("12 metres", 12.0),
+        ("24'", 24 * 0.3048),
+        ("24 ft", 24 * 0.3048),
+        ("7'6\"", 7.5 * 0.3048),
+        ("40'", 40 * 0.3048),
+    ],
+)
 def test_length_tags_parse_metres_and_feet(text, metres):
     assert parse_length_m(text) == pytest.approx(metres)
 
@@ -223,8 +246,7 @@ LAYER_CASES = [  # (tags, layer, bridge, tunnel)
 
 
 def test_layer_from_layer_bridge_and_tunnel_tags(tmp_path):
-    cases = [(200 + k, [1, 2], {"highway": "tertiary", **tags})
-             for k, (tags, *_) in enumerate(LAYER_CASES)]
+    cases = [(200 + k, [1, 2], {"highway": "tertiary", **tags}) for k, (tags, *_) in enumerate(LAYER_CASES)]
     ways = read_ways(tmp_path, cases)
     for k, (tags, layer, bridge, tunnel) in enumerate(LAYER_CASES):
         way = ways[200 + k]
@@ -233,9 +255,11 @@ def test_layer_from_layer_bridge_and_tunnel_tags(tmp_path):
 
 def test_oneway_values_and_reversal(tmp_path):
     cases = {"yes": True, "true": True, "1": True, "-1": True, "no": False, "reversible": False}
-    ways = read_ways(tmp_path, [(300 + k, [1, 2, 3], {"highway": "residential", "oneway": v})
-                                for k, v in enumerate(cases)]
-                     + [(399, [1, 2, 3], {"highway": "primary", "junction": "roundabout"})])
+    ways = read_ways(
+        tmp_path,
+        [(300 + k, [1, 2, 3], {"highway": "residential", "oneway": v}) for k, v in enumerate(cases)]
+        + [(399, [1, 2, 3], {"highway": "primary", "junction": "roundabout"})],
+    )
     for k, (value, oneway) in enumerate(cases.items()):
         assert ways[300 + k].oneway == oneway, value
     assert ways[399].oneway
@@ -245,14 +269,17 @@ def test_oneway_values_and_reversal(tmp_path):
 
 
 def test_only_drivable_linear_ways_with_two_nodes_are_kept(tmp_path):
-    ways = read_ways(tmp_path, [
-        (1, [1, 2], {"highway": "residential", "name": "Kept Street"}),
-        (2, [1, 2], {"highway": "footway"}),
-        (3, [1, 2, 3, 1], {"highway": "service", "area": "yes"}),
-        (4, [1, 999], {"highway": "residential"}),  # one node present
-        (5, [1, 2, 998, 3, 4], {"highway": "tertiary"}),  # a gap: two runs, no chord across it
-        (6, [4, 5], {"highway": "trunk", "ref": "US 41"}),
-    ])
+    ways = read_ways(
+        tmp_path,
+        [
+            (1, [1, 2], {"highway": "residential", "name": "Kept Street"}),
+            (2, [1, 2], {"highway": "footway"}),
+            (3, [1, 2, 3, 1], {"highway": "service", "area": "yes"}),
+            (4, [1, 999], {"highway": "residential"}),  # one node present
+            (5, [1, 2, 998, 3, 4], {"highway": "tertiary"}),  # a gap: two runs, no chord across it
+            (6, [4, 5], {"highway": "trunk", "ref": "US 41"}),
+        ],
+    )
     assert sorted(ways) == [1, 5, 6]
     assert (ways[1].name, ways[6].name) == ("Kept Street", "US 41")
     road_map = read_osm(tmp_path / "tiny.osm")
@@ -261,8 +288,11 @@ def test_only_drivable_linear_ways_with_two_nodes_are_kept(tmp_path):
 
 
 def test_classes_are_configurable(tmp_path):
-    extract = [(1, [1, 2], {"highway": "residential"}), (2, [2, 3], {"highway": "footway"}),
-               (3, [3, 4], {"highway": "primary"})]
+    extract = [
+        (1, [1, 2], {"highway": "residential"}),
+        (2, [2, 3], {"highway": "footway"}),
+        (3, [3, 4], {"highway": "primary"}),
+    ]
     assert sorted(read_ways(tmp_path, extract, classes={"residential"})) == [1]
     with_footways = osm.DRIVABLE_CLASSES | {"footway"}
     assert sorted(read_ways(tmp_path, extract, classes=with_footways)) == [1, 2, 3]
@@ -270,15 +300,24 @@ def test_classes_are_configurable(tmp_path):
 
 def test_building_heights_and_their_rule(tmp_path):
     ring = [1, 2, 4, 3, 1]
-    cases = [({"building": "yes", "height": "12"}, 12.0, "height"),
-             ({"building": "yes", "height": "12 m"}, 12.0, "height"),
-             ({"building": "office", "height": "40'"}, 40 * 0.3048, "height"),
-             ({"building": "yes", "building:levels": "3"}, 9.0, "levels"),
-             ({"building": "yes", "height": "tall", "building:levels": "2"}, 6.0, "levels"),
-             ({"building": "house"}, 6.0, "default")]
-    path = write(tmp_path, "b.osm", osm_xml(grid_nodes(), [(1, [1, 2], {"highway": "service"})]
-                                         + [(500 + k, ring, t) for k, (t, *_) in enumerate(cases)]
-                                         + [(599, ring, {"building": "no"})]))
+    cases = [
+        ({"building": "yes", "height": "12"}, 12.0, "height"),
+        ({"building": "yes", "height": "12 m"}, 12.0, "height"),
+        ({"building": "office", "height": "40'"}, 40 * 0.3048, "height"),
+        ({"building": "yes", "building:levels": "3"}, 9.0, "levels"),
+        ({"building": "yes", "height": "tall", "building:levels": "2"}, 6.0, "levels"),
+        ({"building": "house"}, 6.0, "default"),
+    ]
+    path = write(
+        tmp_path,
+        "b.osm",
+        osm_xml(
+            grid_nodes(),
+            [(1, [1, 2], {"highway": "service"})]
+            + [(500 + k, ring, t) for k, (t, *_) in enumerate(cases)]
+            + [(599, ring, {"building": "no"})],
+        ),
+    )
     buildings = {b.id: b for b in read_osm(path).buildings}
     assert sorted(buildings) == [500 + k for k in range(len(cases))]
     for k, (tags, height, rule) in enumerate(cases):
@@ -290,16 +329,26 @@ def test_building_heights_and_their_rule(tmp_path):
 def test_bbox_keeps_ways_with_a_node_inside_and_clips_nothing(tmp_path):
     nodes = grid_nodes()
     inside, edge, outside = [1, 2], [3, 4, 5, 6], [9, 10]  # the bbox covers nodes 1..4
-    path = write(tmp_path, "crop.osm", osm_xml(nodes, [(1, inside, {"highway": "residential"}),
-                                                       (2, edge, {"highway": "residential"}),
-                                                       (3, outside, {"highway": "residential"})]))
+    path = write(
+        tmp_path,
+        "crop.osm",
+        osm_xml(
+            nodes,
+            [
+                (1, inside, {"highway": "residential"}),
+                (2, edge, {"highway": "residential"}),
+                (3, outside, {"highway": "residential"}),
+            ],
+        ),
+    )
     bbox = (LAT0 - 0.001, LON0 + 0.0005, LAT0 + 0.001, LON0 + 0.0045)
     road_map = read_osm(path, bbox=bbox)
     assert [w.id for w in road_map.ways] == [1, 2]
     assert road_map.ways[1].node_ids.tolist() == edge
     assert road_map.bounds_latlon == bbox
-    assert (road_map.origin_lat, road_map.origin_lon) == pytest.approx(((bbox[0] + bbox[2]) / 2,
-                                                                       (bbox[1] + bbox[3]) / 2))
+    assert (road_map.origin_lat, road_map.origin_lon) == pytest.approx(
+        ((bbox[0] + bbox[2]) / 2, (bbox[1] + bbox[3]) / 2)
+    )
     far = (LAT0 + 0.01, LON0, LAT0 + 0.02, LON0 + 0.01)
     with pytest.raises(ScenarioError, match="no drivable ways.*inside bbox") as err:
         read_osm(path, bbox=far)
@@ -308,10 +357,14 @@ def test_bbox_keeps_ways_with_a_node_inside_and_clips_nothing(tmp_path):
 
 # --- projection -------------------------------------------------------------------------------
 
+
 def tampa_node_latlon(path: Path) -> dict[int, tuple[float, float]]:
     """Node coordinates straight from the XML, independent of pyosmium."""
-    return {int(el.get("id")): (float(el.get("lat")), float(el.get("lon")))
-            for _, el in ET.iterparse(path) if el.tag == "node"}
+    return {
+        int(el.get("id")): (float(el.get("lat")), float(el.get("lon")))
+        for _, el in ET.iterparse(path)
+        if el.tag == "node"
+    }
 
 
 def test_projected_distances_match_the_geodesic(shared_osm_dir):
@@ -353,15 +406,20 @@ def test_unproject_inverts_project(shared_osm_dir):
 
 # --- Overpass JSON ----------------------------------------------------------------------------
 
+
 def test_overpass_json_gives_the_same_ways_as_xml(tmp_path):
     nodes = grid_nodes()
-    ways = [(11, [1, 2, 3], {"highway": "primary", "name": "Main St", "lanes": "4"}),
-            (12, [3, 4, 5], {"highway": "residential", "oneway": "-1", "bridge": "yes"}),
-            (13, [5, 6], {"highway": "footway"}),
-            (14, [6, 7, 8], {"highway": "motorway_link", "width": "18'"})]
+    ways = [
+        (11, [1, 2, 3], {"highway": "primary", "name": "Main St", "lanes": "4"}),
+        (12, [3, 4, 5], {"highway": "residential", "oneway": "-1", "bridge": "yes"}),
+        (13, [5, 6], {"highway": "footway"}),
+        (14, [6, 7, 8], {"highway": "motorway_link", "width": "18'"}),
+    ]
     from_xml = read_osm(write(tmp_path, "x.osm", osm_xml(nodes, ways)))
-    for name, text in [("nodes.json", overpass_json(nodes, ways)),
-                       ("geom.json", overpass_json(nodes, ways, geometry=True))]:
+    for name, text in [
+        ("nodes.json", overpass_json(nodes, ways)),
+        ("geom.json", overpass_json(nodes, ways, geometry=True)),
+    ]:
         from_json = read_osm(write(tmp_path, name, text))
         assert from_json.origin_lat == from_xml.origin_lat
         assert from_json.origin_lon == from_xml.origin_lon
@@ -369,11 +427,19 @@ def test_overpass_json_gives_the_same_ways_as_xml(tmp_path):
         for a, b in zip(from_xml.ways, from_json.ways):
             np.testing.assert_array_equal(a.node_ids, b.node_ids)
             np.testing.assert_allclose(a.xy, b.xy, atol=1e-6)
-            assert (a.name, a.highway, a.width_m, a.width_rule, a.layer, a.bridge, a.oneway) == \
-                   (b.name, b.highway, b.width_m, b.width_rule, b.layer, b.bridge, b.oneway)
+            assert (a.name, a.highway, a.width_m, a.width_rule, a.layer, a.bridge, a.oneway) == (
+                b.name,
+                b.highway,
+                b.width_m,
+                b.width_rule,
+                b.layer,
+                b.bridge,
+                b.oneway,
+            )
 
 
 # --- bad input --------------------------------------------------------------------------------
+
 
 def assert_names_file(path: Path, match: str, **kw) -> None:
     with pytest.raises(ScenarioError, match=match) as err:
@@ -391,17 +457,14 @@ def test_missing_file_and_unsupported_type(tmp_path):
 
 def test_truncated_real_files(shared_osm_dir, tmp_path):
     xml = shared_file(shared_osm_dir, "tampa_heights.osm").read_bytes()
-    assert_names_file(write(tmp_path, "cut.osm", xml[: len(xml) // 2]),
-                      "truncated or malformed OSM XML")
+    assert_names_file(write(tmp_path, "cut.osm", xml[: len(xml) // 2]), "truncated or malformed OSM XML")
     gz = shared_file(shared_osm_dir, "tampa_ybor_arterials.osm.gz").read_bytes()
     assert_names_file(write(tmp_path, "cut.osm.gz", gz[: len(gz) // 2]), "truncated or malformed")
     xz = lzma.compress(xml[:200_000])
-    assert_names_file(write(tmp_path, "cut.osm.xz", xz[: len(xz) // 2]),
-                      "truncated or malformed xz")
+    assert_names_file(write(tmp_path, "cut.osm.xz", xz[: len(xz) // 2]), "truncated or malformed xz")
     utc = shared_file(shared_osm_dir, "san_diego_utc.osm")
     pbf = write_pbf(utc, tmp_path / "whole.osm.pbf").read_bytes()
-    assert_names_file(write(tmp_path, "cut.osm.pbf", pbf[: len(pbf) // 2]),
-                      "truncated or malformed OSM PBF")
+    assert_names_file(write(tmp_path, "cut.osm.pbf", pbf[: len(pbf) // 2]), "truncated or malformed OSM PBF")
 
 
 def test_garbage_and_malformed_osm(tmp_path):
@@ -411,21 +474,31 @@ def test_garbage_and_malformed_osm(tmp_path):
     assert_names_file(write(tmp_path, "noise.osm.bz2", garbage), "truncated or malformed")
     assert_names_file(write(tmp_path, "empty.osm", b""), "truncated or malformed OSM XML")
     bad_coord = osm_xml(grid_nodes(), [(1, [1, 2], {"highway": "residential"})]).replace(
-        f'lat="{LAT0:.7f}"', 'lat="north"', 1)
+        f'lat="{LAT0:.7f}"', 'lat="north"', 1
+    )
     assert_names_file(write(tmp_path, "coord.osm", bad_coord), "truncated or malformed OSM XML")
 
 
 def test_malformed_overpass_json(tmp_path):
     good = overpass_json(grid_nodes(), [(1, [1, 2], {"highway": "residential"})])
-    assert_names_file(write(tmp_path, "cut.json", good[: len(good) // 2]),
-                      "malformed Overpass JSON")
+    assert_names_file(write(tmp_path, "cut.json", good[: len(good) // 2]), "malformed Overpass JSON")
     assert_names_file(write(tmp_path, "list.json", "[1, 2]"), "no 'elements' list")
-    assert_names_file(write(tmp_path, "bad.json", json.dumps(
-        {"elements": [{"type": "way", "id": 1, "nodes": ["a"], "tags": {"highway": "primary"}}]})),
-        "element 0")
-    assert_names_file(write(tmp_path, "remark.json", json.dumps(
-        {"elements": [], "remark": "runtime error: Query timed out in \"query\" at line 3"})),
-        "Overpass reported an error")
+    assert_names_file(
+        write(
+            tmp_path,
+            "bad.json",
+            json.dumps({"elements": [{"type": "way", "id": 1, "nodes": ["a"], "tags": {"highway": "primary"}}]}),
+        ),
+        "element 0",
+    )
+    assert_names_file(
+        write(
+            tmp_path,
+            "remark.json",
+            json.dumps({"elements": [], "remark": 'runtime error: Query timed out in "query" at line 3'}),
+        ),
+        "Overpass reported an error",
+    )
 
 
 def test_no_drivable_ways(tmp_path):
@@ -438,8 +511,12 @@ def test_no_drivable_ways(tmp_path):
 
 def test_bad_bbox_origin_and_classes_name_the_key(tmp_path):
     path = write(tmp_path, "ok.osm", osm_xml(grid_nodes(), [(1, [1, 2], {"highway": "primary"})]))
-    for kw, key in [({"bbox": (28.0, -82.0, 27.0, -81.0)}, "bbox"), ({"bbox": (1, 2)}, "bbox"),
-                    ({"origin": (95.0, 0.0)}, "origin"), ({"classes": []}, "classes")]:
+    for kw, key in [
+        ({"bbox": (28.0, -82.0, 27.0, -81.0)}, "bbox"),
+        ({"bbox": (1, 2)}, "bbox"),
+        ({"origin": (95.0, 0.0)}, "origin"),
+        ({"classes": []}, "classes"),
+    ]:
         with pytest.raises(ScenarioError) as err:
             read_osm(path, **kw)
         assert err.value.key == key and str(path) in err.value.line()
@@ -451,11 +528,15 @@ def test_a_node_off_the_globe_is_named_as_such(tmp_path):
     nodes[first] = (95.0, nodes[first][1])  # latitude 95: not a missing node, a wrong one
     way = [(1, list(nodes)[:2], {"highway": "primary"})]
     assert_names_file(write(tmp_path, "north.osm", osm_xml(nodes, way)), rf"node {first} lies off the globe \(lat 95,")
-    elements = [{"type": "node", "id": 7, "lat": 10.0, "lon": 200.0},
-                {"type": "node", "id": 8, "lat": 10.0, "lon": 10.001},
-                {"type": "way", "id": 1, "nodes": [7, 8], "tags": {"highway": "primary"}}]
-    assert_names_file(write(tmp_path, "east.json", json.dumps({"elements": elements})),
-                      r"node 7 lies off the globe \(lat 10, lon 200\)")
+    elements = [
+        {"type": "node", "id": 7, "lat": 10.0, "lon": 200.0},
+        {"type": "node", "id": 8, "lat": 10.0, "lon": 10.001},
+        {"type": "way", "id": 1, "nodes": [7, 8], "tags": {"highway": "primary"}},
+    ]
+    assert_names_file(
+        write(tmp_path, "east.json", json.dumps({"elements": elements})),
+        r"node 7 lies off the globe \(lat 10, lon 200\)",
+    )
 
 
 def test_duplicate_ways_are_dropped_with_a_warning_and_conflicts_named(tmp_path, capsys):
@@ -498,10 +579,13 @@ def test_duplicate_nodes_are_dropped_with_a_warning_and_conflicts_named(tmp_path
     moved = text.replace("  <way ", copy.replace(f'lat="{lat:.7f}"', f'lat="{lat + 0.001:.7f}"') + "  <way ", 1)
     assert_names_file(write(tmp_path, "moved.osm", moved), "node 2 appears twice with different positions")
     elements = [{"type": "node", "id": k, "lat": a, "lon": b} for k, (a, b) in nodes.items()]
-    elements += [{"type": "node", "id": 2, "lat": lat, "lon": lon},
-                 {"type": "way", "id": 1, "nodes": [1, 2, 3], "tags": tags}]
+    elements += [
+        {"type": "node", "id": 2, "lat": lat, "lon": lon},
+        {"type": "way", "id": 1, "nodes": [1, 2, 3], "tags": tags},
+    ]
     assert len(read_osm(write(tmp_path, "twice.json", json.dumps({"elements": elements}))).ways) == 1
     assert "1 duplicate node(s) left out" in capsys.readouterr().err
     elements[-2] = {"type": "node", "id": 2, "lat": lat, "lon": lon, "tags": {"highway": "traffic_signals"}}
-    assert_names_file(write(tmp_path, "tagged.json", json.dumps({"elements": elements})),
-                      "node 2 appears twice with different tags")
+    assert_names_file(
+        write(tmp_path, "tagged.json", json.dumps({"elements": elements})), "node 2 appears twice with different tags"
+    )

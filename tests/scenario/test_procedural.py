@@ -13,8 +13,14 @@ from shapely.geometry import LineString
 
 from taichi_ads.errors import ScenarioError
 from taichi_ads.scenario.city import LAYER_HEIGHT_M, crossings_without_node
-from taichi_ads.scenario.procedural import (BLOCK_KINDS, MARGIN_M, ProceduralParams, build_procedural,
-                                            generate_roadmap, parse_params)
+from taichi_ads.scenario.procedural import (
+    BLOCK_KINDS,
+    MARGIN_M,
+    ProceduralParams,
+    build_procedural,
+    generate_roadmap,
+    parse_params,
+)
 from taichi_ads.scenario.routing import WayIndex, directed, road_graph
 
 SEEDS = range(30)
@@ -33,7 +39,7 @@ def forced(kind: str) -> ProceduralParams:
 def circle_fit(xy: np.ndarray) -> tuple[np.ndarray, float, float]:
     """(centre, radius [m], largest distance of a point from the circle [m]) by least squares (Kasa)."""
     a = np.column_stack([2 * xy, np.ones(len(xy))])
-    sol = np.linalg.lstsq(a, (xy ** 2).sum(1), rcond=None)[0]
+    sol = np.linalg.lstsq(a, (xy**2).sum(1), rcond=None)[0]
     c = sol[:2]
     r = float(np.sqrt(sol[2] + c @ c))
     return c, r, float(np.abs(np.linalg.norm(xy - c, axis=1) - r).max())
@@ -49,8 +55,15 @@ def test_same_seed_gives_the_same_map_and_another_seed_another():
     assert a.source == "procedural:5" and (a.origin_lat, a.origin_lon) == (0.0, 0.0)
     assert len(a.ways) == len(b.ways)
     for wa, wb in zip(a.ways, b.ways):
-        assert (wa.id, wa.name, wa.highway, wa.width_m, wa.layer, wa.bridge, wa.oneway) == \
-               (wb.id, wb.name, wb.highway, wb.width_m, wb.layer, wb.bridge, wb.oneway)
+        assert (wa.id, wa.name, wa.highway, wa.width_m, wa.layer, wa.bridge, wa.oneway) == (
+            wb.id,
+            wb.name,
+            wb.highway,
+            wb.width_m,
+            wb.layer,
+            wb.bridge,
+            wb.oneway,
+        )
         assert np.array_equal(wa.node_ids, wb.node_ids) and np.array_equal(wa.xy, wb.xy)
     c = generate_roadmap(6, DEFAULT)
     assert len(c.ways) != len(a.ways) or any(not np.array_equal(x.xy, y.xy) for x, y in zip(a.ways, c.ways))
@@ -95,8 +108,9 @@ def test_roads_sharing_no_node_keep_a_margin_apart_on_one_level():
         for a, b in zip(*shapely.STRtree(polys).query(polys, predicate="dwithin", distance=MARGIN_M - 0.01)):
             wa, wb = rm.ways[a], rm.ways[b]
             if a < b and wa.layer == wb.layer and not np.intersect1d(wa.node_ids, wb.node_ids).size:
-                raise AssertionError(f"seed {seed}: {wa.name} and {wb.name} are "
-                                     f"{polys[a].distance(polys[b]):.2f} m apart")
+                raise AssertionError(
+                    f"seed {seed}: {wa.name} and {wb.name} are {polys[a].distance(polys[b]):.2f} m apart"
+                )
 
 
 def test_side_roads_leave_junctions_at_60_to_120_degrees():
@@ -230,30 +244,42 @@ def test_a_bridge_map_rises_to_the_deck_height():
 
 
 def test_parse_params_reads_a_scenario_block():
-    seed, params = parse_params({"kind": "procedural", "seed": 3, "blocks": 10, "mix": {"curve": 2, "bridge": 1},
-                                 "lanes": [1, 3], "curve_radius_m": [20, 80]}, "maps.yaml")
+    seed, params = parse_params(
+        {
+            "kind": "procedural",
+            "seed": 3,
+            "blocks": 10,
+            "mix": {"curve": 2, "bridge": 1},
+            "lanes": [1, 3],
+            "curve_radius_m": [20, 80],
+        },
+        "maps.yaml",
+    )
     assert seed == 3 and params.blocks == 10 and params.lanes == (1, 3) and params.curve_radius_m == (20.0, 80.0)
     assert dict(params.mix)["curve"] == 2.0 and dict(params.mix)["straight"] == 0.0
     assert parse_params({"seed": 0}, None)[1] == DEFAULT
     assert parse_params({"seed": 0, "lanes": 2}, None)[1].lanes == (2, 2)
 
 
-@pytest.mark.parametrize("spec, key, words", [
-    ({"seed": 1, "blokcs": 4}, "scenario.blokcs", "did you mean 'blocks'"),
-    ({"seed": 1, "blocks": 41}, "scenario.blocks", "(1-40)"),
-    ({"seed": 1, "blocks": "8"}, "scenario.blocks", "expected an integer"),
-    ({"seed": 1, "lanes": [1, 4]}, "scenario.lanes", "(1-3)"),
-    ({"seed": 1, "lanes": [2, 1]}, "scenario.lanes", "exceeds the largest"),
-    ({"seed": 1, "curve_radius_m": [5, 50]}, "scenario.curve_radius_m", "(10-200)"),
-    ({"seed": 1, "junction_angle_deg": [45, 90]}, "scenario.junction_angle_deg", "(60-120)"),
-    ({"seed": 1, "mix": {"ramp": 1}}, "scenario.mix.ramp", "allowed: straight"),
-    ({"seed": 1, "mix": {"curve": 0}}, "scenario.mix", "above 0"),
-    ({"seed": 1, "mix": {"curve": -1}}, "scenario.mix.curve", "out of range"),
-    ({"seed": 1, "lane_width_m": 1.0}, "scenario.lane_width_m", "(2.5-5)"),
-    ({"seed": -1}, "scenario.seed", "whole number"),
-    ({"blocks": 3}, "scenario.seed", "required"),
-    ({"kind": "osm", "seed": 1}, "scenario.kind", "'procedural'"),
-])
+@pytest.mark.parametrize(
+    "spec, key, words",
+    [
+        ({"seed": 1, "blokcs": 4}, "scenario.blokcs", "did you mean 'blocks'"),
+        ({"seed": 1, "blocks": 41}, "scenario.blocks", "(1-40)"),
+        ({"seed": 1, "blocks": "8"}, "scenario.blocks", "expected an integer"),
+        ({"seed": 1, "lanes": [1, 4]}, "scenario.lanes", "(1-3)"),
+        ({"seed": 1, "lanes": [2, 1]}, "scenario.lanes", "exceeds the largest"),
+        ({"seed": 1, "curve_radius_m": [5, 50]}, "scenario.curve_radius_m", "(10-200)"),
+        ({"seed": 1, "junction_angle_deg": [45, 90]}, "scenario.junction_angle_deg", "(60-120)"),
+        ({"seed": 1, "mix": {"ramp": 1}}, "scenario.mix.ramp", "allowed: straight"),
+        ({"seed": 1, "mix": {"curve": 0}}, "scenario.mix", "above 0"),
+        ({"seed": 1, "mix": {"curve": -1}}, "scenario.mix.curve", "out of range"),
+        ({"seed": 1, "lane_width_m": 1.0}, "scenario.lane_width_m", "(2.5-5)"),
+        ({"seed": -1}, "scenario.seed", "whole number"),
+        ({"blocks": 3}, "scenario.seed", "required"),
+        ({"kind": "osm", "seed": 1}, "scenario.kind", "'procedural'"),
+    ],
+)
 def test_parse_params_names_the_bad_key(spec, key, words):
     with pytest.raises(ScenarioError) as e:
         parse_params(spec, "maps.yaml")

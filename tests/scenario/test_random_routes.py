@@ -65,15 +65,18 @@ def test_asking_for_more_than_the_map_holds_says_how_many_were_found():
     assert "found only 0 of 3" in e.value.line() and e.value.key == "route.random"
 
 
-@pytest.mark.parametrize("route, key", [
-    ({"random": {"count": 0}}, "route.random.count"),
-    ({"random": {"count": 2.5}}, "route.random.count"),
-    ({"random": {"length_m": 10}}, "route.random.length_m"),
-    ({"random": {"seed": -1}}, "route.random.seed"),
-    ({"random": {"lenght_m": 500}}, "route.random.lenght_m"),
-    ({"random": 5}, "route.random"),
-    ({"random": {}, "via": [[0, 0], [1, 1]]}, "route"),
-])
+@pytest.mark.parametrize(
+    "route, key",
+    [
+        ({"random": {"count": 0}}, "route.random.count"),
+        ({"random": {"count": 2.5}}, "route.random.count"),
+        ({"random": {"length_m": 10}}, "route.random.length_m"),
+        ({"random": {"seed": -1}}, "route.random.seed"),
+        ({"random": {"lenght_m": 500}}, "route.random.lenght_m"),
+        ({"random": 5}, "route.random"),
+        ({"random": {}, "via": [[0, 0], [1, 1]]}, "route"),
+    ],
+)
 def test_bad_random_blocks_name_the_key(route, key, tmp_path):
     with pytest.raises(ScenarioError) as e:
         cities.route_option(route, tmp_path / "x.yaml", lambda p: p)
@@ -88,8 +91,10 @@ def test_defaults_of_the_random_block():
 @pytest.mark.slow
 def test_twenty_routes_of_500_m_on_an_unseen_city(shared_osm_dir, tmp_path):
     spec = tmp_path / "austin_routes.yaml"
-    spec.write_text(f"name: austin_routes\nkind: osm\nsource: {shared_osm_dir / 'austin_downtown.osm'}\n"
-                    "route: {random: {count: 20, length_m: 500, seed: 1}}\n")
+    spec.write_text(
+        f"name: austin_routes\nkind: osm\nsource: {shared_osm_dir / 'austin_downtown.osm'}\n"
+        "route: {random: {count: 20, length_m: 500, seed: 1}}\n"
+    )
     sc = load_scenario(spec, use_cache=False)
     assert sc.n_routes == 20 and len(sc.metadata["routes"]["length_m"]) == 20
     starts = {tuple(np.round(sc.with_route(r).route[0, :2])) for r in range(20)}
@@ -102,6 +107,7 @@ def _drive(cfg, sc, routes, spawns, genomes):
 
     from taichi_ads.scenario.spawns import episode_starts
     from taichi_ads.sim.rollout import Rollout
+
     ro = Rollout(cfg, sc, len(genomes), spawns=episode_starts(sc, routes, spawns))
     g = ti.field(ti.f32, shape=genomes.shape)
     g.from_numpy(genomes)
@@ -114,6 +120,7 @@ def test_every_route_of_a_map_drives_in_one_rollout_as_it_does_alone():
     from taichi_ads.sim.policy import genome_size
 
     from .. import sim_helpers as H
+
     sc = build_city(_grid_map(), name="g", route=("random", 4, 400.0, 2))
     cfg = H.cfg(navigator={"kind": "route"}, episode={"max_s": 30.0})
     genomes = np.random.default_rng(5).uniform(-1, 1, (6, genome_size(cfg.layer_sizes))).astype(np.float32)
@@ -121,7 +128,7 @@ def test_every_route_of_a_map_drives_in_one_rollout_as_it_does_alone():
     for r in range(4):
         alone = _drive(cfg, sc, [r], 2, genomes)
         for key in ("fitness", "progress_m", "steps", "end"):
-            assert np.array_equal(together[key][:, 2 * r:2 * r + 2], alone[key]), (r, key)
+            assert np.array_equal(together[key][:, 2 * r : 2 * r + 2], alone[key]), (r, key)
     # route r of the map is the map with route r as its only one, to float rounding (the one-route
     # map's kernels bake its sizes in as constants)
     fcfg = H.cfg(policy="follower", episode={"max_s": 30.0})
@@ -136,6 +143,7 @@ def test_every_route_of_a_map_drives_in_one_rollout_as_it_does_alone():
 
 def test_sample_routes_comes_from_the_seed_and_generation_alone():
     from taichi_ads.sim.episodes import sample_routes
+
     a = sample_routes(20, 4, 3, 7, 0)
     assert a == sample_routes(20, 4, 3, 7, 0) and a == sorted(set(a)) and len(a) == 4
     assert a != sample_routes(20, 4, 3, 8, 0) or a != sample_routes(20, 4, 4, 7, 0)
@@ -146,6 +154,7 @@ def test_sample_routes_comes_from_the_seed_and_generation_alone():
 @pytest.fixture(scope="module")
 def routes_spec(tmp_path_factory):
     from .test_explored_routes import grid, write_osm
+
     d = tmp_path_factory.mktemp("routes")
     write_osm(d / "grid.osm", grid(3, 200.0))
     spec = d / "grid6.yaml"
@@ -163,8 +172,14 @@ def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_s
     from taichi_ads.sim.episodes import sample_routes
 
     from ..run.test_evolve import history_without_timing
-    base = {"population": 6, "generations": 4, "scenario": str(routes_spec), "navigator": {"kind": "route"},
-            "episode": {"max_s": 8, "route_sample": 2, "spawns": 2}}
+
+    base = {
+        "population": 6,
+        "generations": 4,
+        "scenario": str(routes_spec),
+        "navigator": {"kind": "route"},
+        "episode": {"max_s": 8, "route_sample": 2, "spawns": 2},
+    }
     cfgs = [config.resolve({**base, "seed": s}) for s in (1, 2)]
     jobs = []
     for k, cfg in enumerate(cfgs):
@@ -180,6 +195,7 @@ def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_s
         with open(a / "history_by_episode.csv", newline="") as f:
             rows = list(csv.DictReader(f))
         from taichi_ads.files import recordings
+
         for g in range(4):  # each generation drove the routes its (seed, generation) draws, 2 spawns each
             got = [int(r["route"]) for r in rows if int(r["generation"]) == g]
             assert got == [r for r in sample_routes(6, 2, cfg.seed, g, 0) for _ in range(2)]
@@ -191,6 +207,7 @@ def test_route_sampling_batched_alone_and_resumed_give_the_same_records(routes_s
     RunDir.create(part, cfg2, "r0")
     evolve(cfg2, "r0", part)
     from taichi_ads import cli
+
     assert cli.main(["run", "--resume", str(part), "--set", "generations=4", "--quiet"]) == 0
     assert history_without_timing(part) == history_without_timing(tmp_path / "alone0")
     assert (part / "history_by_episode.csv").read_text() == (tmp_path / "alone0" / "history_by_episode.csv").read_text()
@@ -219,6 +236,7 @@ def test_random_routes_keep_to_the_extracts_turn_restrictions(tmp_path, kind):
     from taichi_ads.scenario.osm import read_osm
 
     from .test_explored_routes import grid, write_osm
+
     ways = grid(2, 150.0)
     write_osm(tmp_path / "free.osm", ways)
     ids: dict = {}
@@ -229,10 +247,12 @@ def test_random_routes_keep_to_the_extracts_turn_restrictions(tmp_path, kind):
     north = next(n for n, (_, _, p) in enumerate(ways, 1) if p == [(150.0, 150.0), (150.0, 300.0)])
     east = next(n for n, (_, _, p) in enumerate(ways, 1) if p == [(150.0, 150.0), (300.0, 150.0)])
     to = north if kind.startswith("no_") else east
-    relation = (f'  <relation id="1" version="1">\n    <member type="way" ref="{west}" role="from"/>\n'
-                f'    <member type="node" ref="{ids[(150.0, 150.0)]}" role="via"/>\n'
-                f'    <member type="way" ref="{to}" role="to"/>\n    <tag k="type" v="restriction"/>\n'
-                f'    <tag k="restriction" v="{kind}"/>\n  </relation>\n</osm>\n')
+    relation = (
+        f'  <relation id="1" version="1">\n    <member type="way" ref="{west}" role="from"/>\n'
+        f'    <member type="node" ref="{ids[(150.0, 150.0)]}" role="via"/>\n'
+        f'    <member type="way" ref="{to}" role="to"/>\n    <tag k="type" v="restriction"/>\n'
+        f'    <tag k="restriction" v="{kind}"/>\n  </relation>\n</osm>\n'
+    )
     (tmp_path / "kept.osm").write_text((tmp_path / "free.osm").read_text().replace("</osm>\n", relation))
     kept = read_osm(tmp_path / "kept.osm")
     assert kept.restrictions == [(kind, west, ids[(150.0, 150.0)], to)]

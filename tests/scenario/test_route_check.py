@@ -10,8 +10,7 @@ from taichi_ads.scenario.city import build_city
 from taichi_ads.scenario.core import Scenario
 from taichi_ads.scenario.explore import explore_route
 from taichi_ads.scenario.roads import RoadMap, Way
-from taichi_ads.scenario.route_check import (CLEARANCE_M, check_route, clearance_per_piece, densify,
-                                             grades, surface_gaps)
+from taichi_ads.scenario.route_check import CLEARANCE_M, check_route, clearance_per_piece, densify, grades, surface_gaps
 
 
 def _box_road(length=100.0, half_width=4.0, z=0.0, walls_z=(-1.0, 4.0)):
@@ -26,8 +25,15 @@ def _box_road(length=100.0, half_width=4.0, z=0.0, walls_z=(-1.0, 4.0)):
 
 
 def _scenario(walls, verts, faces, route, closed=False):
-    return Scenario(name="t", walls=np.asarray(walls, float).reshape(-1, 6), vertices=verts, faces=faces,
-                    route=np.asarray(route, float), route_closed=closed, spawns=np.zeros((1, 4)))
+    return Scenario(
+        name="t",
+        walls=np.asarray(walls, float).reshape(-1, 6),
+        vertices=verts,
+        faces=faces,
+        route=np.asarray(route, float),
+        route_closed=closed,
+        spawns=np.zeros((1, 4)),
+    )
 
 
 def test_clearance_matches_shapely_over_every_wall():
@@ -40,7 +46,7 @@ def test_clearance_matches_shapely_over_every_wall():
     pts = np.column_stack([np.linspace(0, 60, 40), 30 + 10 * np.sin(np.linspace(0, 6, 40)), np.linspace(0, 3, 40)])
     got = clearance_per_piece(walls, pts)
     for k in range(len(pts) - 1):
-        piece = LineString(pts[k:k + 2, :2])
+        piece = LineString(pts[k : k + 2, :2])
         zlo, zhi = min(pts[k, 2], pts[k + 1, 2]), max(pts[k, 2], pts[k + 1, 2])
         d = [piece.distance(LineString([w[:2], w[2:4]])) for w in walls if zlo <= w[5] and zhi >= w[4]]
         want = min(d) if d else np.inf
@@ -108,13 +114,26 @@ def test_turn_rule_catches_a_hairpin():
 def _way(i, name, xy, width, oneway=False, node0=None):
     xy = np.asarray(xy, float)
     nodes = np.arange(len(xy)) + (node0 if node0 is not None else 100 * i)
-    return Way(id=i, name=name, highway="residential", node_ids=nodes.astype(np.int64), xy=xy, width_m=width,
-               width_rule="width", layer=0, bridge=False, tunnel=False, oneway=oneway)
+    return Way(
+        id=i,
+        name=name,
+        highway="residential",
+        node_ids=nodes.astype(np.int64),
+        xy=xy,
+        width_m=width,
+        width_rule="width",
+        layer=0,
+        bridge=False,
+        tunnel=False,
+        oneway=oneway,
+    )
 
 
 def test_via_route_on_a_too_narrow_street_names_where_and_which_check():
-    ways = [_way(1, "Wide Road", [[-200, 0], [0, 0]], 10.0, node0=1),
-            _way(2, "Narrow Lane", [[0, 0], [200, 0]], 1.6, node0=2)]  # 0.8 m from the route to each kerb
+    ways = [
+        _way(1, "Wide Road", [[-200, 0], [0, 0]], 10.0, node0=1),
+        _way(2, "Narrow Lane", [[0, 0], [200, 0]], 1.6, node0=2),
+    ]  # 0.8 m from the route to each kerb
     rm = RoadMap("hand-made.osm", 0.0, 0.0, ways)
     with pytest.raises(ScenarioError) as e:
         build_city(rm, name="narrow", route=("via", [(-150.0, 0.0), (150.0, 0.0)]))
@@ -130,19 +149,46 @@ def _grid_map(n=4, block=250.0, narrow_row=None):
 
     def node(i, j):
         return nid.setdefault((i, j), len(nid) + 1)
+
     k = 1
     for j in range(n):
         for i in range(n - 1):
             w = 1.6 if j == narrow_row else 10.0
             xy = [[i * block, j * block], [(i + 1) * block, j * block]]
-            ways.append(Way(k, f"Row {j}", "primary", np.array([node(i, j), node(i + 1, j)], np.int64),
-                            np.array(xy), w, "width", 0, False, False, False))
+            ways.append(
+                Way(
+                    k,
+                    f"Row {j}",
+                    "primary",
+                    np.array([node(i, j), node(i + 1, j)], np.int64),
+                    np.array(xy),
+                    w,
+                    "width",
+                    0,
+                    False,
+                    False,
+                    False,
+                )
+            )
             k += 1
     for i in range(n):
         for j in range(n - 1):
             xy = [[i * block, j * block], [i * block, (j + 1) * block]]
-            ways.append(Way(k, f"Column {i}", "primary", np.array([node(i, j), node(i, j + 1)], np.int64),
-                            np.array(xy), 10.0, "width", 0, False, False, False))
+            ways.append(
+                Way(
+                    k,
+                    f"Column {i}",
+                    "primary",
+                    np.array([node(i, j), node(i, j + 1)], np.int64),
+                    np.array(xy),
+                    10.0,
+                    "width",
+                    0,
+                    False,
+                    False,
+                    False,
+                )
+            )
             k += 1
     return RoadMap("grid.osm", 0.0, 0.0, ways)
 
@@ -157,6 +203,7 @@ def test_explore_skips_candidates_the_check_fails():
             rejected.append(rt.waypoints)
             return False
         return True
+
     second = explore_route(rm, length_m=1000.0, accept=accept)
     assert np.array_equal(rejected[0], first.waypoints)
     assert not np.array_equal(second.waypoints, first.waypoints)
@@ -172,6 +219,7 @@ def test_explored_city_route_avoids_a_street_too_narrow_to_pass():
 
 def test_a_car_started_against_a_wall_fails_the_start_check():
     from taichi_ads.scenario.route_check import START_CLEARANCE_M, start_clearance
+
     walls, v, f = _box_road(half_width=4.0)
     sc = _scenario(walls, v, f, [[10, 0, 0], [100, 0, 0]])
     assert start_clearance(walls, [10, 0, 0, 0]) == pytest.approx(4.0 - 0.9)
@@ -186,9 +234,11 @@ def test_a_car_started_against_a_wall_fails_the_start_check():
 
 def test_rounded_corners_are_arcs_of_the_radius_tangent_to_both_legs():
     from taichi_ads.scenario.corners import CORNER_RADIUS_M, resample_curved, round_corners
+
     leg = np.arange(0.0, 51.0, 5.0)
-    pts = np.vstack([np.column_stack([leg, 0 * leg, 0 * leg]),
-                     np.column_stack([50 + 0 * leg[1:], leg[1:], leg[1:] * 0.02])])  # east, then a left turn north
+    pts = np.vstack(
+        [np.column_stack([leg, 0 * leg, 0 * leg]), np.column_stack([50 + 0 * leg[1:], leg[1:], leg[1:] * 0.02])]
+    )  # east, then a left turn north
     line = round_corners(pts)
     centre = np.array([50.0 - CORNER_RADIUS_M, CORNER_RADIUS_M])
     on_arc = (line[:, 0] > 50 - CORNER_RADIUS_M + 1e-6) & (line[:, 1] < CORNER_RADIUS_M - 1e-6)
@@ -211,10 +261,17 @@ def test_a_loop_is_rounded_at_every_corner_its_seam_included():
     becomes an arc of the radius (centre 5 m inside both legs); the loop starts where it did, near
     that first corner, and ends where it starts."""
     from taichi_ads.scenario.corners import CORNER_RADIUS_M, round_loop
+
     side = np.arange(0.0, 60.0, 5.0)
     zeros = 0 * side
-    pts = np.vstack([np.column_stack([side, zeros]), np.column_stack([60 + zeros, side]),
-                     np.column_stack([60 - side, 60 + zeros]), np.column_stack([zeros, 60 - side])])
+    pts = np.vstack(
+        [
+            np.column_stack([side, zeros]),
+            np.column_stack([60 + zeros, side]),
+            np.column_stack([60 - side, 60 + zeros]),
+            np.column_stack([zeros, 60 - side]),
+        ]
+    )
     pts = np.column_stack([pts, np.zeros(len(pts))])
     line = round_loop(pts)
     assert np.array_equal(line[0], line[-1])

@@ -18,13 +18,31 @@ SMALL = ["--set", "population=10", "--set", "generations=1", "--set", "episode.m
 def test_random_routes_on_a_bare_extract(tmp_path, capsys):
     extract = osm_dir() / "tampa_heights.osm"
     out = tmp_path / "r"
-    assert cli.main(["run", "--out", str(out), "--set", f"scenario={extract}", "--set", "route.random.count=3",
-                     "--set", "route.random.length_m=300", "--set", "route.random.seed=2", *SMALL]) == 0, \
-        capsys.readouterr().err
+    assert (
+        cli.main(
+            [
+                "run",
+                "--out",
+                str(out),
+                "--set",
+                f"scenario={extract}",
+                "--set",
+                "route.random.count=3",
+                "--set",
+                "route.random.length_m=300",
+                "--set",
+                "route.random.seed=2",
+                *SMALL,
+            ]
+        )
+        == 0
+    ), capsys.readouterr().err
     ref = RunDir(out).config().scenarios[0]
     assert ref.startswith(config.OSM_PREFIX)
-    assert json.loads(ref[len(config.OSM_PREFIX):]) == {
-        "source": str(extract.resolve()), "route": {"random": {"count": 3, "length_m": 300, "seed": 2}}}
+    assert json.loads(ref[len(config.OSM_PREFIX) :]) == {
+        "source": str(extract.resolve()),
+        "route": {"random": {"count": 3, "length_m": 300, "seed": 2}},
+    }
     assert config.scenario_label(ref) == "tampa_heights"
     sc = load_scenario(ref)
     assert sc.n_routes == 3 and sc.metadata["routes"]["seed"] == 2
@@ -43,7 +61,20 @@ def test_an_explored_loop_of_a_given_length_and_the_refusals(tmp_path, capsys):
     assert cli.main(["run", "--out", str(tmp_path / "t"), "--set", "route.length_m=800", *SMALL]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "extract path" in err and "scenario file sets its own" in err
-    assert cli.main(["run", "--out", str(tmp_path / "b"), "--set", f"scenario={extract}",
-                     "--set", "route.random.count=0", *SMALL]) == 2
+    assert (
+        cli.main(
+            [
+                "run",
+                "--out",
+                str(tmp_path / "b"),
+                "--set",
+                f"scenario={extract}",
+                "--set",
+                "route.random.count=0",
+                *SMALL,
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "count" in err and "Traceback" not in err

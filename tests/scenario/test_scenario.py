@@ -10,8 +10,7 @@ from shapely.ops import unary_union
 from taichi_ads.errors import ScenarioError
 from taichi_ads.scenario import store
 from taichi_ads.scenario.draw import draw_scenario
-from taichi_ads.scenario.mesh import (buffer_road, drivable_area, fillet_corner, resample_route,
-                                      road_graph)
+from taichi_ads.scenario.mesh import buffer_road, drivable_area, fillet_corner, resample_route, road_graph
 from taichi_ads.scenario.town import read_roads
 
 TOWN_FILE = store.SCENARIO_DIR / "town.yaml"
@@ -67,8 +66,7 @@ def test_resample_route_divides_a_loop_evenly():
 
 def test_walls_lie_on_the_union_boundary_and_cover_it(town, roads, area):
     boundary = area.boundary
-    ends = np.vstack([town.walls[:, 0:2], town.walls[:, 2:4],
-                      0.5 * (town.walls[:, 0:2] + town.walls[:, 2:4])])
+    ends = np.vstack([town.walls[:, 0:2], town.walls[:, 2:4], 0.5 * (town.walls[:, 0:2] + town.walls[:, 2:4])])
     assert max(boundary.distance(Point(p)) for p in ends) < 1e-6
     wall_len = np.hypot(town.walls[:, 2] - town.walls[:, 0], town.walls[:, 3] - town.walls[:, 1]).sum()
     assert wall_len == pytest.approx(boundary.length, rel=1e-9)
@@ -195,16 +193,26 @@ def test_missing_scenario_lists_available_names():
 
 
 BAD_FILES = {
-    "bad road key": ("roads:\n  - {name: a, width_m: 8, widht_m: 8, points: [[0, 0], [100, 0]]}\n"
-                     "route: {roads: [a], closed: false}\n", "roads[0].widht_m"),
+    "bad road key": (
+        "roads:\n  - {name: a, width_m: 8, widht_m: 8, points: [[0, 0], [100, 0]]}\n"
+        "route: {roads: [a], closed: false}\n",
+        "roads[0].widht_m",
+    ),
     "missing roads": ("name: x\nroute: {points: [[0, 0], [10, 0]], closed: false}\n", "roads"),
     "unknown top key": ("roads: []\nroute: {closed: true}\nwaypoints: 3\n", "waypoints"),
-    "bad width": ("roads:\n  - {name: a, width_m: 0.1, points: [[0, 0], [100, 0]]}\n"
-                  "route: {roads: [a], closed: false}\n", "roads[0].width_m"),
-    "unknown route road": ("roads:\n  - {name: a, width_m: 8, points: [[0, 0], [100, 0]]}\n"
-                           "route: {roads: [b], closed: false}\n", "route.roads[0]"),
-    "radii do not fit": ("roads:\n  - {name: a, width_m: 8, points: [[0, 0], [10, 0, 30], [10, 10]]}\n"
-                         "route: {roads: [a], closed: false}\n", "roads[0].points[0]"),
+    "bad width": (
+        "roads:\n  - {name: a, width_m: 0.1, points: [[0, 0], [100, 0]]}\nroute: {roads: [a], closed: false}\n",
+        "roads[0].width_m",
+    ),
+    "unknown route road": (
+        "roads:\n  - {name: a, width_m: 8, points: [[0, 0], [100, 0]]}\nroute: {roads: [b], closed: false}\n",
+        "route.roads[0]",
+    ),
+    "radii do not fit": (
+        "roads:\n  - {name: a, width_m: 8, points: [[0, 0], [10, 0, 30], [10, 10]]}\n"
+        "route: {roads: [a], closed: false}\n",
+        "roads[0].points[0]",
+    ),
     "unknown kind": ("kind: lidar\nroads: []\nroute: {closed: true}\n", "kind"),
 }
 
@@ -222,9 +230,11 @@ def test_malformed_file_names_file_and_key(case, tmp_path):
 
 def test_small_hand_made_route_file_builds(tmp_path):
     path = tmp_path / "square.yaml"
-    path.write_text("name: square\nroads:\n  - name: loop\n    width_m: 8\n"
-                    "    points: [[50, 0], [100, 0, 20], [100, 100, 20], [0, 100, 20], [0, 0, 20], [50, 0]]\n"
-                    "route: {roads: [loop], closed: true}\nspawn: {x: 50, y: 0, heading_deg: 0}\n")
+    path.write_text(
+        "name: square\nroads:\n  - name: loop\n    width_m: 8\n"
+        "    points: [[50, 0], [100, 0, 20], [100, 100, 20], [0, 100, 20], [0, 0, 20], [50, 0]]\n"
+        "route: {roads: [loop], closed: true}\nspawn: {x: 50, y: 0, heading_deg: 0}\n"
+    )
     s = store.load_scenario(str(path), use_cache=False)
     assert s.name == "square" and s.route_closed
     np.testing.assert_allclose(s.spawns, [[50, 0, 0, 0]])
@@ -235,6 +245,7 @@ def test_small_hand_made_route_file_builds(tmp_path):
 
 
 # ---------------------------------------------------------------- the junction route over the town's roads
+
 
 def _signed_turns_deg(route: np.ndarray, span_m: float = 20.0) -> np.ndarray:
     """Heading change between the chords span_m behind and ahead of each waypoint of a loop."""
@@ -269,28 +280,38 @@ def test_roads_from_refuses_roads_too_and_a_missing_file(tmp_path):
     (tmp_path / "a.yaml").write_text(base + "roads_from: nowhere.yaml\n")
     with pytest.raises(ScenarioError, match="no such file"):
         store.build_scenario_file(tmp_path / "a.yaml")
-    (tmp_path / "b.yaml").write_text(base + f"roads_from: {store.SCENARIO_DIR / 'town.yaml'}\n"
-                                     "roads: [{name: x, width_m: 8, points: [[0, 0], [10, 0]]}]\n")
+    (tmp_path / "b.yaml").write_text(
+        base + f"roads_from: {store.SCENARIO_DIR / 'town.yaml'}\n"
+        "roads: [{name: x, width_m: 8, points: [[0, 0], [10, 0]]}]\n"
+    )
     with pytest.raises(ScenarioError, match="not both"):
         store.build_scenario_file(tmp_path / "b.yaml")
 
 
 def test_a_route_shorter_than_the_car_is_refused_naming_the_scenario(tmp_path):
     path = tmp_path / "stub.yaml"
-    path.write_text("name: stub\nroads:\n  - name: stub\n    width_m: 8\n    points: [[0, 0], [3, 0]]\n"
-                    "route: {roads: [stub], closed: false}\nspawn: {x: 0, y: 0, heading_deg: 0}\n")
+    path.write_text(
+        "name: stub\nroads:\n  - name: stub\n    width_m: 8\n    points: [[0, 0], [3, 0]]\n"
+        "route: {roads: [stub], closed: false}\nspawn: {x: 0, y: 0, heading_deg: 0}\n"
+    )
     assert store.load_scenario(str(path), use_cache=False, car_length_m=2.5).route_length_m == pytest.approx(3.0)
-    with pytest.raises(ScenarioError, match=r"scenario 'stub': its route is 3.00 m long, shorter than the car "
-                                            r"\(vehicle.length_m 4.5 m\)") as err:
+    with pytest.raises(
+        ScenarioError,
+        match=r"scenario 'stub': its route is 3.00 m long, shorter than the car "
+        r"\(vehicle.length_m 4.5 m\)",
+    ) as err:
         store.load_scenario(str(path), use_cache=False, car_length_m=4.5)
     assert str(path) in err.value.line() and "\n" not in err.value.line()
 
 
 def test_run_on_a_route_shorter_than_the_car_exits_2_in_one_line(tmp_path, capsys):
     from taichi_ads.cli import main
+
     path = tmp_path / "stub.yaml"
-    path.write_text("name: stub\nroads:\n  - name: stub\n    width_m: 8\n    points: [[0, 0], [3, 0]]\n"
-                    "route: {roads: [stub], closed: false}\nspawn: {x: 0, y: 0, heading_deg: 0}\n")
+    path.write_text(
+        "name: stub\nroads:\n  - name: stub\n    width_m: 8\n    points: [[0, 0], [3, 0]]\n"
+        "route: {roads: [stub], closed: false}\nspawn: {x: 0, y: 0, heading_deg: 0}\n"
+    )
     code = main(["run", "--set", f"scenario={path}", "--out", str(tmp_path / "r"), "--quiet"])
     lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and "shorter than the car" in lines[0] and "stub" in lines[0]
@@ -301,10 +322,15 @@ def test_the_digest_names_what_the_simulator_reads(town):
     """Equal arrays give one digest (a process shares their uploaded track); any array, the loop flag or
     the cell size changed gives another; name and metadata are not simulated and do not count."""
     import dataclasses
+
     same = dataclasses.replace(town, name="other name", metadata={"note": 1})
     assert same.digest == town.digest
     walls = town.walls.copy()
     walls[0, 0] += 0.001
-    changed = [dataclasses.replace(town, walls=walls), dataclasses.replace(town, route_closed=not town.route_closed),
-               dataclasses.replace(town, cell_m=town.cell_m * 2), dataclasses.replace(town, spawns=town.spawns[:, [1, 0, 2, 3]])]
+    changed = [
+        dataclasses.replace(town, walls=walls),
+        dataclasses.replace(town, route_closed=not town.route_closed),
+        dataclasses.replace(town, cell_m=town.cell_m * 2),
+        dataclasses.replace(town, spawns=town.spawns[:, [1, 0, 2, 3]]),
+    ]
     assert len({town.digest, *(c.digest for c in changed)}) == 1 + len(changed)

@@ -19,11 +19,26 @@ from taichi_ads.sim.rollout import Rollout
 from .. import sim_helpers as H
 
 
-@pytest.mark.parametrize("text, kmh", [
-    ("30 mph", 30 * 1.609344), ("50", 50.0), ("50 km/h", 50.0), ("35mph", 35 * 1.609344), ("50;30", 50.0),
-    ("walk", 7.0), ("DE:urban", 50.0), ("RU:living_street", 20.0), ("10 knots", 10 * 1.852),
-    ("none", None), ("signals", None), ("unposted", None), ("0", None), ("fast", None), (None, None),
-])
+@pytest.mark.parametrize(
+    "text, kmh",
+    [
+        ("30 mph", 30 * 1.609344),
+        ("50", 50.0),
+        ("50 km/h", 50.0),
+        ("35mph", 35 * 1.609344),
+        ("50;30", 50.0),
+        ("walk", 7.0),
+        ("DE:urban", 50.0),
+        ("RU:living_street", 20.0),
+        ("10 knots", 10 * 1.852),
+        ("none", None),
+        ("signals", None),
+        ("unposted", None),
+        ("0", None),
+        ("fast", None),
+        (None, None),
+    ],
+)
 def test_maxspeed_values(text, kmh):
     got = parse_maxspeed(text)
     assert (got is None) if kmh is None else got == pytest.approx(kmh / 3.6, rel=1e-4)
@@ -31,9 +46,20 @@ def test_maxspeed_values(text, kmh):
 
 def _way(i, xy, highway="residential", maxspeed=None):
     xy = np.asarray(xy, np.float64)
-    return Way(id=i, name=f"w{i}", highway=highway, node_ids=np.arange(len(xy), dtype=np.int64) + 10 * i, xy=xy,
-               width_m=8.0, width_rule="class_default", layer=0, bridge=False, tunnel=False, oneway=False,
-               maxspeed_mps=maxspeed)
+    return Way(
+        id=i,
+        name=f"w{i}",
+        highway=highway,
+        node_ids=np.arange(len(xy), dtype=np.int64) + 10 * i,
+        xy=xy,
+        width_m=8.0,
+        width_rule="class_default",
+        layer=0,
+        bridge=False,
+        tunnel=False,
+        oneway=False,
+        maxspeed_mps=maxspeed,
+    )
 
 
 def test_a_way_without_maxspeed_takes_its_class_default():
@@ -78,8 +104,11 @@ def test_route_limits_take_the_way_at_the_routes_height():
 
 def test_limits_persist_and_follow_the_route_they_belong_to():
     sc = H.ring()
-    two = dataclasses.replace(sc, more_routes=((sc.route[::-1].copy(), True, sc.spawns[0]),),
-                              route_limits=(np.array([5.0, 6.0, 7.0, 8.0]), np.array([9.0, 10.0, 11.0, 12.0])))
+    two = dataclasses.replace(
+        sc,
+        more_routes=((sc.route[::-1].copy(), True, sc.spawns[0]),),
+        route_limits=(np.array([5.0, 6.0, 7.0, 8.0]), np.array([9.0, 10.0, 11.0, 12.0])),
+    )
     back = Scenario.from_npz_bytes(two.to_npz_bytes())
     np.testing.assert_array_equal(back.limits_of(1), [9.0, 10.0, 11.0, 12.0])
     np.testing.assert_array_equal(back.with_route(1).limits_of(0), [9.0, 10.0, 11.0, 12.0])
@@ -141,8 +170,7 @@ def test_time_over_the_limit_penalty_and_inputs_by_hand(speeding):
     sc = H.ring()
     limits = np.array([8.0, 12.0, 16.0, 20.0])  # one per side of the ring
     sc = dataclasses.replace(sc, route_limits=(limits,))
-    cfg = H.cfg(navigator={"kind": "route", "speed_limit": True},
-                rules={"speeding": speeding, "speeding_penalty": 3.0})
+    cfg = H.cfg(navigator={"kind": "route", "speed_limit": True}, rules={"speeding": speeding, "speeding_penalty": 3.0})
     half = 45.0
     side_mid = [(0.0, -half, 0.0), (half, 0.0, math.pi / 2), (0.0, half, math.pi), (-half, 0.0, -math.pi / 2)]
     poses, speeds, segs = [], [], []
@@ -169,6 +197,7 @@ def test_a_drive_counts_its_time_over_the_limit_as_its_logged_speeds_say():
     """A car flooring it down a straight 5 m/s road: the steps over the limit and the penalty equal a
     reading of the speeds it logged, step by step; the rule changes the fitness, not the drive."""
     from ..sim.test_rollout import constant_genomes, to_field
+
     sc = H.tilted_plane(grade=0.0)
     sc = dataclasses.replace(sc, route_limits=(np.array([5.0]),))
     got = {}
@@ -179,7 +208,7 @@ def test_a_drive_counts_its_time_over_the_limit_as_its_logged_speeds_say():
         got[speeding] = (ro.episodes(), ro.recorded_poses([0])[0])
     (ign, poses), (pen, _) = got["ignore"], got["penalty"]
     steps = int(ign["steps"][0, 0])
-    vx = poses[1:steps + 1, 4]  # the speed after each step, as the score saw it
+    vx = poses[1 : steps + 1, 4]  # the speed after each step, as the score saw it
     assert 0 < ign["over_steps"][0, 0] == int((vx > np.float32(5.0)).sum()) < steps
     assert pen["over_steps"][0, 0] == ign["over_steps"][0, 0] and pen["progress_m"][0, 0] == ign["progress_m"][0, 0]
     excess = float(np.sum(np.maximum(vx.astype(np.float64) - 5.0, 0.0)) * 0.02)

@@ -46,8 +46,7 @@ def test_route_fraction_fitness_is_the_metres_over_each_episodes_route_ahead(pol
     for key in ("progress_m", "steps", "end"):
         assert np.array_equal(got["metres"][key], got["fraction"][key])
     for g in range(2):
-        left = [_route_left_m(sc, int(r), *pose[:2])
-                for r, pose in zip(starts[g].route_of(), starts[g].poses)]
+        left = [_route_left_m(sc, int(r), *pose[:2]) for r, pose in zip(starts[g].route_of(), starts[g].poses)]
         rows = slice(2 * g, 2 * g + 2)
         want = got["metres"]["fitness"][rows].astype(np.float64) / np.array(left)[None, :]
         np.testing.assert_allclose(got["fraction"]["fitness"][rows], want, rtol=1e-4)

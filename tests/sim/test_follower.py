@@ -93,6 +93,7 @@ def test_follower_law_by_hand():
 def test_follower_laps_the_built_in_routes_without_a_collision(name):
     from taichi_ads.run.evaluate import evaluate
     from taichi_ads.sim.policy import genome_size
+
     cfg = H.cfg(policy="follower", episode={"max_s": 150.0})
     sc = load_scenario(name)
     rows = evaluate(cfg, np.zeros((1, genome_size(cfg.layer_sizes)), np.float32), [name], 4)
@@ -122,6 +123,7 @@ spawn: auto
 @pytest.mark.slow
 def test_scenario_check_command_exits_by_what_it_finds(tmp_path, capsys):
     from taichi_ads import cli
+
     out = tmp_path / "town-check.png"
     assert cli.main(["scenario", "check", "town", "--out", str(out)]) == 0
     text = capsys.readouterr().out

@@ -50,12 +50,14 @@ def _l_route(turn_left: bool):
     y = 100.0 if turn_left else -100.0
     pts = [[x, 0.0, 0.0] for x in np.arange(0.0, 101.0, 10.0)] + [[100.0, yy, 0.0] for yy in np.linspace(0, y, 11)[1:]]
     import dataclasses
+
     return dataclasses.replace(sc, route=np.array(pts))
 
 
 def _poses(sc, rng, n):
     """Car poses near the route: a route point, a lateral offset of up to 3 m, a heading error of up to 40 deg."""
     from taichi_ads.scenario.spawns import heading_at, point_at
+
     out, segs = [], []
     for s in rng.uniform(0.0, sc.route_length_m * (0.999 if sc.route_closed else 0.9), n):
         p, seg = point_at(sc, s)
@@ -76,7 +78,7 @@ def test_route_inputs_match_the_numpy_reading(route):
     poses, segs = _poses(sc, np.random.default_rng(7), 24)
     ro = Rollout(cfg, sc, len(poses))
     got, s_now, seg_now = ObserveProbe(ro, poses, segs).run()
-    nav_in = got[:, cfg.sensors.count + 1:]
+    nav_in = got[:, cfg.sensors.count + 1 :]
     for i, (x, y, h) in enumerate(poses):
         k, s = project_on_route(sc, x, y)
         assert seg_now[i] == k and s_now[i] == pytest.approx(s, abs=1e-3)
@@ -93,7 +95,7 @@ def test_a_junction_turn_shows_in_the_far_bearing_first_and_with_its_sign():
         sc = _l_route(turn_left)
         poses = np.array([[50.0, 0.0, 0.0], [75.0, 0.0, 0.0]])  # heading east, 50 and 25 m before the turn
         ro = Rollout(cfg, sc, 2)
-        got = ObserveProbe(ro, poses, np.array([5, 7])).run()[0][:, cfg.sensors.count + 1:]
+        got = ObserveProbe(ro, poses, np.array([5, 7])).run()[0][:, cfg.sensors.count + 1 :]
         assert got[0, 0] == pytest.approx(0.0, abs=1e-6)  # 10 m ahead is still straight
         # 70 m along the route from x = 50 is 20 m past the corner at (100, 0): (100, +-20)
         assert got[0, 1] == pytest.approx(sign * math.atan2(20.0, 50.0) / math.pi, abs=1e-5)
@@ -112,9 +114,13 @@ def test_navigator_block_validates_and_old_booleans_still_read():
     assert config.resolve({"navigator": True}).navigator.kind == "turns"
     assert config.resolve({"navigator": False}).navigator.kind == "none"
     assert config.resolve({"navigator": True}).n_inputs == config.resolve({}).n_inputs + 3
-    for bad, key in (({"kind": "gps"}, "navigator.kind"), ({"lookahead_m": []}, "navigator.lookahead_m"),
-                     ({"lookahead_m": [0.5]}, "navigator.lookahead_m"), ({"offset_scale_m": -1}, "navigator.offset_scale_m"),
-                     ({"lookahead_m": list(range(1, 10))}, "navigator.lookahead_m")):
+    for bad, key in (
+        ({"kind": "gps"}, "navigator.kind"),
+        ({"lookahead_m": []}, "navigator.lookahead_m"),
+        ({"lookahead_m": [0.5]}, "navigator.lookahead_m"),
+        ({"offset_scale_m": -1}, "navigator.offset_scale_m"),
+        ({"lookahead_m": list(range(1, 10))}, "navigator.lookahead_m"),
+    ):
         with pytest.raises(config.ConfigError) as e:
             config.resolve({"navigator": bad})
         assert e.value.key == key

@@ -37,15 +37,20 @@ class ForwardProbe:
         return self.out.to_numpy()
 
 
-@pytest.mark.parametrize("hidden,width,activation,bias,navigator", [
-    (0, 6, "tanh", 1.0, False),
-    (1, 4, "tanh", 0.5, True),
-    (3, 6, "tanh", 1.0, False),
-    (3, 5, "relu", -2.0, True),
-])
+@pytest.mark.parametrize(
+    "hidden,width,activation,bias,navigator",
+    [
+        (0, 6, "tanh", 1.0, False),
+        (1, 4, "tanh", 0.5, True),
+        (3, 6, "tanh", 1.0, False),
+        (3, 5, "relu", -2.0, True),
+    ],
+)
 def test_forward_matches_numpy_reference(hidden, width, activation, bias, navigator):
-    cfg = H.cfg(network={"hidden_layers": hidden, "neurons_per_layer": width, "activation": activation,
-                         "bias": bias}, navigator=navigator)
+    cfg = H.cfg(
+        network={"hidden_layers": hidden, "neurons_per_layer": width, "activation": activation, "bias": bias},
+        navigator=navigator,
+    )
     probe = ForwardProbe(cfg)
     sizes = cfg.layer_sizes
     rng = np.random.default_rng(hidden * 10 + width)

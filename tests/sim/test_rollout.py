@@ -111,9 +111,14 @@ def test_episodes_reads_exactly_what_the_fields_hold(ring_run):
     ro.run(to_field(g))
     ep = ro.episodes()
     shape = (ro.n_genomes, ro.n_spawns)
-    fields = {"fitness": ro.fitness_fields.fitness, "progress_m": ro.fitness_fields.progress,
-              "distance_m": ro.vehicles.odometer, "steps": ro.vehicles.steps, "end": ro.vehicles.frozen,
-              "collisions": ro.contacts.collisions}
+    fields = {
+        "fitness": ro.fitness_fields.fitness,
+        "progress_m": ro.fitness_fields.progress,
+        "distance_m": ro.vehicles.odometer,
+        "steps": ro.vehicles.steps,
+        "end": ro.vehicles.frozen,
+        "collisions": ro.contacts.collisions,
+    }
     for key, field in fields.items():
         want = field.to_numpy().reshape(shape)
         assert ep[key].dtype == want.dtype and np.array_equal(ep[key], want), key
@@ -149,8 +154,17 @@ def test_rectangle_collision_agrees_with_shapely_on_random_poses():
     u = rng.uniform(0, 1, (n, 1))
     near = w[:, :2] + u * (w[:, 2:4] - w[:, :2]) + rng.uniform(-1.5, 1.5, (n, 2))  # around a wall
     xy = np.where(rng.uniform(0, 1, (n, 1)) < 0.5, near, rng.uniform(-55, 55, (n, 2)))
-    poses = np.stack([xy[:, 0], xy[:, 1], rng.uniform(-np.pi, np.pi, n),
-                      rng.uniform(0.5, 4.0, n), rng.uniform(0.3, 1.5, n), rng.choice([0.5, 5.5], n)], 1)
+    poses = np.stack(
+        [
+            xy[:, 0],
+            xy[:, 1],
+            rng.uniform(-np.pi, np.pi, n),
+            rng.uniform(0.5, 4.0, n),
+            rng.uniform(0.3, 1.5, n),
+            rng.choice([0.5, 5.5], n),
+        ],
+        1,
+    )
     poses = poses.astype(np.float32).astype(np.float64)
     got = RectProbe(TrackFields(sc), n).run(poses)
     want = []
@@ -227,8 +241,15 @@ def test_seed_fitness_goes_negative_nearer_the_waypoint_behind_than_ahead():
     """Waypoints at x = 0, 2, 100: at x = 5 the car passed waypoint 1 but is nearer waypoint 0."""
     cfg = H.cfg(fitness="seed")
     base = H.corridor(120.0)
-    sc = H.Scenario("short-long", base.walls, base.vertices, base.faces,
-                    np.array([[0.0, 0, 0], [2.0, 0, 0], [100.0, 0, 0]]), False, base.spawns)
+    sc = H.Scenario(
+        "short-long",
+        base.walls,
+        base.vertices,
+        base.faces,
+        np.array([[0.0, 0, 0], [2.0, 0, 0], [100.0, 0, 0]]),
+        False,
+        base.spawns,
+    )
     out = ProgressProbe(cfg, TrackFields(sc), 3).run(np.array([[1.0, 0.0], [5.0, 0.0], [60.0, 0.0]]))
     np.testing.assert_allclose(out[:, 1], [1.0, 2.0 - 3.0, 2.0 + 58.0], atol=1e-4)
     np.testing.assert_allclose(out[:, 0], [1.0, 5.0, 60.0], atol=1e-4)
@@ -358,8 +379,14 @@ SCRIPT = textwrap.dedent("""
 def test_results_do_not_depend_on_the_thread_count():
     outs = []
     for threads in (1, 2):
-        res = subprocess.run([sys.executable, "-c", SCRIPT, str(threads)], cwd=REPO, capture_output=True,
-                             text=True, timeout=300, env={**os.environ, "PYTHONPATH": str(REPO)})
+        res = subprocess.run(
+            [sys.executable, "-c", SCRIPT, str(threads)],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env={**os.environ, "PYTHONPATH": str(REPO)},
+        )
         assert res.returncode == 0, res.stderr[-2000:]
         outs.append(json.loads(res.stdout.strip().splitlines()[-1]))
     assert outs[0] == outs[1]
@@ -371,6 +398,7 @@ def test_a_rollout_and_its_run_take_one_snode_tree():
     allocated between uploads each start a new tree, so a Rollout allocates everything first. A map's
     track is one more tree, once per process (`shared_track`)."""
     from taichi._snode.fields_builder import FieldsBuilder
+
     cfg = H.cfg()
     pop = to_field(constant_genomes(cfg, 3, steer=0.0, accel=0.5))
     fresh_map = H.corridor(123.0)  # no other test drives it, so its track is not uploaded yet
@@ -388,12 +416,14 @@ def test_stall_measure_fitness_keeps_a_car_that_leaves_the_route_driving():
     """The thesis's tool freezes on too little fitness gain: a car driving straight off the route gains
     no route progress but keeps gaining the waypoint formula's distance term, so it keeps driving."""
     base = H.tilted_plane(grade=0.0)
-    north = H.Scenario("open", base.walls, base.vertices, base.faces, base.route, False,
-                     np.array([[0.0, 0.0, 0.0, np.pi / 2]]))  # at waypoint 0, heading away from the route
+    north = H.Scenario(
+        "open", base.walls, base.vertices, base.faces, base.route, False, np.array([[0.0, 0.0, 0.0, np.pi / 2]])
+    )  # at waypoint 0, heading away from the route
     ends = {}
     for measure in ("progress", "fitness"):
-        cfg = H.cfg(fitness="seed", episode={"max_s": 6.0, "stall_s": 2.0, "stall_progress_m": 1.0,
-                                             "stall_measure": measure})
+        cfg = H.cfg(
+            fitness="seed", episode={"max_s": 6.0, "stall_s": 2.0, "stall_progress_m": 1.0, "stall_measure": measure}
+        )
         ro = Rollout(cfg, north, 2)
         ro.run(to_field(constant_genomes(cfg, 2, steer=0.0, accel=0.3)))
         ends[measure] = (ro.frozen().tolist(), ro.vehicles.steps.to_numpy().tolist(), ro.fitness())

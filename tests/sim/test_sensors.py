@@ -29,8 +29,9 @@ class RayProbe:
     @ti.kernel
     def _cast(self, n: ti.i32):
         for r in range(n):
-            self.out[r] = self.track.ray_distance(self.rays[r, 0], self.rays[r, 1], self.rays[r, 2],
-                                                  self.rays[r, 3], self.rays[r, 4], self.rays[r, 5])
+            self.out[r] = self.track.ray_distance(
+                self.rays[r, 0], self.rays[r, 1], self.rays[r, 2], self.rays[r, 3], self.rays[r, 4], self.rays[r, 5]
+            )
 
     def cast(self, rays: np.ndarray) -> np.ndarray:
         buf = np.zeros((N_PROBE, 6), np.float32)
@@ -52,8 +53,16 @@ def random_map(rng, n_vertices=14, radius=30.0, cell_m=5.0, n_inner=6) -> Scenar
         z0 = rng.uniform(-1.0, 2.0)
         walls.append([*a, *b, z0, z0 + rng.uniform(0.2, 2.0)])
     v, f = H.rect_faces(-radius, -radius, radius, radius)
-    return Scenario("random", np.array(walls), v, f.astype(np.int32), np.array([[0.0, 0, 0], [1.0, 0, 0]]),
-                    False, np.array([[0.0, 0.0, 0.0, 0.0]]), cell_m=cell_m)
+    return Scenario(
+        "random",
+        np.array(walls),
+        v,
+        f.astype(np.int32),
+        np.array([[0.0, 0, 0], [1.0, 0, 0]]),
+        False,
+        np.array([[0.0, 0.0, 0.0, 0.0]]),
+        cell_m=cell_m,
+    )
 
 
 def shapely_distance(sc: Scenario, ray) -> float:
@@ -66,8 +75,7 @@ def shapely_distance(sc: Scenario, ray) -> float:
 def random_rays(rng, n, radius, length=(5.0, 80.0)):
     a = rng.uniform(0, 2 * np.pi, n)
     o = rng.uniform(-0.45, 0.45, (n, 2)) * radius
-    return np.stack([o[:, 0], o[:, 1], np.cos(a), np.sin(a), rng.uniform(*length, n),
-                     rng.uniform(-0.5, 3.0, n)], 1)
+    return np.stack([o[:, 0], o[:, 1], np.cos(a), np.sin(a), rng.uniform(*length, n), rng.uniform(-0.5, 3.0, n)], 1)
 
 
 @pytest.fixture(scope="module")
@@ -92,8 +100,13 @@ def test_ray_distance_matches_shapely_on_random_poses(maps):
 
 
 @settings(max_examples=40, deadline=None)
-@given(x=st.floats(-60, 60), y=st.floats(-60, 60), a=st.floats(0, 2 * math.pi),
-       length=st.floats(0.5, 200.0), z=st.floats(-2.0, 5.0))
+@given(
+    x=st.floats(-60, 60),
+    y=st.floats(-60, 60),
+    a=st.floats(0, 2 * math.pi),
+    length=st.floats(0.5, 200.0),
+    z=st.floats(-2.0, 5.0),
+)
 def test_ray_never_exceeds_its_length(maps, x, y, a, length, z):
     _, probe = maps[0]
     d = probe.cast(np.array([[x, y, math.cos(a), math.sin(a), length, z]]))[0]
@@ -103,8 +116,9 @@ def test_ray_never_exceeds_its_length(maps, x, y, a, length, z):
 def test_walls_outside_the_ray_height_are_not_hit():
     walls = np.array([[10.0, -5.0, 10.0, 5.0, 1.0, 3.0]])  # a wall from z 1 to 3, 10 m ahead
     v, f = H.rect_faces(-5.0, -5.0, 15.0, 5.0)
-    sc = Scenario("zwall", walls, v, f.astype(np.int32), np.array([[0.0, 0, 0], [1.0, 0, 0]]), False,
-                  np.array([[0.0, 0, 0, 0]]))
+    sc = Scenario(
+        "zwall", walls, v, f.astype(np.int32), np.array([[0.0, 0, 0], [1.0, 0, 0]]), False, np.array([[0.0, 0, 0, 0]])
+    )
     probe = RayProbe(TrackFields(sc))
     got = probe.cast(np.array([[0, 0, 1, 0, 20, z] for z in (0.5, 1.0, 2.0, 3.0, 3.5)], float))
     np.testing.assert_allclose(got, [20.0, 10.0, 10.0, 10.0, 20.0], atol=1e-5)
@@ -112,21 +126,36 @@ def test_walls_outside_the_ray_height_are_not_hit():
 
 def test_grid_walk_finds_walls_many_cells_away():
     """A 5 m grid over 400 m: hits 300 m away, from inside and from outside the grid."""
-    walls = np.array([[300.0, -20.0, 300.0, 20.0, -1.0, 3.0], [-100.0, -20.0, -100.0, 20.0, -1.0, 3.0],
-                      [0.0, 150.0, 40.0, 190.0, -1.0, 3.0]])
+    walls = np.array(
+        [
+            [300.0, -20.0, 300.0, 20.0, -1.0, 3.0],
+            [-100.0, -20.0, -100.0, 20.0, -1.0, 3.0],
+            [0.0, 150.0, 40.0, 190.0, -1.0, 3.0],
+        ]
+    )
     v, f = H.rect_faces(-100.0, -20.0, 300.0, 20.0)
-    sc = Scenario("long", walls, v, f.astype(np.int32), np.array([[0.0, 0, 0], [1.0, 0, 0]]), False,
-                  np.array([[0.0, 0, 0, 0]]), cell_m=5.0)
+    sc = Scenario(
+        "long",
+        walls,
+        v,
+        f.astype(np.int32),
+        np.array([[0.0, 0, 0], [1.0, 0, 0]]),
+        False,
+        np.array([[0.0, 0, 0, 0]]),
+        cell_m=5.0,
+    )
     probe = RayProbe(TrackFields(sc))
     d45 = math.sqrt(0.5)
-    rays = np.array([
-        [0.0, 0.0, 1.0, 0.0, 500.0, 0.5],  # 300 m east
-        [0.0, 0.0, -1.0, 0.0, 500.0, 0.5],  # 100 m west
-        [0.0, 0.0, 1.0, 0.0, 250.0, 0.5],  # too short: its length
-        [-400.0, 0.0, 1.0, 0.0, 500.0, 0.5],  # starts 300 m outside the grid, hits x = -100
-        [0.0, 0.0, 0.0, 1.0, 500.0, 0.5],  # north: the diagonal wall at (0, 150)
-        [0.0, 0.0, d45, d45, 500.0, 0.5],  # diagonal, parallel to the third wall: crosses ~140 cells, no hit
-    ])
+    rays = np.array(
+        [
+            [0.0, 0.0, 1.0, 0.0, 500.0, 0.5],  # 300 m east
+            [0.0, 0.0, -1.0, 0.0, 500.0, 0.5],  # 100 m west
+            [0.0, 0.0, 1.0, 0.0, 250.0, 0.5],  # too short: its length
+            [-400.0, 0.0, 1.0, 0.0, 500.0, 0.5],  # starts 300 m outside the grid, hits x = -100
+            [0.0, 0.0, 0.0, 1.0, 500.0, 0.5],  # north: the diagonal wall at (0, 150)
+            [0.0, 0.0, d45, d45, 500.0, 0.5],  # diagonal, parallel to the third wall: crosses ~140 cells, no hit
+        ]
+    )
     got = probe.cast(rays)
     want = np.array([shapely_distance(sc, r) for r in rays])
     np.testing.assert_allclose(got, want, atol=1e-4)
@@ -192,9 +221,12 @@ def test_level_cells_skip_the_triangles_and_answer_as_the_full_search():
     random points, on and off the road, at the level height and at others, the kernel answers as the
     plain search over every triangle."""
     from taichi_ads.sim.track import level_cell_z, _BIG
-    parts = [H.rect_faces(0.0, 0.0, 40.0, 40.0, z=lambda x, y: 2.0),
-             H.rect_faces(40.0, 0.0, 80.0, 40.0, z=lambda x, y: 2.0 + 0.1 * (x - 40.0), start=4),
-             H.rect_faces(10.0, 25.0, 30.0, 35.0, z=lambda x, y: 6.0, start=8)]
+
+    parts = [
+        H.rect_faces(0.0, 0.0, 40.0, 40.0, z=lambda x, y: 2.0),
+        H.rect_faces(40.0, 0.0, 80.0, 40.0, z=lambda x, y: 2.0 + 0.1 * (x - 40.0), start=4),
+        H.rect_faces(10.0, 25.0, 30.0, 35.0, z=lambda x, y: 6.0, start=8),
+    ]
     v = np.concatenate([p[0] for p in parts])
     f = np.concatenate([p[1] for p in parts]).astype(np.int32)
     route = np.array([[1.0, 5.0, 2.0], [70.0, 5.0, 5.0]])
@@ -206,8 +238,9 @@ def test_level_cells_skip_the_triangles_and_answer_as_the_full_search():
     inside_square = (cx[None, :] > 10) & (cx[None, :] < 30) & (cy[:, None] > 5) & (cy[:, None] < 15)
     assert np.all(level[inside_square] == 2.0)
     assert np.all(level[(cx[None, :] > 50) & (cy[:, None] > 5) & (cy[:, None] < 35)] == np.float32(_BIG))  # ramp
-    assert np.all(level[(cx[None, :] > 15) & (cx[None, :] < 25) & (cy[:, None] > 27) & (cy[:, None] < 33)]
-                  == np.float32(_BIG))  # square and deck
+    assert np.all(
+        level[(cx[None, :] > 15) & (cx[None, :] < 25) & (cy[:, None] > 27) & (cy[:, None] < 33)] == np.float32(_BIG)
+    )  # square and deck
     plane = np.zeros((2, 5), np.float32)
     plane[1, 3] = -0.0
     one_cell = type("Grid", (), {"start": np.array([0, 2]), "items": np.array([0, 1])})
@@ -215,8 +248,14 @@ def test_level_cells_skip_the_triangles_and_answer_as_the_full_search():
 
     rng = np.random.default_rng(11)
     n = 3000
-    pts = np.stack([rng.uniform(-5.0, 85.0, n), rng.uniform(-5.0, 45.0, n),
-                    np.where(rng.uniform(0, 1, n) < 0.6, 2.0, rng.uniform(0.0, 8.0, n))], 1).astype(np.float32)
+    pts = np.stack(
+        [
+            rng.uniform(-5.0, 85.0, n),
+            rng.uniform(-5.0, 45.0, n),
+            np.where(rng.uniform(0, 1, n) < 0.6, 2.0, rng.uniform(0.0, 8.0, n)),
+        ],
+        1,
+    ).astype(np.float32)
     pts_f = ti.Vector.field(3, ti.f32, shape=n)
     pts_f.from_numpy(pts)
     out = ti.Vector.field(3, ti.f32, shape=n)

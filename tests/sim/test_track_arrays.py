@@ -2,6 +2,7 @@
 the kernels read before it was vectorised."""
 
 import numpy as np
+import pytest
 
 from taichi_ads.scenario.store import load_scenario
 from taichi_ads.sim.track import _BIG, surface_arrays
@@ -25,7 +26,7 @@ def reference_surface(tri):
         for e, (p, q) in enumerate(((a, b), (b, c), (c, a))):
             ex, ey = q[0] - p[0], q[1] - p[1]
             n = np.array([-ey, ex]) / np.hypot(ex, ey)
-            edges[f, 3 * e: 3 * e + 3] = (n[0], n[1], n[0] * p[0] + n[1] * p[1])
+            edges[f, 3 * e : 3 * e + 3] = (n[0], n[1], n[0] * p[0] + n[1] * p[1])
         m = np.array([[b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]])
         gx, gy = np.linalg.solve(m, np.array([b[2] - a[2], c[2] - a[2]]))
         plane[f] = (a[0], a[1], a[2], gx + 0.0, gy + 0.0)
@@ -56,10 +57,9 @@ def test_surface_arrays_equal_the_face_loop_on_the_town_and_without_faces():
     _same(surface_arrays(np.zeros((0, 3, 3))), reference_surface(np.zeros((0, 3, 3))))
 
 
-def test_surface_arrays_equal_the_face_loop_on_a_city_with_levels():
+@pytest.mark.shared
+def test_surface_arrays_equal_the_face_loop_on_a_city_with_levels(shared_osm_dir):
     """San Diego's extract: I-5 and its ramps make sloped and stacked faces."""
-    from ..conftest import osm_dir
-    osm_dir()  # skips on a clone without the test extracts, fails in CI
     sc = load_scenario("san_diego")
     tri = np.asarray(sc.vertices, np.float64)[np.asarray(sc.faces, np.int64)]
     assert len(tri) > 5_000 and np.ptp(tri[:, :, 2]) > 5.0

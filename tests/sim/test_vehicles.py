@@ -69,8 +69,9 @@ def test_coasting_follows_the_drag_and_rolling_ode_and_stops_without_reversing(m
 
 def test_terminal_speed_balances_engine_force_with_resistance():
     f, c, crr, m = 2000.0, 2.0, 0.015, 500.0
-    cfg, drv = make({"model": "kinematic", "engine_force_n": f, "drag_n_per_mps2": c,
-                     "rolling_resistance": crr, "mass_kg": m})
+    cfg, drv = make(
+        {"model": "kinematic", "engine_force_n": f, "drag_n_per_mps2": c, "rolling_resistance": crr, "mass_kg": m}
+    )
     log = drv.drive(steer=0.0, accel=1.0, dt=0.02, n=3000)
     v_t = math.sqrt((f - crr * m * G_MPS2) / c)
     assert log["vx"][-1] == pytest.approx(v_t, rel=0.01)
@@ -79,8 +80,10 @@ def test_terminal_speed_balances_engine_force_with_resistance():
 
 def test_lateral_acceleration_never_exceeds_mu_g_in_a_hard_steer():
     mu = 0.9
-    cfg, drv = make({"model": "dynamic", "drag_n_per_mps2": 0.0, "rolling_resistance": 0.0, "mu": mu,
-                     "steer_rate_dps": 1000.0}, vx=25.0)
+    cfg, drv = make(
+        {"model": "dynamic", "drag_n_per_mps2": 0.0, "rolling_resistance": 0.0, "mu": mu, "steer_rate_dps": 1000.0},
+        vx=25.0,
+    )
     dt = 0.01
     log = drv.drive(steer=1.0, accel=0.0, dt=dt, n=600)
     assert all(np.all(np.isfinite(v)) for v in log.values())
@@ -96,8 +99,12 @@ def test_lateral_acceleration_never_exceeds_mu_g_in_a_hard_steer():
 @pytest.mark.parametrize("model", ["kinematic", "dynamic"])
 def test_coasting_up_a_five_percent_grade_decelerates_by_g_sin_grade(model):
     grade = 0.05
-    cfg, drv = make({"model": model, "drag_n_per_mps2": 0.0, "rolling_resistance": 0.0},
-                    scenario=H.tilted_plane(grade), vx=20.0, slope_x=grade)
+    cfg, drv = make(
+        {"model": model, "drag_n_per_mps2": 0.0, "rolling_resistance": 0.0},
+        scenario=H.tilted_plane(grade),
+        vx=20.0,
+        slope_x=grade,
+    )
     dt, n = 0.02, 150
     log = drv.drive(steer=0.0, accel=0.0, dt=dt, n=n)
     decel = (log["vx"][0] - log["vx"][-1]) / (n * dt)
@@ -116,8 +123,18 @@ def test_dynamic_model_at_rest_with_no_throttle_stays_at_rest():
 
 def test_negative_accelerate_brakes_while_moving_then_reverses_to_the_cap():
     m, fb, fe, vrev, dt = 1500.0, 12000.0, 6000.0, 3.0, 0.01
-    cfg, drv = make({"model": "kinematic", "drag_n_per_mps2": 0.0, "rolling_resistance": 0.0, "mass_kg": m,
-                     "brake_force_n": fb, "engine_force_n": fe, "reverse_speed_mps": vrev}, vx=10.0)
+    cfg, drv = make(
+        {
+            "model": "kinematic",
+            "drag_n_per_mps2": 0.0,
+            "rolling_resistance": 0.0,
+            "mass_kg": m,
+            "brake_force_n": fb,
+            "engine_force_n": fe,
+            "reverse_speed_mps": vrev,
+        },
+        vx=10.0,
+    )
     log = drv.drive(steer=0.0, accel=-1.0, dt=dt, n=800)
     vx = log["vx"]
     assert (vx[0] - vx[1]) / dt == pytest.approx(fb / m, rel=1e-3)  # brake force, not the engine
@@ -129,8 +146,9 @@ def test_negative_accelerate_brakes_while_moving_then_reverses_to_the_cap():
 
 def test_negative_accelerate_from_rest_reverses_with_engine_force():
     m, fe = 1500.0, 6000.0
-    cfg, drv = make({"model": "dynamic", "drag_n_per_mps2": 0.0, "rolling_resistance": 0.0, "mass_kg": m,
-                     "engine_force_n": fe})
+    cfg, drv = make(
+        {"model": "dynamic", "drag_n_per_mps2": 0.0, "rolling_resistance": 0.0, "mass_kg": m, "engine_force_n": fe}
+    )
     log = drv.drive(steer=0.0, accel=-0.5, dt=0.01, n=300)
     assert (log["vx"][1] - log["vx"][0]) / 0.01 == pytest.approx(-0.5 * fe / m, rel=1e-4)
     assert log["x"][-1] < 0.0 and log["vx"][-1] == pytest.approx(-cfg.vehicle.reverse_speed_mps)

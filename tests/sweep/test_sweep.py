@@ -52,12 +52,15 @@ def sweep(path, *sets, lines=None, **kw):
 
 
 def test_grid_times_runs_times_seeds_with_readable_names(tmp_path):
-    path = write_sweep(tmp_path, {
-        "base": BASE,
-        "grid": {"network.hidden_layers": [1, 2], "selection": ["roulette", "elitist"]},
-        "runs": [{"name": "small", "population": 10}, {"name": "wide", "network": {"neurons_per_layer": 12}}],
-        "seeds": [3, 7],
-    })
+    path = write_sweep(
+        tmp_path,
+        {
+            "base": BASE,
+            "grid": {"network.hidden_layers": [1, 2], "selection": ["roulette", "elitist"]},
+            "runs": [{"name": "small", "population": 10}, {"name": "wide", "network": {"neurons_per_layer": 12}}],
+            "seeds": [3, 7],
+        },
+    )
     sw = load_sweep(path)
     assert len(sw.runs) == 2 * 4 * 2
     names = [r.name for r in sw.runs]
@@ -91,10 +94,13 @@ def test_set_gives_or_changes_the_eval_block(tmp_path):
     path = write_sweep(tmp_path, {"base": BASE, "runs": [{"name": "a"}]})
     sw = load_sweep(path, ["eval.scenarios=[town_junctions]", "eval.spawns=2"])
     assert sw.eval == {"scenarios": ["town_junctions"], "spawns": 2}
-    with_block = write_sweep(tmp_path, {"base": BASE, "runs": [{"name": "a"}],
-                                        "eval": {"scenarios": ["town"], "spawns": 3}}, "with.yaml")
-    assert load_sweep(with_block, ["eval.scenarios=[town_junctions]"]).eval == {"scenarios": ["town_junctions"],
-                                                                                "spawns": 3}
+    with_block = write_sweep(
+        tmp_path, {"base": BASE, "runs": [{"name": "a"}], "eval": {"scenarios": ["town"], "spawns": 3}}, "with.yaml"
+    )
+    assert load_sweep(with_block, ["eval.scenarios=[town_junctions]"]).eval == {
+        "scenarios": ["town_junctions"],
+        "spawns": 3,
+    }
     assert load_sweep(with_block, ["eval={scenarios: [town], spawns: 1}"]).eval == {"scenarios": ["town"], "spawns": 1}
     with pytest.raises(ConfigError, match="eval.spawn"):
         load_sweep(path, ["eval.scenarios=[town]", "eval.spawn=2"])
@@ -117,11 +123,14 @@ def test_unknown_sweep_key_is_refused_with_a_hint(tmp_path):
         load_sweep(write_sweep(tmp_path, {"population": 5, "runs": [{"name": "a"}]}, "top.yaml"))
 
 
-@pytest.mark.parametrize("grid, key, text", [
-    ({"network.hidden_layers": [1, 99]}, "grid.network.hidden_layers", "out of range"),
-    ({"network.hiden_layers": [1]}, "grid.network.hiden_layers", "did you mean 'network.hidden_layers'"),
-    ({"selection": ["tournament", "lottery"]}, "grid.selection", "lottery"),
-])
+@pytest.mark.parametrize(
+    "grid, key, text",
+    [
+        ({"network.hidden_layers": [1, 99]}, "grid.network.hidden_layers", "out of range"),
+        ({"network.hiden_layers": [1]}, "grid.network.hiden_layers", "did you mean 'network.hidden_layers'"),
+        ({"selection": ["tournament", "lottery"]}, "grid.selection", "lottery"),
+    ],
+)
 def test_bad_grid_value_names_the_dotted_key(tmp_path, grid, key, text):
     path = write_sweep(tmp_path, {"base": BASE, "grid": grid})
     with pytest.raises(ConfigError) as e:
@@ -130,14 +139,17 @@ def test_bad_grid_value_names_the_dotted_key(tmp_path, grid, key, text):
     assert str(path) in line and f"key '{key}'" in line and text in line and "\n" not in line
 
 
-@pytest.mark.parametrize("extra, key", [
-    ({"grid": {"selection": []}}, "grid.selection"),
-    ({"grid": {}}, "grid"),
-    ({"runs": []}, "runs"),
-    ({"runs": [{"name": "a"}], "seeds": []}, "seeds"),
-    ({"runs": [{"name": "a"}], "replicates": 0}, "replicates"),
-    ({}, "grid"),
-])
+@pytest.mark.parametrize(
+    "extra, key",
+    [
+        ({"grid": {"selection": []}}, "grid.selection"),
+        ({"grid": {}}, "grid"),
+        ({"runs": []}, "runs"),
+        ({"runs": [{"name": "a"}], "seeds": []}, "seeds"),
+        ({"runs": [{"name": "a"}], "replicates": 0}, "replicates"),
+        ({}, "grid"),
+    ],
+)
 def test_empty_product_is_refused_naming_the_key(tmp_path, extra, key):
     path = write_sweep(tmp_path, {"base": BASE, **extra})
     with pytest.raises(ConfigError) as e:
@@ -184,8 +196,10 @@ def test_local_pool_of_two_workers_gives_the_histories_of_plain_runs(tmp_path):
     analysis = (tmp_path / "out" / "analysis" / "runs.csv").read_text().splitlines()
     assert len(analysis) == 3 and "selection" in analysis[0]
     saved = yaml.safe_load((tmp_path / "out" / "sweep.yaml").read_text())
-    assert [r["overrides"] for r in saved["runs"]] == [{"selection": "elitist", "seed": 0},
-                                                      {"selection": "roulette", "seed": 0}]
+    assert [r["overrides"] for r in saved["runs"]] == [
+        {"selection": "elitist", "seed": 0},
+        {"selection": "roulette", "seed": 0},
+    ]
 
 
 @pytest.mark.slow
@@ -198,8 +212,9 @@ def test_rerun_skips_finished_runs_and_resumes_unfinished_ones(tmp_path, monkeyp
     mtimes = {p: p.stat().st_mtime_ns for p in done_dir.iterdir()}
     calls = []
     real = evolve_mod.evolve_batch
-    monkeypatch.setattr(evolve_mod, "evolve_batch", lambda jobs, **k: calls.extend((j.name, j.resume) for j in jobs)
-                        or real(jobs, **k))
+    monkeypatch.setattr(
+        evolve_mod, "evolve_batch", lambda jobs, **k: calls.extend((j.name, j.resume) for j in jobs) or real(jobs, **k)
+    )
     assert sweep(path, "base.generations=3", out=out) == 0
     assert calls == [("selection-roulette", True)]
     assert {p: p.stat().st_mtime_ns for p in done_dir.iterdir()} == mtimes
@@ -254,13 +269,15 @@ def test_dask_local_cluster_runs_and_resumes_a_sweep_written_by_the_client(tmp_p
     assert sweep(path, "base.generations=3", out=out, executor="dask", workers=2) == 0  # resumes both
     for sel in ("elitist", "roulette"):
         run_dir = out / "runs" / f"selection-{sel}-s0"
-        assert {"config.yaml", "history.csv", "checkpoint.npz", "best.npz", "summary.json", "name.txt"} <= \
-            {p.name for p in run_dir.iterdir()}
+        assert {"config.yaml", "history.csv", "checkpoint.npz", "best.npz", "summary.json", "name.txt"} <= {
+            p.name for p in run_dir.iterdir()
+        }
         assert history(run_dir) == plain_run(tmp_path, sel, [f"selection={sel}", "generations=3"])
 
 
 def test_dask_executor_without_dask_says_how_to_install(tmp_path, monkeypatch):
     import sys
+
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     path = write_sweep(tmp_path, {"base": BASE, "runs": [{"name": "a"}]})
     with pytest.raises(ConfigError, match=r"pip install 'taichi-ads\[distributed\]'"):
@@ -275,9 +292,14 @@ def test_dask_executor_without_dask_says_how_to_install(tmp_path, monkeypatch):
 def test_a_batched_sweep_gives_the_histories_of_one_run_at_a_time(tmp_path):
     """Two selection methods x two network shapes x two seeds: auto batches them by shape (two
     batches of four), and every run's history equals the same run swept with --batch off."""
-    path = write_sweep(tmp_path, {"base": {**BASE, "population": 6},
-                                  "grid": {"selection": ["roulette", "elitist"], "network.hidden_layers": [1, 2]},
-                                  "seeds": [1, 2]})
+    path = write_sweep(
+        tmp_path,
+        {
+            "base": {**BASE, "population": 6},
+            "grid": {"selection": ["roulette", "elitist"], "network.hidden_layers": [1, 2]},
+            "seeds": [1, 2],
+        },
+    )
     lines = []
     assert sweep(path, out=tmp_path / "batched", lines=lines) == 0
     assert "in 2 batches of up to 4 runs" in lines[0]
@@ -290,10 +312,15 @@ def test_a_batched_sweep_gives_the_histories_of_one_run_at_a_time(tmp_path):
 
 def test_batch_sizes_follow_the_option_and_keep_unlike_runs_apart():
     from taichi_ads.sweep.plan import Task, make_batches, parse_batch
+
     tasks = [Task(f"r{k}", "x", k, {}, f"d{k}", False, batch_key="AB"[k % 2]) for k in range(10)]
     assert [len(b) for b in make_batches(tasks, parse_batch("off"), 2, {})] == [1] * 10
     assert [[t.name for t in b] for b in make_batches(tasks, parse_batch("3"), 2, {})] == [
-        ["r0", "r2", "r4"], ["r6", "r8"], ["r1", "r3", "r5"], ["r7", "r9"]]
+        ["r0", "r2", "r4"],
+        ["r6", "r8"],
+        ["r1", "r3", "r5"],
+        ["r7", "r9"],
+    ]
     auto = make_batches(tasks, parse_batch("auto"), 2, {})
     assert [len(b) for b in auto] == [5, 5] and all(len({t.batch_key for t in b}) == 1 for b in auto)
     assert [len(b) for b in make_batches(tasks, None, 2, {"A": 30_000, "B": 30_000})] == [2, 2, 1, 2, 2, 1]

@@ -20,8 +20,9 @@ BIN = Path(sys.executable).parent
 
 
 def cli(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True,
-                          cwd=REPO, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO, timeout=timeout
+    )
 
 
 def histories(out: Path) -> dict:
@@ -46,8 +47,12 @@ def test_two_configurations_times_two_seeds_end_to_end(tmp_path):
     proc = cli("sweep", str(sweep), "--out", str(out), "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     runs = histories(out)
-    assert sorted(runs) == ["selection-elitist-s0", "selection-elitist-s1", "selection-roulette-s0",
-                            "selection-roulette-s1"]
+    assert sorted(runs) == [
+        "selection-elitist-s0",
+        "selection-elitist-s1",
+        "selection-roulette-s0",
+        "selection-roulette-s1",
+    ]
     assert all(len(rows) == 3 for rows in runs.values())
     report = (out / "analysis" / "report.md").read_text()
     for h in ("H1", "H2", "H3"):
@@ -59,19 +64,43 @@ def test_two_configurations_times_two_seeds_end_to_end(tmp_path):
 @pytest.mark.slow
 def test_a_killed_sweep_finishes_the_rest_and_redoes_nothing(tmp_path):
     # 30 generations: the second batch must still run when the interrupt lands (6 took about 0.3 s)
-    sweep = write(tmp_path, {"base": {**BASE, "generations": 30},
-                             "grid": {"selection": ["elitist", "roulette", "tournament", "tournament_random"]}})
+    sweep = write(
+        tmp_path,
+        {
+            "base": {**BASE, "generations": 30},
+            "grid": {"selection": ["elitist", "roulette", "tournament", "tournament_random"]},
+        },
+    )
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(sweep), "--out", str(out),
-                             "--workers", "1", "--batch", "2"],  # two batches: the first finishes, then the kill
-                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "sweep",
+            str(sweep),
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+            "--batch",
+            "2",
+        ],  # two batches: the first finishes, then the kill
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.time() + 300
     while time.time() < deadline and not list((out / "runs").glob("*/summary.json")):
         time.sleep(0.1)
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=120)
-    finished = {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/summary.json")
-                if yaml.safe_load(p.read_text())["generations_done"] == 30}
+    finished = {
+        p.parent.name: p.stat().st_mtime_ns
+        for p in (out / "runs").glob("*/summary.json")
+        if yaml.safe_load(p.read_text())["generations_done"] == 30
+    }
     assert 1 <= len(finished) < 4
     again = cli("sweep", str(sweep), "--out", str(out), "--workers", "1")
     assert again.returncode == 0, again.stderr
@@ -115,14 +144,27 @@ def test_dask_scheduler_and_worker_started_from_the_command_line(tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    procs = [subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--no-dashboard"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            [str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            cwd=tmp_path,
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
-        procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "2", "--nthreads", "1",
-                                       "--no-dashboard"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))
+        procs.append(
+            subprocess.Popen(
+                [str(BIN / "dask"), "worker", address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
+                cwd=tmp_path,
+                env=env,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
         from distributed import Client
+
         with Client(address, timeout=60) as client:
             client.wait_for_workers(2, timeout=120)
         remote = tmp_path / "remote"
@@ -156,8 +198,12 @@ def test_analysis_takes_only_the_sweep_files_runs_and_a_running_sweep_refuses_a_
     assert "selection-roulette-s0" in report and "not in sweep.yaml" in report  # said, not analysed
     # a running sweep holds its directory: a hand-made run inside it is refused
     slow = write(tmp_path, {"base": {**BASE, "generations": 100000}, "runs": [{"name": "long"}]}, "slow.yaml")
-    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(slow), "--out", str(tmp_path / "busy"),
-                             "--workers", "1"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "taichi_ads", "sweep", str(slow), "--out", str(tmp_path / "busy"), "--workers", "1"],
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         deadline = time.time() + 120
         while not (tmp_path / "busy" / "sweep.yaml").exists():

@@ -11,8 +11,10 @@ import pytest
 
 from ..conftest import REPO
 
-SWEEP = ("name: signals\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\n"
-         "runs:\n  - {name: a}\n  - {name: b}\n  - {name: c}\n")
+SWEEP = (
+    "name: signals\nbase: {population: 20, generations: 100000, episode: {max_s: 8}}\n"
+    "runs:\n  - {name: a}\n  - {name: b}\n  - {name: c}\n"
+)
 
 
 def workers_of(pid):
@@ -33,8 +35,13 @@ def start_sweep(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(SWEEP)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(path), "--out", str(out),
-                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "taichi_ads", "sweep", str(path), "--out", str(out), "--workers", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=REPO,
+    )
     t0 = time.time()
     while len(list(out.glob("runs/*/checkpoint.npz"))) < 2:  # both workers are evolving
         assert time.time() - t0 < 180 and proc.poll() is None, "the sweep never got going"
@@ -100,9 +107,26 @@ def test_kill_9_of_a_dask_sweep_ends_its_local_cluster(tmp_path):
     pytest.importorskip("dask.distributed")
     path = tmp_path / "s.yaml"
     path.write_text(SWEEP)
-    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(path), "--out", str(tmp_path / "out"),
-                             "--workers", "2", "--executor", "dask", "--batch", "off"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "sweep",
+            str(path),
+            "--out",
+            str(tmp_path / "out"),
+            "--workers",
+            "2",
+            "--executor",
+            "dask",
+            "--batch",
+            "off",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=REPO,
+    )
     try:
         workers = busy_workers_of(proc.pid, 2)
     finally:
@@ -133,9 +157,24 @@ def test_kill_9_as_the_first_worker_appears_leaves_no_orphan(tmp_path, attempt):
     path = tmp_path / "s.yaml"
     path.write_text(SWEEP)
     before = _spawned_workers()
-    proc = subprocess.Popen([sys.executable, "-m", "taichi_ads", "sweep", str(path), "--out", str(tmp_path / "out"),
-                             "--workers", "2", "--batch", "off"], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, cwd=REPO)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "sweep",
+            str(path),
+            "--out",
+            str(tmp_path / "out"),
+            "--workers",
+            "2",
+            "--batch",
+            "off",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=REPO,
+    )
     t0 = time.time()
     mine = set()
     while not mine:

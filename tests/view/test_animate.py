@@ -30,13 +30,20 @@ def recording(sc, n_cars=3, n_steps=100, dt_s=0.04, generation=3, stop=None, end
     _, s0 = project_on_route(sc, *sc.spawns[0][:2])
     steps = np.full(n_cars, n_steps, np.int32) if stop is None else np.asarray(stop, np.int32)
     t = np.arange(n_steps + 1)
-    poses = np.stack([route_poses(sc, s0 - 5.0 * i + 10.0 * np.minimum(t, steps[i]) * dt_s)
-                      for i in range(n_cars)]).astype(np.float32)
+    poses = np.stack(
+        [route_poses(sc, s0 - 5.0 * i + 10.0 * np.minimum(t, steps[i]) * dt_s) for i in range(n_cars)]
+    ).astype(np.float32)
     poses[:, :, 4] = 10.0
-    return Recording(generation=generation, dt_s=dt_s, genome=np.arange(n_cars), rank=np.arange(n_cars),
-                     fitness=-np.arange(n_cars, dtype=np.float32),
-                     end=np.zeros(n_cars, np.int8) if end is None else np.asarray(end, np.int8),
-                     steps=steps, poses=poses)
+    return Recording(
+        generation=generation,
+        dt_s=dt_s,
+        genome=np.arange(n_cars),
+        rank=np.arange(n_cars),
+        fitness=-np.arange(n_cars, dtype=np.float32),
+        end=np.zeros(n_cars, np.int8) if end is None else np.asarray(end, np.int8),
+        steps=steps,
+        poses=poses,
+    )
 
 
 def colour_mask(img, colour):
@@ -95,8 +102,10 @@ def test_best_car_is_drawn_on_top_and_ranks_get_distinct_colours(town):
     assert tuple(np.asarray(img)[SIZE[1] // 2, SIZE[0] // 2]) == R.BEST
 
 
-@pytest.mark.parametrize("end, colour", [("collided", R.X_MARK), ("stalled", R.STALL_MARK),
-                                         ("timed_out", R.GREY_CAR), ("route_end", R.FLAG_MARK)])
+@pytest.mark.parametrize(
+    "end, colour",
+    [("collided", R.X_MARK), ("stalled", R.STALL_MARK), ("timed_out", R.GREY_CAR), ("route_end", R.FLAG_MARK)],
+)
 def test_frozen_cars_are_marked_by_why_they_stopped(town, end, colour):
     r = R.FrameRenderer(town, SIZE, ((0.0, -20.0), (100.0, 50.0)), follow=True, view_m=40.0)
     poses = np.vstack([pose(60.0, 0.0), pose(70.0, 0.0)])
@@ -125,8 +134,10 @@ def test_hud_lines_are_drawn_as_text(town):
     bare = np.asarray(r.render(pose(50.0, 0.0), [0], [0]))
     hud = np.asarray(r.render(pose(50.0, 0.0), [0], [0], hud={"generation": "4", "time": "1.0 s"}))
     box = (slice(0, 60), slice(0, 150))
+
     def dark(a):
         return (a.astype(int).sum(axis=2) < 200).sum()  # antialiased glyphs
+
     assert dark(hud[box]) > 15 and dark(bare[box]) == 0
 
 
@@ -135,6 +146,7 @@ def test_hud_lines_are_drawn_as_text(town):
 
 def shapely_distance(walls, ox, oy, z, d, length):
     from shapely.geometry import LineString, Point
+
     ray = LineString([(ox, oy), (ox + d[0] * length, oy + d[1] * length)])
     best = length
     for x0, y0, x1, y1, z0, z1 in walls:
@@ -147,10 +159,14 @@ def shapely_distance(walls, ox, oy, z, d, length):
 
 
 def test_ray_distances_agree_with_shapely_and_respect_the_z_range():
-    walls = np.array([[5.0, -10.0, 5.0, 10.0, -1.0, 4.0],  # a wall 5 m east
-                      [3.0, -10.0, 3.0, 10.0, 6.0, 9.0],  # nearer, but only from 6 to 9 m up
-                      [-10.0, 7.0, 10.0, 7.0, -1.0, 4.0],  # 7 m north
-                      [-4.0, -6.0, -8.0, 2.0, -1.0, 4.0]])  # slanted, south-west
+    walls = np.array(
+        [
+            [5.0, -10.0, 5.0, 10.0, -1.0, 4.0],  # a wall 5 m east
+            [3.0, -10.0, 3.0, 10.0, 6.0, 9.0],  # nearer, but only from 6 to 9 m up
+            [-10.0, 7.0, 10.0, 7.0, -1.0, 4.0],  # 7 m north
+            [-4.0, -6.0, -8.0, 2.0, -1.0, 4.0],
+        ]
+    )  # slanted, south-west
     rng = np.random.default_rng(1)
     for _ in range(40):
         ox, oy = rng.uniform(-2.0, 2.0, 2)
@@ -174,8 +190,9 @@ def test_renderer_rays_fan_from_the_nose_and_prefiltering_changes_nothing(town):
     for p in route_poses(town, rng.uniform(0.0, town.route_length_m, 10)):
         origin, dirs, dist = r.cast(p)
         np.testing.assert_allclose(origin, p[:2] + 1.5 * np.array([np.cos(p[3]), np.sin(p[3])]))
-        assert np.degrees(np.arctan2(dirs[-1, 1], dirs[-1, 0]) - np.arctan2(dirs[0, 1], dirs[0, 0])) % 360 \
-            == pytest.approx(180.0)
+        assert np.degrees(
+            np.arctan2(dirs[-1, 1], dirs[-1, 0]) - np.arctan2(dirs[0, 1], dirs[0, 0])
+        ) % 360 == pytest.approx(180.0)
         ahead = np.array([np.cos(p[3]), np.sin(p[3])])
         np.testing.assert_allclose(dirs[3], ahead, atol=1e-12)  # the middle ray looks ahead
         assert ahead[0] * dirs[0, 1] - ahead[1] * dirs[0, 0] == pytest.approx(-1.0)  # the first points right
@@ -225,8 +242,17 @@ def test_gif_round_trip_has_title_frames_each_step_and_the_hold(town, tmp_path):
     recs = [recording(town, generation=3), recording(town, generation=9, stop=[100, 60, 30], end=[0, 1, 2])]
     out = tmp_path / "anim.gif"
     seen = []
-    res = A.animate(recs, town, out, cars="top:2", fps=25, speed=10.0, size=SIZE, title="test",
-                    progress=lambda done, total: seen.append((done, total)))
+    res = A.animate(
+        recs,
+        town,
+        out,
+        cars="top:2",
+        fps=25,
+        speed=10.0,
+        size=SIZE,
+        title="test",
+        progress=lambda done, total: seen.append((done, total)),
+    )
     n_title, n_hold = round(A.TITLE_S * 25), round(A.HOLD_S * 25)
     clip = 100 // 10 + 1  # steps 0, 10, ..., 100
     assert res["frames"] == 2 * (n_title + clip + n_hold) and seen[-1] == (res["frames"], res["frames"])
@@ -251,14 +277,24 @@ def test_gif_frames_keep_the_rendered_colours(town):
 
 def test_follow_mode_gif_and_full_extent(town, tmp_path):
     rec = recording(town, n_steps=20)
-    res = A.animate([rec], town, tmp_path / "f.gif", follow="best", fps=10, speed=2.0, size=SIZE,
-                    rays=R.RaySpec(3, 90.0, 20.0), extent="full")
+    res = A.animate(
+        [rec],
+        town,
+        tmp_path / "f.gif",
+        follow="best",
+        fps=10,
+        speed=2.0,
+        size=SIZE,
+        rays=R.RaySpec(3, 90.0, 20.0),
+        extent="full",
+    )
     assert res["frames"] == round(A.TITLE_S * 10) + (20 // 5 + 1) + round(A.HOLD_S * 10)
     assert gif_frames(tmp_path / "f.gif")[0] == res["stored"]
 
 
 def test_mp4_writes_every_frame_at_an_even_size(town, tmp_path):
     import imageio_ffmpeg
+
     out = tmp_path / "anim.mp4"
     res = A.animate([recording(town, n_steps=20)], town, out, cars="all", fps=25, speed=5.0, size=(161, 121))
     assert out.stat().st_size > 0 and res["bytes"] == out.stat().st_size
@@ -311,9 +347,17 @@ def test_good_sizes_parse():
     assert A.parse_size("960x720") == (960, 720) and A.parse_size("64X4096") == (64, 4096)
 
 
-@pytest.mark.parametrize("kw, key", [({"cars": "top:0"}, "--cars"), ({"cars": "best:3"}, "--cars"),
-                                     ({"follow": "worst"}, "--follow"), ({"extent": "city"}, "--extent"),
-                                     ({"fps": 60}, "--fps"), ({"speed": 0.0}, "--speed")])
+@pytest.mark.parametrize(
+    "kw, key",
+    [
+        ({"cars": "top:0"}, "--cars"),
+        ({"cars": "best:3"}, "--cars"),
+        ({"follow": "worst"}, "--follow"),
+        ({"extent": "city"}, "--extent"),
+        ({"fps": 60}, "--fps"),
+        ({"speed": 0.0}, "--speed"),
+    ],
+)
 def test_bad_options_are_config_errors_naming_the_key(town, tmp_path, kw, key):
     with pytest.raises(ConfigError) as e:
         A.animate([recording(town)], town, tmp_path / "a.gif", **kw)
@@ -321,10 +365,12 @@ def test_bad_options_are_config_errors_naming_the_key(town, tmp_path, kw, key):
 
 
 def test_animate_never_imports_taichi():
-    code = ("import sys; import taichi_ads.view.animate as A, taichi_ads.view.render as R, taichi_ads.view.liveview, "
-            "taichi_ads.view.paths3d; from taichi_ads.scenario.store import load_scenario; "
-            "R.FrameRenderer(load_scenario('town'), (64, 64), follow=True).render([[0, 0, 0, 0, 0]], [0], [0], 0); "
-            "assert 'taichi' not in sys.modules, 'taichi imported'")
+    code = (
+        "import sys; import taichi_ads.view.animate as A, taichi_ads.view.render as R, taichi_ads.view.liveview, "
+        "taichi_ads.view.paths3d; from taichi_ads.scenario.store import load_scenario; "
+        "R.FrameRenderer(load_scenario('town'), (64, 64), follow=True).render([[0, 0, 0, 0, 0]], [0], [0], 0); "
+        "assert 'taichi' not in sys.modules, 'taichi imported'"
+    )
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -333,16 +379,44 @@ def test_a_long_city_replay_at_the_default_size_stays_under_3_mb(tmp_path):
     """Issue 26, item 5: replays of 160 s city episodes were 6-10 MB GIFs. The reference driver drives a
     full 160 s Tampa episode; its GIF at the default size and rate is under 3 MB and says its size."""
     from ..conftest import REPO, osm_dir
+
     run_dir = tmp_path / "city"
     env = {**os.environ, "TAICHI_ADS_OSM_DIR": str(osm_dir())}
-    made = subprocess.run([sys.executable, "-m", "taichi_ads", "run", "configs/city.yaml", "--set", "policy=follower",
-                           "--set", "population=10", "--set", "generations=1", "--set", "episode.spawns=1",
-                           "--quiet", "--out", str(run_dir)], capture_output=True, text=True, cwd=REPO, env=env,
-                          timeout=600)
+    made = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "run",
+            "configs/city.yaml",
+            "--set",
+            "policy=follower",
+            "--set",
+            "population=10",
+            "--set",
+            "generations=1",
+            "--set",
+            "episode.spawns=1",
+            "--quiet",
+            "--out",
+            str(run_dir),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+        timeout=600,
+    )
     assert made.returncode == 0, made.stderr[-2000:]
     gif = tmp_path / "city.gif"
-    shown = subprocess.run([sys.executable, "-m", "taichi_ads", "replay", str(run_dir), "--animate", "--out", str(gif)],
-                           capture_output=True, text=True, cwd=REPO, env=env, timeout=600)
+    shown = subprocess.run(
+        [sys.executable, "-m", "taichi_ads", "replay", str(run_dir), "--animate", "--out", str(gif)],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env=env,
+        timeout=600,
+    )
     assert shown.returncode == 0, shown.stderr[-2000:]
     size = gif.stat().st_size
     assert size < 3e6 and f"{size / 1e6:.2f} MB" in shown.stdout

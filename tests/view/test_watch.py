@@ -16,13 +16,30 @@ from taichi_ads.view import render
 from ..conftest import REPO
 from ..run.test_evolve import history_without_timing
 
-RUN = ["--set", "population=16", "--set", "generations=3", "--set", "episode.max_s=8", "--set", "seed=4",
-       "--set", "record.cars=top:4", "--quiet"]
+RUN = [
+    "--set",
+    "population=16",
+    "--set",
+    "generations=3",
+    "--set",
+    "episode.max_s=8",
+    "--set",
+    "seed=4",
+    "--set",
+    "record.cars=top:4",
+    "--quiet",
+]
 
 
 def cli(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "taichi_ads", *args], capture_output=True, text=True, cwd=REPO,
-                          timeout=300, env=env or os.environ.copy())
+    return subprocess.run(
+        [sys.executable, "-m", "taichi_ads", *args],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+        env=env or os.environ.copy(),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -36,8 +53,23 @@ def recorded_run(tmp_path_factory):
 
 def test_animate_writes_a_gif_of_the_chosen_generations(recorded_run, tmp_path):
     out = tmp_path / "two.gif"
-    proc = cli("replay", str(recorded_run), "--animate", "--generation", "0", "--generation", "2",
-               "--cars", "top:4", "--fps", "10", "--size", "320x240", "--out", str(out))
+    proc = cli(
+        "replay",
+        str(recorded_run),
+        "--animate",
+        "--generation",
+        "0",
+        "--generation",
+        "2",
+        "--cars",
+        "top:4",
+        "--fps",
+        "10",
+        "--size",
+        "320x240",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 0, proc.stderr
     assert "2 generation(s)" in proc.stdout
     im = Image.open(out)
@@ -50,21 +82,38 @@ def test_animate_writes_a_gif_of_the_chosen_generations(recorded_run, tmp_path):
 
 def test_animate_follows_the_best_car_into_an_mp4(recorded_run, tmp_path):
     import imageio_ffmpeg
+
     out = tmp_path / "follow.mp4"
-    proc = cli("replay", str(recorded_run), "--animate", "--generation", "2", "--follow", "best",
-               "--size", "320x240", "--fps", "10", "--out", str(out))
+    proc = cli(
+        "replay",
+        str(recorded_run),
+        "--animate",
+        "--generation",
+        "2",
+        "--follow",
+        "best",
+        "--size",
+        "320x240",
+        "--fps",
+        "10",
+        "--out",
+        str(out),
+    )
     assert proc.returncode == 0, proc.stderr
     reader = imageio_ffmpeg.read_frames(str(out))
     meta = next(reader)
     assert tuple(meta["size"]) == (320, 240) and sum(1 for _ in reader) > 10
 
 
-@pytest.mark.parametrize("args, says", [
-    (["--generation", "9"], "generation 9 was not recorded; recorded: 0-2"),
-    (["--out", "x.avi"], "--animate needs --out FILE.gif or FILE.mp4"),
-    (["--cars", "worst", "--out", "x.gif"], "--cars"),
-    (["--size", "12x9000", "--out", "x.gif"], "--size"),
-])
+@pytest.mark.parametrize(
+    "args, says",
+    [
+        (["--generation", "9"], "generation 9 was not recorded; recorded: 0-2"),
+        (["--out", "x.avi"], "--animate needs --out FILE.gif or FILE.mp4"),
+        (["--cars", "worst", "--out", "x.gif"], "--cars"),
+        (["--size", "12x9000", "--out", "x.gif"], "--size"),
+    ],
+)
 def test_animate_refuses_bad_input_in_one_line(recorded_run, tmp_path, args, says):
     if "--out" not in args:
         args = args + ["--out", str(tmp_path / "x.gif")]
@@ -86,6 +135,7 @@ def test_glb_holds_the_road_and_the_paths_at_their_heights(recorded_run, tmp_pat
     mesh.apply_transform(scene.graph.get("path_gen2_rank0")[0])  # as a viewer places it
     # glTF is y-up: the ribbon's height is its y, the recorded z lifted by RIBBON_LIFT_M
     from taichi_ads.view.paths3d import RIBBON_LIFT_M
+
     heights = np.unique(np.round(mesh.vertices[:, 1], 3))
     assert np.allclose(heights.min(), path[:, 2].min() + RIBBON_LIFT_M, atol=0.02)
     # the ribbon follows the path: x and -y of the glTF frame are the map's x and y
@@ -107,8 +157,7 @@ def test_view_without_a_display_points_to_animate(tmp_path):
 
 def test_view_with_a_display_nobody_serves_says_so(tmp_path):
     """Issue 26, item 15: DISPLAY set, no X server behind it: SDL drew into an invisible surface, exit 0."""
-    env = {**{k: v for k, v in os.environ.items() if k not in ("WAYLAND_DISPLAY", "SDL_VIDEODRIVER")},
-           "DISPLAY": ":97"}
+    env = {**{k: v for k, v in os.environ.items() if k not in ("WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}, "DISPLAY": ":97"}
     proc = cli("run", *RUN, "--view", "--out", str(tmp_path / "v"), env=env)
     assert proc.returncode == 2, proc.stderr
     assert "could not open a window" in proc.stderr and "':97'" in proc.stderr and "Traceback" not in proc.stderr
@@ -128,9 +177,26 @@ def xvfb_run() -> str:
 @pytest.mark.slow
 def test_live_view_draws_cars_and_hud_and_changes_no_result(recorded_run, tmp_path):
     frames = tmp_path / "frames"
-    proc = subprocess.run([xvfb_run(), "-a", sys.executable, "-m", "taichi_ads", "run", *RUN, "--view",
-                           "--view-frames", str(frames), "--out", str(tmp_path / "viewed")],
-                          capture_output=True, text=True, cwd=REPO, timeout=300)
+    proc = subprocess.run(
+        [
+            xvfb_run(),
+            "-a",
+            sys.executable,
+            "-m",
+            "taichi_ads",
+            "run",
+            *RUN,
+            "--view",
+            "--view-frames",
+            str(frames),
+            "--out",
+            str(tmp_path / "viewed"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stderr
     assert history_without_timing(tmp_path / "viewed") == history_without_timing(recorded_run)
     a, b = RunDir(tmp_path / "viewed"), RunDir(recorded_run)
@@ -152,6 +218,7 @@ def test_live_view_draws_cars_and_hud_and_changes_no_result(recorded_run, tmp_pa
 
 def test_a_ribbon_climbs_a_bridge_with_its_path():
     from taichi_ads.view.paths3d import RIBBON_LIFT_M, RIBBON_WIDTH_M, ribbon
+
     s = np.linspace(0.0, 100.0, 401)
     z = 6.0 * np.sin(np.pi * s / 100.0)  # up over a 6 m bridge and down again
     path = np.stack([s, 0.2 * s, z], axis=1)
