@@ -6,6 +6,12 @@ base:
   scenario: town
   population: 20
   generations: 30
+  # the GA settings its timings were measured with (the code defaults before they became the default
+  # experiment's), kept so the runs stay the same
+  elitist_fraction: 0.5
+  elites: 1
+  mutation: multiplicative
+  mutation_rate: 3
 grid:
   selection: [tournament, elitist]
   mutation_chance: [30, 70]

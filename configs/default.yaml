@@ -1,6 +1,7 @@
 # The default experiment: 100 cars learn to drive the built-in town's 1 km loop.
-# Every key is optional (code defaults in taichi_ads/config.py); `taichi-ads keys` lists them all
-# with units and ranges. These settings were chosen because they learn reliably here: elitist
+# These are the code defaults (taichi_ads/config.py) written out, and nothing else: `taichi-ads keys`
+# (every key with its unit and range), `run` without a config, `bench` and a sweep's inline base all
+# start from them (tests/test_config.py checks it). These settings were chosen because they learn reliably here: elitist
 # selection from the best 20 % with gaussian mutation reaches the 40 s time limit (~770 m) within
 # about 60 generations on seeds 0-2, where the thesis's tournament scheme (configs/thesis.yaml)
 # improves far more slowly.

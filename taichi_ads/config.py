@@ -319,20 +319,22 @@ class RunConfig:
     seed: int = option(0, "random seed (0 to 2^31-1)", lo=0, hi=2**31 - 1)
     generations: int = option(50, "generations to evolve (1-1000000)", lo=1, hi=1_000_000)
     population: int = option(100, "cars per generation (2-100000)", lo=2, hi=100_000)
-    selection: str = option("tournament", "parent selection method", choices=tuple(SELECTIONS))
+    selection: str = option("elitist", "parent selection method", choices=tuple(SELECTIONS))
     tournament_size: int = option(3, "cars per tournament (2-1000)", lo=2, hi=1000)
-    elitist_fraction: float = option(0.5, "elitist: parents come from this best fraction (0-1)", lo=0.0, hi=1.0)
+    elitist_fraction: float = option(
+        0.2, "elitist: parents come from the best round(fraction x population) cars, at least 2 (0-1)", lo=0.0, hi=1.0
+    )
     random_fraction: float = option(
         0.2, "tournament_random: this worst fraction by rank gets fresh random genomes (0-1)", lo=0.0, hi=1.0
     )
-    elites: int = option(1, "best genomes copied unchanged into the next generation (0-100000)", lo=0, hi=100_000)
+    elites: int = option(2, "best genomes copied unchanged into the next generation (0-100000)", lo=0, hi=100_000)
     mutation: str = option(
-        "multiplicative",
+        "gaussian",
         "mutation kind: " + ", or ".join(m.formula for m in MUTATIONS.values()),
         choices=tuple(MUTATIONS),
     )
     mutation_chance: float = option(50.0, "chance in percent that each weight mutates (0-100)", lo=0.0, hi=100.0)
-    mutation_rate: float = option(3.0, "mutation size r in percent (0-1000)", lo=0.0, hi=1000.0)
+    mutation_rate: float = option(10.0, "mutation size r in percent (0-1000)", lo=0.0, hi=1000.0)
     network: NetworkConfig = section(NetworkConfig)
     policy: str = option(
         "network",
@@ -730,10 +732,6 @@ def _cross_checks(cfg: RunConfig, file: str | None) -> None:
         raise ConfigError(f"must be less than population ({cfg.population})", file=file, key="elites")
     if SELECTIONS[cfg.selection].tournament and cfg.tournament_size > cfg.population:
         raise ConfigError(f"must not exceed population ({cfg.population})", file=file, key="tournament_size")
-    if cfg.selection == "elitist" and round(cfg.elitist_fraction * cfg.population) < 2:
-        raise ConfigError(
-            f"must leave at least 2 parents out of population {cfg.population}", file=file, key="elitist_fraction"
-        )
 
 
 def parse_set(item: str) -> tuple[str, Any]:

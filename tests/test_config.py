@@ -1,5 +1,7 @@
 """Config validation and the CLI's bad-input contract: exit 2, one line naming the file or key."""
 
+import dataclasses
+import json
 import subprocess
 import sys
 
@@ -165,7 +167,7 @@ def test_every_option_has_a_doc_and_shows_its_default():
     rows = {key: (doc, default) for key, doc, default in config.describe()}
     for key, (doc, default) in rows.items():
         assert doc and default.startswith("default: "), key
-    assert rows["selection"][1] == 'default: "tournament"; allowed: tournament, elitist, tournament_random, roulette'
+    assert rows["selection"][1] == 'default: "elitist"; allowed: tournament, elitist, tournament_random, roulette'
     assert rows["episode.max_s"][1] == "default: 40.0"
     assert rows["init_from.run"][1] == "default: null"
 
@@ -276,3 +278,40 @@ def test_run_dry_run_prints_the_resolved_preset_and_creates_nothing(tmp_path):
     assert config.resolve(shown) == config.load(REPO / "configs" / "thesis.yaml", ["seed=7"])[0]
     assert not (tmp_path / "never").exists() and not (tmp_path / "results").exists()
     assert proc.stderr == ""  # Taichi never started
+
+
+def test_one_default_for_every_entry_point(tmp_path, monkeypatch, capsys):
+    """The code defaults, configs/default.yaml, `keys`, `bench` and an inline sweep base agree (issue 25)."""
+    from taichi_ads import cli
+    from taichi_ads.run import bench
+    from taichi_ads.sweep.plan import load_sweep
+
+    defaults = config.resolve({})
+    assert config.load(None)[0] == defaults  # `run` without a config: configs/default.yaml
+    assert config.load(REPO / "configs" / "default.yaml")[0] == defaults
+    assert defaults.selection == "elitist" and defaults.mutation == "gaussian"  # the default experiment's GA
+    sweep = tmp_path / "s.yaml"
+    sweep.write_text("base: {population: 100}\ngrid: {mutation_chance: [30, 70]}\nseeds: [0]\n")
+    runs = load_sweep(sweep).runs
+    assert [r.config for r in runs] == [dataclasses.replace(defaults, mutation_chance=mc) for mc in (30.0, 70.0)]
+    seen = {}
+
+    def fake_bench(cfg, *args, **kwargs):
+        seen["cfg"] = cfg
+        raise SystemExit(0)
+
+    monkeypatch.setattr(bench, "run_bench", fake_bench)
+    with pytest.raises(SystemExit):
+        cli.main(["bench", "--population", "2", "--steps", "1"])
+    assert dataclasses.replace(seen["cfg"], scenario=defaults.scenario) == defaults
+    capsys.readouterr()
+    assert cli.main(["keys"]) == 0
+    shown = capsys.readouterr().out
+    checked = 0
+    for line in shown.splitlines():
+        key = line.split(" ", 1)[0]
+        if key in ("selection", "elites", "mutation", "mutation_rate", "elitist_fraction", "population"):
+            value = getattr(defaults, key)
+            assert f"[default: {json.dumps(value) if isinstance(value, str) else value}" in line, line
+            checked += 1
+    assert checked == 6

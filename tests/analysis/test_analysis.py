@@ -342,7 +342,7 @@ def test_analysis_repeats_byte_for_byte(sweep):
 
 def test_single_seed_sweep_has_no_cis_and_says_tests_cannot_run(tmp_path):
     write_run(tmp_path, "small", 3, {"network.neurons_per_layer": 2}, 20.0, 0.1)
-    write_run(tmp_path, "large", 3, {"network.neurons_per_layer": 8, "selection": "elitist"}, 80.0, 0.4)
+    write_run(tmp_path, "large", 3, {"network.neurons_per_layer": 8, "selection": "tournament"}, 80.0, 0.4)
     out = analysis.analyze(tmp_path)
     rows = read_csv(out / "runs.csv")
     assert [(r["name"], r["seed"]) for r in rows] == [("large", "3"), ("small", "3")]

@@ -170,7 +170,7 @@ def test_dry_run_prints_the_resolved_base_and_each_runs_differences(tmp_path):
     text = proc.stderr + proc.stdout
     base = yaml.safe_load(text.split("base's keys and base.* --set):\n")[1].split("\n  runs:")[0])
     assert base["population"] == 20 and base["generations"] == 3
-    assert base["mutation"] == "multiplicative"  # the code default: an inline base is not configs/default.yaml
+    assert base["mutation"] == "gaussian"  # the code defaults, which configs/default.yaml writes out
     line = next(ln for ln in text.splitlines() if "selection-elitist-s0" in ln)
     assert f"selection: {base['selection']!r} -> 'elitist'" in line or (
         base["selection"] == "elitist" and "(same as the base)" in line

@@ -305,7 +305,9 @@ def test_eval_of_a_folder_without_a_run_or_its_files_is_exit_2(saved_run, tmp_pa
 
 
 def test_seed_from_driver_keeps_it_and_mutates_copies_as_the_plain_reference():
-    cfg = config.resolve({}, ["population=6", "mutation_chance=40", "mutation_rate=10", "seed=3"])
+    cfg = config.resolve(
+        {}, ["population=6", "mutation=multiplicative", "mutation_chance=40", "mutation_rate=10", "seed=3"]
+    )
     w = 17
     driver = np.random.default_rng(1).uniform(-1, 1, w).astype(np.float32)
     pop = PopulationFields(6, w)
