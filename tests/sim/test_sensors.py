@@ -220,7 +220,7 @@ def test_level_cells_skip_the_triangles_and_answer_as_the_full_search():
     cells of the square alone are level (the deck's, the ramp's and those they share are not), and on
     random points, on and off the road, at the level height and at others, the kernel answers as the
     plain search over every triangle."""
-    from taichi_ads.sim.track import level_cell_z, _BIG
+    from taichi_ads.sim.track_arrays import level_cell_z, _BIG
 
     parts = [
         H.rect_faces(0.0, 0.0, 40.0, 40.0, z=lambda x, y: 2.0),

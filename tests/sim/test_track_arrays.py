@@ -1,11 +1,13 @@
 """The track's Taichi-free arrays against plain per-face Python: `surface_arrays` must give the bits
 the kernels read before it was vectorised."""
 
+import math
+
 import numpy as np
 import pytest
 
 from taichi_ads.scenario.store import load_scenario
-from taichi_ads.sim.track import _BIG, surface_arrays
+from taichi_ads.sim.track_arrays import _BIG, surface_arrays, track_arrays
 
 
 def reference_surface(tri):
@@ -64,3 +66,63 @@ def test_surface_arrays_equal_the_face_loop_on_a_city_with_levels(shared_osm_dir
     tri = np.asarray(sc.vertices, np.float64)[np.asarray(sc.faces, np.int64)]
     assert len(tri) > 5_000 and np.ptp(tri[:, :, 2]) > 5.0
     _same(surface_arrays(tri), reference_surface(tri))
+
+
+def reference_routes(sc):
+    """Route by route and segment by segment in plain Python, as TrackFields concatenated them: the
+    waypoints, arc lengths, segment vectors (x, y), plan lengths, turns at each end (radians / pi; an open route's
+    last turns 0) and speed limits, with each route's first index and count."""
+    out = {k: [] for k in ("route", "route_s", "seg_vec", "seg_len", "seg_turn", "seg_limit")}
+    firsts = {k: [] for k in ("route_wp0", "route_s0", "route_seg0", "route_nwp", "route_nseg")}
+    for r in range(sc.n_routes):
+        rs = sc.with_route(r)
+        wp = [tuple(p) for p in np.asarray(rs.route, np.float64)]
+        pts = wp + [wp[0]] if rs.route_closed else wp
+        firsts["route_wp0"].append(len(out["route"]))
+        firsts["route_s0"].append(len(out["route_s"]))
+        firsts["route_seg0"].append(len(out["seg_len"]))
+        firsts["route_nwp"].append(len(wp))
+        out["route"] += wp
+        out["route_s"] += list(rs.route_s)
+        vecs = [(q[0] - p[0], q[1] - p[1]) for p, q in zip(pts[:-1], pts[1:])]
+        heads = [math.atan2(v[1], v[0]) for v in vecs]
+        for k, v in enumerate(vecs):
+            out["seg_vec"].append(v)
+            out["seg_len"].append(math.hypot(*v))  # the plan length
+            turn = 0.0
+            if k + 1 < len(vecs) or rs.route_closed:
+                d = heads[(k + 1) % len(vecs)] - heads[k]
+                turn = (d + math.pi) % (2.0 * math.pi) - math.pi
+            out["seg_turn"].append(turn / math.pi)
+        firsts["route_nseg"].append(len(vecs))
+        out["seg_limit"] += list(sc.limits_of(r))
+    return out, firsts
+
+
+@pytest.mark.parametrize("ref", ["town", "procedural:1001", "multi"])
+def test_track_arrays_equal_plain_python_and_upload_as_they_are(ref):
+    from taichi_ads.scenario.city import build_city
+    from taichi_ads.sim.track import TrackFields
+
+    from ..scenario.test_route_check import _grid_map
+
+    sc = build_city(_grid_map(), name="g", route=("random", 4, 400.0, 2)) if ref == "multi" else load_scenario(ref)
+    got = track_arrays(sc)
+    routes, firsts = reference_routes(sc)
+    assert got.consts["n_routes"] == sc.n_routes and got.consts["one_route"] == (sc.n_routes == 1)
+    for key, want in routes.items():
+        want = np.asarray(want, np.float64)
+        assert got.fields[key].dtype == np.float32 and got.fields[key].shape == want.shape, key
+        tol = 1e-6 if key == "seg_turn" else 0.0  # atan2 of Python floats against NumPy's
+        np.testing.assert_allclose(got.fields[key], want.astype(np.float32), rtol=1e-6, atol=tol, err_msg=key)
+    for key, want in firsts.items():
+        assert got.fields[key].tolist() == want, key
+    walls = np.asarray(sc.walls).reshape(-1, 6)
+    assert np.array_equal(got.fields["wall_seg"], walls[:, :4].astype(np.float32))
+    assert np.array_equal(got.fields["wall_z"], walls[:, 4:6].astype(np.float32))
+    assert got.fields["wall_start"][-1] == len(sc.wall_grid.items) and len(got.fields["route_len"]) == sc.n_routes
+    fields = TrackFields(sc)
+    for key, arr in got.fields.items():  # the upload copies every array as it is
+        assert np.array_equal(getattr(fields, key).to_numpy(), arr), key
+    for key, value in got.consts.items():
+        assert getattr(fields, key) == value, key
