@@ -414,9 +414,9 @@ class RunConfig:
     def digest(self) -> str:
         """Hash of everything that shapes the results (checkpoints refuse a different one)."""
         d = self.to_dict()
-        d.pop("generations")  # a resumed run may extend its length
-        d.pop("checkpoint_every")
-        d.pop("record")  # what is recorded never changes the results
+        for key in RESUMABLE_KEYS:  # length, checkpoints and what is recorded never change the results
+            if key != "record_best":  # ... but record_best was in the digest from the start (results_digests)
+                d.pop(key)
         for key, default in LATER_DEFAULTS.items():  # so runs made before these keys still resume
             head, _, leaf = key.rpartition(".")
             part = d[head] if head else d
@@ -449,6 +449,21 @@ class RunConfig:
             d.pop(key)
         d["network"].pop("init_range")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# The only keys a resume may change (`run --resume --set`, a sweep resuming its runs): how long the run
+# is, how often it checkpoints and what it records; none of them changes the results.
+RESUMABLE_KEYS = ("generations", "checkpoint_every", "record", "record_best")
+
+
+def resumable(dotted_key: str) -> bool:
+    """Is a dotted key (`record.every`) one a resume may change?"""
+    return dotted_key.split(".", 1)[0] in RESUMABLE_KEYS
+
+
+def resume_overrides(cfg: "RunConfig") -> list[str]:
+    """`--set` items that give a resumed run cfg's resumable keys (a sweep's length and records)."""
+    return [f"{k}={json.dumps(v)}" for k, v in flatten(cfg.to_dict()).items() if resumable(k)]
 
 
 # Keys that only the GA, the run's length or its records read: runs that differ only in them batch together.

@@ -315,3 +315,23 @@ def test_one_default_for_every_entry_point(tmp_path, monkeypatch, capsys):
             assert f"[default: {json.dumps(value) if isinstance(value, str) else value}" in line, line
             checked += 1
     assert checked == 6
+
+
+def test_one_list_of_keys_a_resume_may_change():
+    """config.RESUMABLE_KEYS: the digest leaves them out (record_best aside: results_digests takes
+    either), and resume_overrides carries exactly them from one config onto another."""
+    base = config.resolve({"population": 6})
+    longer = config.resolve(
+        {
+            "population": 6,
+            "generations": 9,
+            "checkpoint_every": 3,
+            "record": {"every": 4, "cars": "all"},
+            "record_best": False,
+        }
+    )
+    assert base.digest() in longer.results_digests()
+    assert config.resolve({"population": 6}, config.resume_overrides(longer)) == longer
+    assert all(config.resumable(k) for item in config.resume_overrides(longer) for k in [item.split("=")[0]])
+    assert not config.resumable("population") and config.resumable("record.every")
+    assert config.resolve({"population": 7}).digest() not in longer.results_digests()

@@ -33,6 +33,10 @@ _HELD: dict[str, int] = {}  # run directories this process writes: resolved path
 _MADE: dict[str, tuple] = {}  # resolved path -> (folders its lock created, was the lock file there before)
 
 
+_SETS = [k + ".*" if k == "record" else k + "=" for k in config_mod.RESUMABLE_KEYS]
+_RESUMABLE_SETS = ", ".join(_SETS[:-1]) + " and " + _SETS[-1]  # what the resume refusal names
+
+
 class RunDir:
     """A run directory: every file in it, read and validated, one-line errors naming the file."""
 
@@ -48,7 +52,6 @@ class RunDir:
         "trajectories/": "runs made before recordings: gen_NNNNNN.npy, the best car's path, (T, 5) x, y, z, heading, speed",
         "eval.csv": "`taichi-ads eval`: the best genome driven again, one row per episode",
     }
-    _RESUMABLE = ("generations=", "checkpoint_every=", "record.*", "record_best=")  # the only keys a resume may change
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -210,7 +213,7 @@ class RunDir:
         cfg = self._resolve(overrides)
         if saved.digest() not in cfg.results_digests():
             raise ConfigError(
-                f"--resume accepts only {', '.join(self._RESUMABLE[:-1])} and {self._RESUMABLE[-1]} "
+                f"--resume accepts only {_RESUMABLE_SETS} "
                 "overrides (recording changes what is written from then on); start a new run to "
                 "change anything else",
                 file=str(path),

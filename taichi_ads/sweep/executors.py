@@ -58,9 +58,7 @@ def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
                 run_dir = Path(task.run_dir)
                 lock_directory(run_dir)
                 if task.resume:
-                    cfg = RunDir(run_dir).resume_config(
-                        [f"generations={cfg.generations}", f"checkpoint_every={cfg.checkpoint_every}"]
-                    )
+                    cfg = RunDir(run_dir).resume_config(config_mod.resume_overrides(cfg))
                 else:
                     RunDir.create(run_dir, cfg, task.label)
                 jobs.append(evolve_mod.RunJob(cfg, task.label, run_dir, resume=task.resume))

@@ -441,9 +441,9 @@ def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
         saved = folder.config()
     except ConfigError as exc:
         return "unreadable", exc.line()
-    if saved.digest() != run.config.digest():
+    if saved.digest() not in run.config.results_digests():
         a, b = config_mod.flatten(saved.to_dict()), config_mod.flatten(run.config.to_dict())
-        diff = [k for k in b if a.get(k) != b[k] and k not in ("generations", "checkpoint_every")]
+        diff = [k for k in b if a.get(k) != b[k] and not config_mod.resumable(k)]
         return "changed", "differs in " + ", ".join(f"{k} ({a.get(k)!r} -> {b[k]!r})" for k in diff[:4])
     finished = folder.has("summary.json")
     try:
