@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from taichi_ads import atomic
+from taichi_ads.files import records
 
 HERE = Path(__file__).resolve().parent
 TEST_SET = [HERE / "any_city" / "austin_test.yaml", HERE / "any_city" / "greenville_test.yaml"]
@@ -73,7 +74,7 @@ def main(argv=None) -> int:
                 evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), tests, args.spawns
             )
         rows = rows + follower_rows
-        atomic.write_atomic(Path(run_dir) / "eval_any_city.csv", evaluate.eval_csv(rows))
+        records.write_eval(Path(run_dir) / "eval_any_city.csv", rows)
         label = training_label(cfg)
         maps[label] = n_training_maps(cfg)
         groups.append((label, rows))

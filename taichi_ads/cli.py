@@ -372,6 +372,7 @@ def _look_at_it(run_dir: Path) -> str:
 def _cmd_eval(args) -> int:
     from . import config as config_mod
     from .files.rundir import RunDir, check_not_being_written
+    from .files import records
     from .run import evaluate
     from .scenario.store import load_scenario
 
@@ -409,7 +410,7 @@ def _cmd_eval(args) -> int:
         rows += evaluate.evaluate(
             evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), refs, args.spawns, args.routes
         )
-    atomic.write_atomic(out, evaluate.eval_csv(rows))
+    records.write_eval(out, rows)
     print(evaluate.summary_table(rows), end="")
     print(
         f"wrote {out} ({len(genomes)} drivers x {len(refs)} scenarios x {args.spawns} spawns"

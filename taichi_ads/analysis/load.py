@@ -2,8 +2,8 @@
 
 Everything comes from the run files a sweep leaves (config.yaml and history.csv through RunDir,
 optionally DIR/sweep.yaml); nothing is re-simulated. Several sweep directories pool into one `Sweep`
-(the thesis's appendix 4 pools its three cities), the scenario then one more factor. Imports
-`config`, `methods`, `errors` and `files`; never Taichi.
+(the thesis's appendix 4 pools its three cities), the scenario then one more factor. Sweeps are
+read through `files.sweepdir.SweepDir`. Imports `config`, `methods`, `errors` and `files`; never Taichi.
 """
 
 from __future__ import annotations
@@ -14,12 +14,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from .. import config, methods
 from ..errors import ConfigError
 from ..files import records
 from ..files.rundir import RunDir
+from ..files.sweepdir import SweepDir, natural
 
 # the selection methods, from the one table of GA methods
 SELECTIONS: tuple[str, ...] = tuple(methods.SELECTIONS)
@@ -102,10 +102,6 @@ class Sweep:
         return sorted({r.cfg.fitness for r in self.runs})
 
 
-def natural(s: str):
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
-
-
 def _split_name(dirname: str) -> tuple[str, int | None]:
     m = re.fullmatch(r"(.+)-s(\d+)", dirname)
     return (m.group(1), int(m.group(2))) if m else (dirname, None)
@@ -142,19 +138,6 @@ def _read_run(d: Path) -> tuple[config.RunConfig, dict[str, np.ndarray]]:
     return cfg, {k: np.array([r[k] for r in rows]) for k in records.HISTORY_COLUMNS}
 
 
-def _sweep_file(root: Path) -> dict:
-    path = root / "sweep.yaml"
-    if not path.exists():
-        return {}
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"malformed YAML: {' '.join(str(exc).split())}", file=str(path)) from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"expected a mapping, got {type(data).__name__}", file=str(path))
-    return data
-
-
 def _finish(
     root: Path, runs: list[Run], skipped, override_keys: list[str], order: list[str], name: str, roots: list[Path]
 ) -> Sweep:
@@ -172,16 +155,13 @@ def load_sweep(sweep_dir: Path) -> Sweep:
     if not root.is_dir():
         raise ConfigError("no such sweep directory", file=str(root))
     listed: dict[str, dict] = {}  # run directory relative to root -> {"name": configuration, "seed", "overrides"}
-    data = _sweep_file(root)
+    folder = SweepDir(root)
+    data = folder.plan()
     override_keys = [str(k) for k in data.get("swept", []) or []]
     for entry in data.get("runs", []) or []:
         listed.update([_listed_run(entry)])
     name = str(data.get("name") or root.resolve().name)
-    dirs = (
-        sorted((p for p in (root / "runs").glob("*") if p.is_dir()), key=lambda p: natural(p.name))
-        if (root / "runs").is_dir()
-        else []
-    )
+    dirs = folder.run_paths()
     runs, skipped = [], []
     for d in dirs:
         rel = d.relative_to(root).as_posix()

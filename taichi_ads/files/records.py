@@ -379,6 +379,12 @@ def completed(row: dict) -> bool:
     return row["end"] == "route_end" or row["route_fraction"] >= 1.0
 
 
+def write_eval(path: Path, rows: list[dict]) -> None:
+    """An eval table (`taichi-ads eval`, a sweep's test drives, the any-city benchmark): the one writer
+    of eval.csv's columns, atomically."""
+    write_atomic(Path(path), rows_csv(rows, EVAL_COLUMNS))
+
+
 def read_eval(path: Path) -> list[dict]:
     """eval.csv rows with numbers as numbers (an older file's rows are route 0; the reference driver's
     `driver` stays "follower"); ValueError saying what is wrong with a damaged one."""

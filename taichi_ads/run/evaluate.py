@@ -159,10 +159,6 @@ def evaluate_loaded(
     return rows
 
 
-def eval_csv(rows: list[dict]) -> str:
-    return records.rows_csv(rows, records.EVAL_COLUMNS)
-
-
 def summary_table(rows: list[dict]) -> str:
     """Per scenario: drivers, mean / median / max route progress, the share of episodes that completed
     their route (done %) and that hit a wall (crash %), the mean fraction of the route driven (capped

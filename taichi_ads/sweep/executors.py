@@ -91,11 +91,12 @@ def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
 
 def _evaluate_best(run_dir: Path, spec: dict) -> None:
     """The finished run's best driver on the sweep's test scenarios: its eval.csv."""
+    from ..files import records
     from ..run import evaluate
 
     run = RunDir(run_dir)
     rows = evaluate.evaluate(run.config(), evaluate.saved_drivers(run, "best"), spec["scenarios"], spec["spawns"])
-    atomic.write_atomic(run.file("eval.csv"), evaluate.eval_csv(rows))
+    records.write_eval(run.file("eval.csv"), rows)
 
 
 # ---------------------------------------------------------------- local

@@ -23,13 +23,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
 
-import yaml
 
-from .. import atomic
 from .. import config as config_mod
 from ..config import RunConfig
 from ..errors import ConfigError
-from ..files.rundir import RunDir, lock_directory
+from ..files.sweepdir import SweepDir
 
 SWEEP_KEYS = {
     "name": "sweep name, used for the default output folder (default: the file name)",
@@ -430,51 +428,13 @@ def _even_batches(group: list[Task], n: int) -> list[list[Task]]:
     return [group[i : i + size] for i in range(0, len(group), size)]
 
 
-def run_status(run: SweepRun, run_dir: Path) -> tuple[str, str]:
-    """("new" | "done" | "resume" | "restart" | "changed" | "unreadable", detail) for one run against its
-    folder; "unreadable": its config.yaml cannot be read (the sweep reports it and goes on with the others)."""
-    try:
-        folder = RunDir(run_dir)
-    except ConfigError:  # no folder, or one without config.yaml: nothing was started there
-        return "new", ""
-    try:
-        saved = folder.config()
-    except ConfigError as exc:
-        return "unreadable", exc.line()
-    if saved.digest() not in run.config.results_digests():
-        a, b = config_mod.flatten(saved.to_dict()), config_mod.flatten(run.config.to_dict())
-        diff = [k for k in b if a.get(k) != b[k] and not config_mod.resumable(k)]
-        return "changed", "differs in " + ", ".join(f"{k} ({a.get(k)!r} -> {b[k]!r})" for k in diff[:4])
-    finished = folder.has("summary.json")
-    try:
-        done = folder.summary()["generations_done"] if finished else 0
-    except ConfigError:  # a damaged summary: the checkpoint says how far the run got
-        finished, done = False, 0
-    if folder.has("checkpoint.npz"):
-        try:
-            done = max(done, folder.checkpoint().generation)
-        except ConfigError as exc:
-            return "restart", f"its checkpoint is unusable ({exc.message})"
-    if done > run.config.generations:
-        return "changed", f"has {done} generations done, the sweep asks for {run.config.generations}"
-    if done == run.config.generations and finished and folder.has("history.csv"):
-        problem = folder.records_problem()
-        if problem is None:
-            return "done", f"{done} generations"
-        return "resume", "its records disagree; the resume rebuilds them"
-    if folder.has("checkpoint.npz"):
-        return "resume", f"from generation {done}"
-    return "restart", "no checkpoint yet"
-
-
 def plan(sweep: Sweep, out: Path, force: bool = False) -> list[tuple[SweepRun, str, str]]:
     """Every run with its status; a changed run is refused (ConfigError) unless `force`."""
     out_plan = []
+    folder = SweepDir(out)
     for run in sweep.runs:
-        run_dir = out / "runs" / run.name
-        status, detail = run_status(run, run_dir)
-        if status == "done" and sweep.eval and not (run_dir / "eval.csv").exists():
-            status, detail = "resume", "evaluation still to do"
+        run_dir = folder.run_path(run.name)
+        status, detail = folder.run_status(run.name, run.config, needs_eval=bool(sweep.eval))
         if status == "changed":
             if not force:
                 raise ConfigError(
@@ -592,17 +552,18 @@ def run_sweep_command(
             print_fn(line)
         return 0
 
-    lock_directory(out)  # one sweep writes a sweep directory (its runs are locked by their workers)
-    atomic.write_atomic(out / "sweep.yaml", yaml.safe_dump(sweep.resolved(), sort_keys=False))
+    folder = SweepDir(out)
+    folder.lock()  # one sweep writes a sweep directory (its runs are locked by their workers)
+    folder.write_plan(sweep.resolved())
     tasks = []
     unreadable = [(run, detail) for run, status, detail in steps if status == "unreadable"]
     for run, detail in unreadable:
         print_fn(
             f"sweep {sweep.name}: run '{run.name}' left alone: {detail}; mend or delete "
-            f"{out / 'runs' / run.name} and run the sweep again"
+            f"{folder.run_path(run.name)} and run the sweep again"
         )
     for run, status, _ in steps:
-        run_dir = out / "runs" / run.name
+        run_dir = folder.run_path(run.name)
         if status in ("done", "unreadable"):
             continue
         if status == "restart" and run_dir.exists():
@@ -671,6 +632,5 @@ __all__ = [
     "plan",
     "plan_lines",
     "point_name",
-    "run_status",
     "run_sweep_command",
 ]

@@ -7,7 +7,7 @@ import pytest
 
 from taichi_ads import atomic
 from taichi_ads import config
-from taichi_ads.sweep.plan import SweepRun, run_status
+from taichi_ads.files.sweepdir import SweepDir
 
 from ..conftest import REPO
 from ..run.test_evolve import history_without_timing, run_in_process
@@ -47,10 +47,16 @@ def test_resume_rebuilds_the_history_from_the_checkpoint(tmp_path):
 
 def test_a_sweep_resumes_a_done_run_whose_records_disagree_and_survives_a_damaged_summary(tmp_path):
     cfg = config.resolve({}, SMALL)
-    _, out, _ = run_in_process(tmp_path, "r", SMALL)
-    run = SweepRun(name="r", label="r", seed=cfg.seed, overrides={}, config=cfg)
-    assert run_status(run, out)[0] == "done"
+    _, out, _ = run_in_process(tmp_path / "sweep" / "runs", "r", SMALL)
+    sweep = SweepDir(tmp_path / "sweep")
+    assert sweep.run_paths() == [out] and sweep.plan() == {}
+    assert sweep.run_status("r", cfg)[0] == "done"
+    assert sweep.run_status("r", cfg, needs_eval=True) == ("resume", "evaluation still to do")
+    assert sweep.run_status("r", config.resolve({}, SMALL + ["record.every=2"]))[0] == "done"  # records only
+    assert sweep.run_status("r", config.resolve({}, SMALL + ["record_best=true"]))[0] == "done"
+    assert sweep.run_status("r", config.resolve({}, SMALL + ["population=10"]))[0] == "changed"
+    assert sweep.run_status("other", cfg) == ("new", "")
     truncate_history(out, 1)
-    assert run_status(run, out) == ("resume", "its records disagree; the resume rebuilds them")
+    assert sweep.run_status("r", cfg) == ("resume", "its records disagree; the resume rebuilds them")
     atomic.write_atomic(out / "summary.json", "{not json")
-    assert run_status(run, out)[0] == "resume"  # the checkpoint says how far it got
+    assert sweep.run_status("r", cfg)[0] == "resume"  # the checkpoint says how far it got
