@@ -263,13 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _cmd_run(args) -> int:
     from . import config as config_mod
-    from .files.rundir import RunDir, check_outside_running_sweeps
 
     if args.resume and args.config:
         raise UserError("give either CONFIG or --resume DIR, not both")
     if args.resume and args.init_from:
         raise UserError("--init-from starts a new run; a resumed run keeps its own population")
-    init = None
     if args.dry_run:
         if args.resume:
             raise UserError("--dry-run prints a CONFIG's resolved form; a run's own is DIR/config.yaml")
@@ -282,61 +280,30 @@ def _cmd_run(args) -> int:
         from .view.liveview import check_display
 
         check_display()
+    from .run.startup import start_run
+
     if args.resume:
-        run = RunDir(args.resume)
-        run.lock()
-        cfg = run.resume_config(args.set)
-        name, run_dir = run.name(), run.path
+        job, message = start_run(None, None, args.resume, resume=True, overrides=args.set)
     else:
         cfg, name = config_mod.load(args.config, args.set)
-        if args.init_from:
-            cfg = dataclasses.replace(cfg, init_from=config_mod.InitFromConfig(run=str(args.init_from)))
         stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-        run_dir = args.out or Path("results") / f"{name}-{stamp}"
-        check_outside_running_sweeps(run_dir)
-        if cfg.init_from.run is not None:
-            from .run.evaluate import initial_population
-
-            init = initial_population(cfg, cfg.init_from.run)
-            cfg = init.cfg
-    from .scenario.store import load_scenario
-
-    scenarios = [
-        load_scenario(ref, car_length_m=cfg.vehicle.length_m) for ref in cfg.scenarios
-    ]  # a bad scenario fails before Taichi starts
-    from .run.memory import check as check_memory
-
-    check_memory(cfg, scenarios)  # a run that cannot fit is refused before anything is written
-
-    from .run.evolve import Interrupted, evolve
-
-    if not args.resume:
-        RunDir.create(run_dir, cfg, name)
+        job, message = start_run(cfg, name, args.out or Path("results") / f"{name}-{stamp}", init_from=args.init_from)
+    cfg, name, run_dir = job.cfg, job.name, job.out_dir  # a bad scenario or a run too big failed before Taichi
     _start_taichi(args.arch, args.threads)
+    from .run.evolve import Interrupted, evolve_job
     from .run.reporters import ConsoleProgress
 
     reporters = [] if args.quiet else [ConsoleProgress()]
     if view:
         from .view.liveview import LiveView
 
-        reporters.append(
-            LiveView(load_scenario(cfg.scenarios[0]), cfg, frames_dir=args.view_frames, realtime=args.view_realtime)
-        )
+        shown = job.scenarios[0][1]  # the first scenario, as the run records it
+        reporters.append(LiveView(shown, cfg, frames_dir=args.view_frames, realtime=args.view_realtime))
     print(f"taichi-ads: {'resuming' if args.resume else 'running'} {name} -> {run_dir}", file=sys.stderr)
-    if init is not None:
-        print(f"taichi-ads: {init.message}", file=sys.stderr)
+    if message is not None:
+        print(f"taichi-ads: {message}", file=sys.stderr)
     try:
-        summary = evolve(
-            cfg,
-            name,
-            run_dir,
-            resume=bool(args.resume),
-            reporters=reporters,
-            threads=args.threads,
-            arch=args.arch,
-            initial_genomes=init.genomes if init else None,
-            initial_driver=init.best if init else None,
-        )
+        summary = evolve_job(dataclasses.replace(job, reporters=tuple(reporters)), threads=args.threads, arch=args.arch)
     except Interrupted:
         print(
             f"taichi-ads: interrupted; checkpoint saved. Continue with: taichi-ads run --resume {run_dir}",
@@ -374,7 +341,7 @@ def _cmd_eval(args) -> int:
     from .files.rundir import RunDir, check_not_being_written
     from .files import records
     from .run import evaluate
-    from .scenario.store import load_scenario
+    from .run.startup import load_checked
 
     run = RunDir(args.run_dir)
     cfg = run.config()
@@ -389,27 +356,26 @@ def _cmd_eval(args) -> int:
             f"--scenario: two scenarios are both named {twice!r} in eval.csv (a path counts by its file stem)",
             key="--scenario",
         )
-    loaded = [load_scenario(ref) for ref in refs]  # unknown scenario: one line before Taichi starts
-    from .run.memory import check as check_memory
-
-    routes = sum(min(sc.n_routes, args.routes or sc.n_routes) for sc in loaded)
-    check_memory(
-        dataclasses.replace(cfg, population=len(genomes) + 1, record_best=False),
-        loaded,
-        n_episodes=routes * args.spawns,
+    # unknown scenario or too big an evaluation: one line before Taichi starts (+ 1: the follower's car)
+    loaded = load_checked(
+        cfg,
+        refs,
+        n_genomes=len(genomes) + 1,
+        spawns=args.spawns,
+        max_routes=args.routes,
         what="the evaluation",
-    )  # + 1: the follower's car
+        fit_route=False,
+    )
     out = atomic.check_output_file(args.out if args.out is not None else run.file("eval.csv"))
     check_not_being_written(out.parent)
     if args.plot is not None:
         atomic.check_output_file(args.plot, key="--plot")
     _start_taichi(args.arch, args.threads)
     t0 = time.perf_counter()
-    rows = evaluate.evaluate(cfg, genomes, refs, args.spawns, args.routes)
+    rows = evaluate.evaluate_loaded(cfg, genomes, loaded, args.spawns, args.routes)
     if args.follower and args.drivers != "follower":  # the reference driver's rows: what the maps allow
-        rows += evaluate.evaluate(
-            evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), refs, args.spawns, args.routes
-        )
+        follower = evaluate.saved_drivers(run, "follower")
+        rows += evaluate.evaluate_loaded(evaluate.follower_config(cfg), follower, loaded, args.spawns, args.routes)
     records.write_eval(out, rows)
     print(evaluate.summary_table(rows), end="")
     print(

@@ -41,6 +41,7 @@ from ..sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, 
 from ..sim.policy import genome_size
 from .memory import check as check_memory
 from .reporters import Generation, Recorder, Reporter
+from .startup import RunJob
 
 RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
 
@@ -105,24 +106,19 @@ def evolve(
     A new run's generation 0 (`--init-from`): initial_genomes (population, n_weights) as they are, or
     initial_driver (n_weights,) unchanged plus mutated copies; else random genomes.
     """
-    job = RunJob(cfg, name, Path(out_dir), resume, tuple(reporters), initial_genomes, initial_driver)
+    return evolve_job(
+        RunJob(cfg, name, Path(out_dir), resume, tuple(reporters), initial_genomes, initial_driver),
+        threads=threads,
+        arch=arch,
+    )
+
+
+def evolve_job(job: "RunJob", threads: int | None = None, arch: str = "cpu") -> dict:
+    """`evolve` of one prepared job (`startup.start_run`); its summary, or the error that stopped it."""
     outcome = evolve_batch([job], threads=threads, arch=arch)[0]
     if isinstance(outcome, BaseException):
         raise outcome
     return outcome
-
-
-@dataclass
-class RunJob:
-    """One run of a batch: what `evolve` is given for it."""
-
-    cfg: RunConfig
-    name: str
-    out_dir: Path
-    resume: bool = False
-    reporters: Sequence[Reporter] = ()
-    initial_genomes: np.ndarray | None = None
-    initial_driver: np.ndarray | None = None
 
 
 def evolve_batch(jobs: Sequence[RunJob], threads: int | None = None, arch: str = "cpu") -> list:
@@ -306,10 +302,13 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     """The batched generation loop over `runs` (already started); fills outcomes[run.index]."""
     cfg = runs[0].cfg
     n_pop, n_weights = cfg.population, runs[0].n_weights
-    scenarios = [(scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios]
+    scenarios = runs[0].job.scenarios or [
+        (scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios
+    ]  # the batch's runs share their scenarios (batch_key)
     recording = next((r.cfg for r in runs if r.cfg.records_poses), None)
     batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
-    check_memory(batch_cfg, [sc for _, sc in scenarios])  # before Taichi allocates (a sweep's run reports it)
+    if len(runs) > 1 or not runs[0].job.memory_checked:  # before Taichi allocates (a sweep's run reports it)
+        check_memory(batch_cfg, [sc for _, sc in scenarios])
     pop, sim = _fields_for(cfg, scenarios, n_pop, n_weights, len(runs), recording is not None)
     _load_generation(pop, runs)
     for run in runs:

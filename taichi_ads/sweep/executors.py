@@ -29,7 +29,7 @@ from typing import Iterator
 from .. import atomic
 from .. import interrupts
 from ..errors import ConfigError, UserError
-from ..files.rundir import RunDir, lock_directory, unlock_directory
+from ..files.rundir import RunDir, unlock_directory
 
 INSTALL_DASK = "pip install 'taichi-ads[distributed]'"
 RUNS_PER_WORKER = 50  # batches a local worker process makes before a fresh one takes over
@@ -47,21 +47,27 @@ def execute(tasks, threads: int | None, arch: str = "cpu") -> list[dict]:
     Never raises for a run's own errors; Ctrl-C or SIGTERM checkpoints every run, then KeyboardInterrupt."""
     from .. import config as config_mod
     from ..run import evolve as evolve_mod
+    from ..run.startup import start_run
 
     t0 = time.perf_counter()
     outcomes: list = [None] * len(tasks)
     jobs, where = [], []
+    shared = None  # the batch's scenarios, loaded by its first run's start
     try:
         for k, task in enumerate(tasks):
             try:
                 cfg = config_mod.resolve(task.config, [])
-                run_dir = Path(task.run_dir)
-                lock_directory(run_dir)
-                if task.resume:
-                    cfg = RunDir(run_dir).resume_config(config_mod.resume_overrides(cfg))
-                else:
-                    RunDir.create(run_dir, cfg, task.label)
-                jobs.append(evolve_mod.RunJob(cfg, task.label, run_dir, resume=task.resume))
+                job, _ = start_run(
+                    cfg,
+                    task.label,
+                    task.run_dir,
+                    resume=task.resume,
+                    overrides=config_mod.resume_overrides(cfg),
+                    by_sweep=True,
+                    scenarios=shared,
+                )
+                shared = job.scenarios
+                jobs.append(job)
                 where.append(k)
             except Exception as exc:  # reported as this run's failure; the batch goes on
                 outcomes[k] = {"ok": False, "error": _error_line(exc), "wall_s": time.perf_counter() - t0}

@@ -284,6 +284,13 @@ def load_sweep(path: str | Path | None, sets: list[str] = (), data: dict | None 
         overrides = {**over, **point}
         for seed in seeds:
             cfg = _resolve_named(base_data, {**overrides, "seed": seed}, file, None, f"run '{label}-s{seed}'")
+            if cfg.init_from.run is not None:
+                raise ConfigError(
+                    "a sweep starts its runs from random genomes; start a run from another with "
+                    "taichi-ads run CONFIG --init-from RUN_DIR",
+                    file=file,
+                    key="init_from.run",
+                )
             run = SweepRun(name=f"{label}-s{seed}", label=label, seed=seed, overrides=overrides, config=cfg)
             if run.name in seen:
                 raise ConfigError(
