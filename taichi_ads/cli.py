@@ -317,7 +317,7 @@ def _cmd_run(args) -> int:
         else f"no whole lap or route yet (at most {summary['max_route_fraction']:.2f} of one)"
     )
     print(
-        f"taichi-ads: done: best fitness {summary['best_fitness']:.1f} (generation "
+        f"taichi-ads: done: best fitness {summary['best_fitness']:.{3 if cfg.fitness_scale == 'route_fraction' else 1}f} (generation "
         f"{summary['best_generation']}), {laps}, {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
         f"{summary['wall_s']:.1f} s. Results in {run_dir}",
         file=sys.stderr,

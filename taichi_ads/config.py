@@ -379,6 +379,11 @@ class RunConfig:
     record_best: bool = option(True, "false records nothing (the older switch; `record` says what is recorded)")
 
     @property
+    def fitness_kind(self) -> str:
+        """What a fitness value means: route (metres), route_fraction (routes driven) or seed (the thesis's)."""
+        return "route_fraction" if self.fitness_scale == "route_fraction" else self.fitness
+
+    @property
     def scenarios(self) -> tuple[str, ...]:
         """The scenarios every genome drives, in order (one, or the list given)."""
         return (self.scenario,) if isinstance(self.scenario, str) else tuple(self.scenario)

@@ -31,7 +31,11 @@ from .load import SELECTIONS  # noqa: E402
 from .resample import N_BOOT, bootstrap_band  # noqa: E402
 
 OSM_CREDIT = "© OpenStreetMap contributors"
-FITNESS_UNITS = {"route": "m of route progress", "seed": "thesis waypoint score, unitless"}
+FITNESS_UNITS = {  # by RunConfig.fitness_kind
+    "route": "m of route progress",
+    "route_fraction": "fraction of the route driven, 1 = completed",
+    "seed": "thesis waypoint score, unitless",
+}
 DIVERSITY_AXIS = "genome diversity [mean std of weights]"
 BAND_WORDS = f"band: 95 % percentile bootstrap CI of the mean over seeds, {N_BOOT:,} resamples"
 BAND_RUNS = f"band: 95 % percentile bootstrap CI of the mean over runs, {N_BOOT:,} resamples"
@@ -81,7 +85,7 @@ def _history(run_dir: Path) -> tuple[dict[str, np.ndarray], str]:
     rows = run.history()
     if not rows:
         raise ConfigError("has no generations yet", file=str(run.file("history.csv")))
-    return {k: np.array([r[k] for r in rows]) for k in records.HISTORY_COLUMNS}, run.config().fitness
+    return {k: np.array([r[k] for r in rows]) for k in records.HISTORY_COLUMNS}, run.config().fitness_kind
 
 
 def plot_fitness(run_dir: Path, out: Path | None = None) -> Path:

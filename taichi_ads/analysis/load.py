@@ -99,7 +99,7 @@ class Sweep:
         return {n: sorted(rs, key=lambda r: r.seed) for n, rs in out.items() if rs}
 
     def fitness_kinds(self) -> list[str]:
-        return sorted({r.cfg.fitness for r in self.runs})
+        return sorted({r.cfg.fitness_kind for r in self.runs})
 
 
 def _split_name(dirname: str) -> tuple[str, int | None]:

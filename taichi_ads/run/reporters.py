@@ -133,8 +133,9 @@ class ConsoleProgress(Reporter):
         elapsed = time.perf_counter() - self.started
         left = elapsed / max(done - self.first, 1) * (cfg.generations - done)
         rate = row["car_steps"] / row["wall_s"] if row["wall_s"] > 0 else 0.0
+        digits = 3 if cfg.fitness_scale == "route_fraction" else 1  # route fractions: 1 is a route completed
         self.console.print(
-            f"generation {gen.index:>4} ({done}/{cfg.generations} done)  best {row['max_fitness']:8.1f}  "
-            f"median {row['median_fitness']:8.1f}  alive {row['alive_at_end']:>5}/{cfg.population * gen.sim.n_episodes}"
+            f"generation {gen.index:>4} ({done}/{cfg.generations} done)  best {row['max_fitness']:8.{digits}f}  "
+            f"median {row['median_fitness']:8.{digits}f}  alive {row['alive_at_end']:>5}/{cfg.population * gen.sim.n_episodes}"
             f"  {rate / 1e6:6.2f} M car-steps/s  elapsed {_clock(elapsed)}  left {_clock(left)}"
         )

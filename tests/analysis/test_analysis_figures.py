@@ -14,10 +14,15 @@ from .test_analysis import write_run
 
 
 @pytest.mark.parametrize(
-    "fitness, unit", [("route", "fitness [m of route progress]"), ("seed", "fitness [thesis waypoint score, unitless]")]
+    "overrides, unit",
+    [
+        ({"fitness": "route"}, "fitness [m of route progress]"),
+        ({"fitness": "seed"}, "fitness [thesis waypoint score, unitless]"),
+        ({"fitness_scale": "route_fraction"}, "fitness [fraction of the route driven, 1 = completed]"),
+    ],
 )
-def test_plot_names_the_unit_of_the_runs_fitness_formula(tmp_path, monkeypatch, fitness, unit):
-    run = write_run(tmp_path, "r", 1, {"fitness": fitness}, 10.0, 0.1, distinct=1)
+def test_plot_names_the_unit_of_the_runs_fitness_formula(tmp_path, monkeypatch, overrides, unit):
+    run = write_run(tmp_path, "r", 1, overrides, 10.0, 0.1, distinct=1)
     seen = {}
 
     def keep(fig, out, tight=True):
