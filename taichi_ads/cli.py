@@ -310,6 +310,8 @@ def _cmd_run(args) -> int:
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
+    from .fitness_kinds import FITNESS_KINDS
+
     first = summary["first_lap_generation"]
     laps = (
         f"{summary['laps']} whole lap(s) or route(s) in one episode, the first in generation {first}"
@@ -317,7 +319,7 @@ def _cmd_run(args) -> int:
         else f"no whole lap or route yet (at most {summary['max_route_fraction']:.2f} of one)"
     )
     print(
-        f"taichi-ads: done: best fitness {summary['best_fitness']:.{3 if cfg.fitness_scale == 'route_fraction' else 1}f} (generation "
+        f"taichi-ads: done: best fitness {summary['best_fitness']:.{FITNESS_KINDS[cfg.fitness_kind].digits}f} (generation "
         f"{summary['best_generation']}), {laps}, {summary['car_steps_per_s'] / 1e6:.2f} M car-steps/s, "
         f"{summary['wall_s']:.1f} s. Results in {run_dir}",
         file=sys.stderr,

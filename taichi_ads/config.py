@@ -20,6 +20,7 @@ from typing import Any
 import yaml
 
 from .errors import ConfigError
+from .fitness_kinds import FORMULAS, fitness_kind
 from .methods import MUTATIONS, SELECTIONS
 
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
@@ -348,7 +349,7 @@ class RunConfig:
     episode: EpisodeConfig = section(EpisodeConfig)
     vehicle: VehicleConfig = section(VehicleConfig)
     fitness: str = option(
-        "route", "fitness: metres of route progress, or the thesis's waypoint formula", choices=("route", "seed")
+        "route", "fitness: metres of route progress, or the thesis's waypoint formula", choices=FORMULAS
     )
     fitness_aggregate: str = option(
         "mean", "a genome's fitness over its (scenario, spawn) episodes", choices=("mean", "min")
@@ -381,7 +382,7 @@ class RunConfig:
     @property
     def fitness_kind(self) -> str:
         """What a fitness value means: route (metres), route_fraction (routes driven) or seed (the thesis's)."""
-        return "route_fraction" if self.fitness_scale == "route_fraction" else self.fitness
+        return fitness_kind(self.fitness, self.fitness_scale)
 
     @property
     def scenarios(self) -> tuple[str, ...]:

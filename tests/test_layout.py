@@ -20,6 +20,7 @@ FLOOR = {
     "config",
     "ends",
     "errors",
+    "fitness_kinds",
     "methods",
     "rng",
     "runtime",

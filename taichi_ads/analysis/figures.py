@@ -25,17 +25,14 @@ import numpy as np  # noqa: E402
 
 from .. import atomic
 from ..files import records  # noqa: E402
+from ..fitness_kinds import FITNESS_KINDS  # noqa: E402
 from ..errors import ConfigError  # noqa: E402
 from ..files.rundir import RunDir  # noqa: E402
 from .load import SELECTIONS  # noqa: E402
 from .resample import N_BOOT, bootstrap_band  # noqa: E402
 
 OSM_CREDIT = "© OpenStreetMap contributors"
-FITNESS_UNITS = {  # by RunConfig.fitness_kind
-    "route": "m of route progress",
-    "route_fraction": "fraction of the route driven, 1 = completed",
-    "seed": "thesis waypoint score, unitless",
-}
+FITNESS_UNITS = {name: kind.unit for name, kind in FITNESS_KINDS.items()}  # by RunConfig.fitness_kind
 DIVERSITY_AXIS = "genome diversity [mean std of weights]"
 BAND_WORDS = f"band: 95 % percentile bootstrap CI of the mean over seeds, {N_BOOT:,} resamples"
 BAND_RUNS = f"band: 95 % percentile bootstrap CI of the mean over runs, {N_BOOT:,} resamples"

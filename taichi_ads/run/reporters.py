@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from ..files import recordings
+from ..fitness_kinds import FITNESS_KINDS
 
 
 @dataclass
@@ -133,7 +134,7 @@ class ConsoleProgress(Reporter):
         elapsed = time.perf_counter() - self.started
         left = elapsed / max(done - self.first, 1) * (cfg.generations - done)
         rate = row["car_steps"] / row["wall_s"] if row["wall_s"] > 0 else 0.0
-        digits = 3 if cfg.fitness_scale == "route_fraction" else 1  # route fractions: 1 is a route completed
+        digits = FITNESS_KINDS[cfg.fitness_kind].digits  # route fractions: 3 (1 is a route completed)
         self.console.print(
             f"generation {gen.index:>4} ({done}/{cfg.generations} done)  best {row['max_fitness']:8.{digits}f}  "
             f"median {row['median_fitness']:8.{digits}f}  alive {row['alive_at_end']:>5}/{cfg.population * gen.sim.n_episodes}"
