@@ -215,11 +215,31 @@ class Checkpoint:
         "wall_s",
     )  # evaluated_genomes is optional: checkpoints before it lack it
 
-    def save(self, run_dir: Path, history_json: str | None = None) -> None:
-        """history_json: json.dumps(self.history) when the caller keeps it already (`HistoryLog`)."""
+    @classmethod
+    def fresh(cls, population: int, n_weights: int) -> "Checkpoint":
+        """A new run's state before its first generation: what the generation loop carries and saves."""
+        return cls(
+            generation=0,
+            genomes=np.zeros((0, n_weights), np.float32),
+            fitness=np.zeros(0, np.float32),
+            config_digest="",
+            history=[],
+            best_genome=None,
+            best_fitness=-np.inf,
+            best_generation=-1,
+            wall_s=0.0,
+            evaluated_genomes=np.zeros((population, n_weights), np.float32),
+            episode_history=[],
+        )
+
+    def save(self, run_dir: Path, history_json: str | None = None, by_episode: bool = True) -> None:
+        """history_json: json.dumps(self.history) when the caller keeps it already (`HistoryLog`);
+        by_episode: keep episode_history (a run of several episodes). A run with no best genome yet
+        saves zeros in its place (its best fitness is -inf, so any genome replaces it)."""
         extra = {} if self.evaluated_genomes is None else {"evaluated_genomes": self.evaluated_genomes}
-        if self.episode_history is not None:
+        if by_episode and self.episode_history is not None:
             extra["episode_history"] = np.array(json.dumps(self.episode_history))
+        best = self.best_genome if self.best_genome is not None else np.zeros(self.genomes.shape[1], np.float32)
         write_atomic(
             Path(run_dir) / "checkpoint.npz",
             npz_bytes(
@@ -228,7 +248,7 @@ class Checkpoint:
                 fitness=self.fitness,
                 config_digest=np.array(self.config_digest),
                 history=np.array(json.dumps(self.history) if history_json is None else history_json),
-                best_genome=self.best_genome,
+                best_genome=best,
                 best_fitness=np.float64(self.best_fitness),
                 best_generation=np.int64(self.best_generation),
                 wall_s=np.float64(self.wall_s),

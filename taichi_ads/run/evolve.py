@@ -22,7 +22,6 @@ import dataclasses
 import signal
 import threading
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
@@ -44,18 +43,6 @@ from .reporters import Generation, Recorder, Reporter
 from .startup import RunJob
 
 RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
-
-
-@dataclass
-class RunState:
-    """What the loop carries between generations (all NumPy or plain values)."""
-
-    history: list[dict] = field(default_factory=list)
-    best_genome: np.ndarray | None = None
-    best_fitness: float = -np.inf
-    best_generation: int = -1
-    wall_s: float = 0.0
-    episode_history: list[dict] = field(default_factory=list)  # rows of history_by_episode.csv
 
 
 class Interrupted(Exception):
@@ -159,10 +146,12 @@ class _Run:
         self.last_write: float | None = None  # perf_counter of the last records written; None: none yet
         self.best_unsaved = False
         self.n_weights = genome_size(self.cfg.layer_sizes)
-        self.state = RunState()
+        # the run's state is its checkpoint's payload: the history, the best genome so far, the time
+        # spent, the genomes the last fitness belongs to; generation, genomes and fitness are set when saved
+        self.state = records.Checkpoint.fresh(self.cfg.population, self.n_weights)
         self.gen = 0
+        self.evaluated: _Evaluated | None = None  # the last scored generation's genomes, in this process
         self.genomes: np.ndarray | None = None  # generation 0 or the checkpoint's, until loaded into the batch
-        self.evaluated = np.zeros((self.cfg.population, self.n_weights), np.float32)  # the genomes `fitness` belongs to
         if job.resume:
             ckpt = RunDir(self.out_dir).checkpoint()
             if ckpt.config_digest not in self.cfg.results_digests() or ckpt.genomes.shape != (
@@ -172,18 +161,11 @@ class _Run:
                 raise ConfigError(
                     "the checkpoint belongs to a different config", file=str(self.out_dir / "checkpoint.npz")
                 )
-            self.genomes = ckpt.genomes
-            self.state = RunState(
-                history=ckpt.history,
-                best_genome=ckpt.best_genome,
-                best_fitness=ckpt.best_fitness,
-                best_generation=ckpt.best_generation,
-                wall_s=ckpt.wall_s,
-                episode_history=list(ckpt.episode_history or []),
-            )
-            self.gen = ckpt.generation
-            if ckpt.evaluated_genomes is not None:
-                self.evaluated = ckpt.evaluated_genomes
+            self.genomes, self.gen = ckpt.genomes, ckpt.generation
+            if ckpt.evaluated_genomes is None:  # a checkpoint from before they were kept
+                ckpt.evaluated_genomes = self.state.evaluated_genomes
+            ckpt.episode_history = list(ckpt.episode_history or [])
+            self.state = ckpt
         elif job.initial_genomes is not None:
             self.genomes = np.asarray(job.initial_genomes, np.float32)
         self.start_gen = self.gen
@@ -224,19 +206,11 @@ class _Run:
             records.save_best(self.out_dir, st.best_genome, st.best_fitness, st.best_generation, self.cfg.layer_sizes)
             self.best_unsaved = False
         self._write_histories()
-        records.Checkpoint(
-            generation=self.gen,
-            genomes=genomes[self.rows],
-            fitness=fitness[self.rows],
-            config_digest=self.cfg.digest(),
-            history=st.history,
-            best_genome=st.best_genome if st.best_genome is not None else np.zeros(self.n_weights, np.float32),
-            best_fitness=st.best_fitness,
-            best_generation=st.best_generation,
-            wall_s=st.wall_s,
-            evaluated_genomes=self.evaluated,
-            episode_history=st.episode_history if self.by_episode else None,
-        ).save(self.out_dir, history_json=self.log.json())
+        if self.evaluated is not None:  # the genomes the last fitness belongs to (else the checkpoint's own)
+            st.evaluated_genomes = self.evaluated()[self.rows]
+        st.generation, st.genomes, st.fitness = self.gen, genomes[self.rows], fitness[self.rows]
+        st.config_digest = self.cfg.digest()
+        st.save(self.out_dir, history_json=self.log.json(), by_episode=self.by_episode)
         self.last_write = time.perf_counter()
 
     def _write_histories(self) -> None:
@@ -247,15 +221,15 @@ class _Run:
                 self.out_dir / "history_by_episode.csv", records.episode_history_csv(self.state.episode_history)
             )
 
-    def score(self, report: Generation, diversity: float, evaluated: np.ndarray, wall_s: float) -> None:
+    def score(self, report: Generation, diversity: float, evaluated: "_Evaluated", wall_s: float) -> None:
         """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
         st, gen, episodes = self.state, self.gen, report.episodes
         fitness, route_progress = report.fitness, aggregate(episodes["progress_m"], "mean")
         stats = run_stats(episodes)
-        self.evaluated = evaluated[self.rows]
+        self.evaluated = evaluated  # read from the GA only when the records or a new best need it
         best_i = int(recordings.ranking(fitness)[0][0])
         if fitness[best_i] > st.best_fitness:
-            st.best_genome = self.evaluated[best_i].copy()
+            st.best_genome = evaluated()[self.rows][best_i].copy()
             st.best_fitness = float(fitness[best_i])
             st.best_generation = gen
             self.best_unsaved = True
@@ -416,8 +390,8 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> Non
     with _interrupts_deferred():
         pop.set_fitness(fitness)
         diversity = pop.diversities()
-        evaluated = pop.genomes_numpy()
         breed(pop, [run.cfg for run in runs], [min(run.gen, run.cfg.generations) for run in runs])
+        evaluated = _Evaluated(pop)  # the generation just driven, in the GA's spare buffer until the next breeding
         wall = time.perf_counter() - t0
         # the generation's wall time, shared among the batch's runs by their car-steps
         steps = {run.slot: int(reports[run.slot].episodes["steps"].sum(dtype=np.int64)) for run in active}
@@ -432,7 +406,21 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> Non
                 run.write_records(genomes, bred_fitness)
 
 
-def _write_summary(cfg: RunConfig, name: str, out_dir: Path, state: RunState, threads, arch) -> dict:
+class _Evaluated:
+    """The genomes the generation just scored was driven with: after breeding they are the GA's spare
+    buffer, untouched until the next breeding, so they are read back (once) only when a new best or the
+    records need them, not every generation."""
+
+    def __init__(self, pop: PopulationFields):
+        self._pop, self._rows = pop, None
+
+    def __call__(self) -> np.ndarray:
+        if self._rows is None:
+            self._rows = self._pop.spare.to_numpy()
+        return self._rows
+
+
+def _write_summary(cfg: RunConfig, name: str, out_dir: Path, state: records.Checkpoint, threads, arch) -> dict:
     car_steps = sum(r["car_steps"] for r in state.history)
     sim_wall = sum(r["wall_s"] for r in state.history)
     summary = {
