@@ -39,7 +39,7 @@ from ..scenario.store import load_scenario
 from ..sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, run_stats
 from ..sim.policy import genome_size
 from .memory import check as check_memory
-from .reporters import Generation, Recorder, Reporter
+from .reporters import Generation, Recorder, Reporter, ReporterSet
 from .startup import RunJob
 
 RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
@@ -142,7 +142,7 @@ class _Run:
         self.job, self.index, self.slot = job, index, slot
         self.cfg, self.out_dir = job.cfg, Path(job.out_dir)
         self.recorder = Recorder()
-        self.reporters = [self.recorder, *job.reporters]
+        self.reporters = ReporterSet([self.recorder, *job.reporters])
         self.last_write: float | None = None  # perf_counter of the last records written; None: none yet
         self.best_unsaved = False
         self.n_weights = genome_size(self.cfg.layer_sizes)
@@ -193,8 +193,7 @@ class _Run:
             # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
             # checkpoint's own copy is the truth, written back before anything else
             self._write_histories()
-        for r in self.reporters:
-            r.on_run_start(self.cfg, self.out_dir, self.start_gen)
+        self.reporters.run_start(self.cfg, self.out_dir, self.start_gen)
 
     def write_records(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
         """Everything the run has not written yet, its checkpoint last (a resumed run never lacks a
@@ -252,8 +251,7 @@ class _Run:
                 gen, report.sim.labels, episodes["fitness"], episodes["progress_m"]
             )
         report.row, report.run_wall_s = row, st.wall_s
-        for r in self.reporters:
-            r.on_generation_end(report)
+        self.reporters.generation_end(report)
         self.gen += 1
 
     def records_due(self) -> bool:
@@ -267,8 +265,7 @@ class _Run:
 
     def finish(self, threads, arch) -> dict:
         summary = _write_summary(self.cfg, self.job.name, self.out_dir, self.state, threads, arch)
-        for r in self.reporters:
-            r.on_run_end(summary)
+        self.reporters.run_end(summary)
         return summary
 
 
@@ -364,14 +361,13 @@ def _generation(pop: PopulationFields, sim: EpisodeSet, runs: list[_Run]) -> Non
         reports[run.slot] = report = Generation(
             index=run.gen, cfg=run.cfg, out_dir=run.out_dir, sim=run.view, run_wall_s=run.state.wall_s
         )
-        for r in run.reporters:
-            r.on_generation_start(report)
+        wants = run.reporters.generation_start(report)
+        report.record, report.chunk_steps = wants.record, wants.chunk_steps
     chunks = [rep.chunk_steps for rep in reports.values() if rep.chunk_steps]
 
     def on_chunk(steps_done: int, cars_driving: int) -> None:  # cars_driving: in the whole batch
         for run in active:
-            for r in run.reporters:
-                r.on_chunk(reports[run.slot], steps_done, cars_driving)
+            run.reporters.chunk(reports[run.slot], steps_done, cars_driving)
 
     sim.sample_routes([(run.cfg.seed, run.gen) for run in sorted(runs, key=lambda r: r.slot)])  # route_sample
     sim.run(

@@ -4,7 +4,8 @@
 history.csv, summary.json and the plots:
 
     on_run_start(cfg, out_dir, first_generation)
-    on_generation_start(gen)   before the drive: set gen.record to log poses, gen.chunk_steps for shorter launches
+    on_generation_start(gen)   before the drive; may return Wants(record=True) to log poses in this
+                               drive, or Wants(chunk_steps=N) for shorter launches (results do not change)
     on_chunk(gen, steps_done, cars_driving)   between kernel launches (poses: gen.sim.rollouts[0])
     on_generation_end(gen)     scored and bred (gen.fitness, gen.episodes, gen.row are set); its files
                                are written with the run's next records (at most every 2 s, and at the end)
@@ -18,7 +19,8 @@ A user's own reporter, from Python:
 
     evolve(cfg, "mine", Path("results/mine"), reporters=[PrintBest()])
 
-Nothing a reporter does may change the results: it reads, the loop writes. Never imports Taichi.
+Nothing a reporter does may change the results: it reads, the loop writes. A run's reporters are one
+`ReporterSet`, which calls each in turn and merges what they want. Never imports Taichi.
 """
 
 from __future__ import annotations
@@ -42,12 +44,20 @@ class Generation:
     cfg: Any  # the RunConfig
     out_dir: Path
     sim: Any  # the EpisodeSet driving it: sim.rollouts[0] is the first scenario
-    record: bool = False  # set in on_generation_start: log the first scenario's poses in this drive
-    chunk_steps: int | None = None  # set in on_generation_start: steps per launch (results do not change)
+    record: bool = False  # this drive logs the first scenario's poses (some reporter wanted it)
+    chunk_steps: int | None = None  # steps per launch some reporter wanted, else the config's
     fitness: np.ndarray | None = None  # (population,) f32, once driven
     episodes: dict | None = None  # per-episode results, (population, episodes) arrays
     row: dict | None = None  # the history.csv row, at the end
     run_wall_s: float = 0.0  # the run's evolution time so far [s]
+
+
+@dataclass(frozen=True)
+class Wants:
+    """What a reporter asks of the next drive (returned from on_generation_start)."""
+
+    record: bool = False  # log the first scenario's poses
+    chunk_steps: int | None = None  # at most this many steps per kernel launch
 
 
 class Reporter:
@@ -56,8 +66,8 @@ class Reporter:
     def on_run_start(self, cfg, out_dir: Path, first_generation: int) -> None:
         pass
 
-    def on_generation_start(self, gen: Generation) -> None:
-        pass
+    def on_generation_start(self, gen: Generation) -> Wants | None:
+        return None
 
     def on_chunk(self, gen: Generation, steps_done: int, cars_driving: int) -> None:
         pass
@@ -69,12 +79,42 @@ class Reporter:
         pass
 
 
+class ReporterSet:
+    """A run's reporters, called in order at each hook; what they want of a drive is merged (record if
+    any wants it, the shortest launches any asks for)."""
+
+    def __init__(self, reporters):
+        self.reporters = list(reporters)
+
+    def run_start(self, cfg, out_dir: Path, first_generation: int) -> None:
+        for r in self.reporters:
+            r.on_run_start(cfg, out_dir, first_generation)
+
+    def generation_start(self, gen: Generation) -> Wants:
+        wants = [w for w in (r.on_generation_start(gen) for r in self.reporters) if w is not None]
+        chunks = [w.chunk_steps for w in wants if w.chunk_steps]
+        return Wants(record=any(w.record for w in wants), chunk_steps=min(chunks) if chunks else None)
+
+    def chunk(self, gen: Generation, steps_done: int, cars_driving: int) -> None:
+        for r in self.reporters:
+            r.on_chunk(gen, steps_done, cars_driving)
+
+    def generation_end(self, gen: Generation) -> None:
+        for r in self.reporters:
+            r.on_generation_end(gen)
+
+    def run_end(self, summary: dict) -> None:
+        for r in self.reporters:
+            r.on_run_end(summary)
+
+
 class Recorder(Reporter):
     """Recordings/gen_*.npz for the generations and cars the config's `record` block names, from the
     poses the population's own drive logged; held until the run writes its records (`flush`)."""
 
     def __init__(self):
         self.pending: list[recordings.Recording] = []
+        self.recording = False  # this generation is one the config's `record` block names
 
     def flush(self, out_dir: Path) -> None:
         """Write the recordings made since the last flush."""
@@ -82,13 +122,13 @@ class Recorder(Reporter):
             self.pending[0].save(out_dir)
             self.pending.pop(0)
 
-    def on_generation_start(self, gen: Generation) -> None:
+    def on_generation_start(self, gen: Generation) -> Wants | None:
         cfg = gen.cfg
-        if cfg.record_best and cfg.record.records(gen.index, cfg.generations - 1):
-            gen.record = True
+        self.recording = cfg.record_best and cfg.record.records(gen.index, cfg.generations - 1)
+        return Wants(record=True) if self.recording else None
 
     def on_generation_end(self, gen: Generation) -> None:
-        if not gen.record:
+        if not self.recording:
             return
         chosen = recordings.chosen_genomes(gen.fitness, gen.cfg.record.cars)
         first = gen.sim.rollouts[0]

@@ -25,7 +25,7 @@ from PIL import ImageDraw
 
 from ..errors import UserError
 from ..files.recordings import ranking
-from ..run.reporters import Generation, Reporter
+from ..run.reporters import Generation, Reporter, Wants
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # before pygame is first imported
 
@@ -112,8 +112,9 @@ class LiveView(Reporter):
 
     def on_generation_start(self, gen: Generation):
         self.gen_started = time.perf_counter()
-        if self.realtime and not self.closed:
-            gen.chunk_steps = max(1, int(round(1.0 / (MAX_FPS * self.cfg.episode.dt_s))))
+        if self.realtime and not self.closed:  # launches short enough to show every frame
+            return Wants(chunk_steps=max(1, int(round(1.0 / (MAX_FPS * self.cfg.episode.dt_s)))))
+        return None
 
     def on_chunk(self, gen: Generation, steps_done: int, cars_driving: int):
         while self.paused and not self.closed:
