@@ -3,10 +3,8 @@
 One generation reads as a recipe: reset -> run -> fitness and route progress (the bulk reads) -> records -> breed;
 reporters (progress lines, recordings, live views) are called at fixed points of it.
 A checkpoint holds the bred population, so a resumed run repeats the uninterrupted one exactly.
-A run's files (history, best, recordings, checkpoint, together) are written at most every
-RECORDS_EVERY_S and at its end or interruption: a generation of 20 cars takes tens of milliseconds,
-and writing every one of them cost a quarter of a thesis run. A killed run redoes the few seconds
-since its last records, to the same results.
+A run's files are the `RecordsWriter`'s (run/records_writer.py), a reporter: it says when they are
+due and writes them; the loop drives, scores and breeds.
 
 The loop drives a batch of runs as one simulation (`evolve_batch`): runs sharing scenarios, cars,
 sensors, episodes, network shape and population (`RunConfig.batch_key`) put their cars into the same
@@ -27,7 +25,6 @@ from typing import Sequence
 
 import numpy as np
 
-from .. import atomic
 from .. import interrupts, runtime
 from ..config import RunConfig, scenario_label
 from ..errors import ConfigError
@@ -39,10 +36,9 @@ from ..scenario.store import load_scenario
 from ..sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, run_stats
 from ..sim.policy import genome_size
 from .memory import check as check_memory
-from .reporters import Generation, Recorder, Reporter, ReporterSet
+from .records_writer import RecordsWriter
+from .reporters import Generation, Reporter, ReporterSet
 from .startup import RunJob
-
-RECORDS_EVERY_S = 2.0  # a run's records are written at most this often while it runs [s]
 
 
 class Interrupted(Exception):
@@ -141,10 +137,6 @@ class _Run:
     def __init__(self, job: RunJob, index: int, slot: int):
         self.job, self.index, self.slot = job, index, slot
         self.cfg, self.out_dir = job.cfg, Path(job.out_dir)
-        self.recorder = Recorder()
-        self.reporters = ReporterSet([self.recorder, *job.reporters])
-        self.last_write: float | None = None  # perf_counter of the last records written; None: none yet
-        self.best_unsaved = False
         self.n_weights = genome_size(self.cfg.layer_sizes)
         # the run's state is its checkpoint's payload: the history, the best genome so far, the time
         # spent, the genomes the last fitness belongs to; generation, genomes and fitness are set when saved
@@ -170,6 +162,8 @@ class _Run:
             self.genomes = np.asarray(job.initial_genomes, np.float32)
         self.start_gen = self.gen
         self.log = records.HistoryLog(self.state.history)
+        self.writer = RecordsWriter(self.cfg, self.out_dir, self.state, self.log, resumed=job.resume)
+        self.reporters = ReporterSet([self.writer, *job.reporters])
         self.view: RunSlice | None = None  # its genomes in the batch's simulation, once it starts
 
     @property
@@ -181,44 +175,20 @@ class _Run:
     def active(self) -> bool:
         return self.gen < self.cfg.generations
 
-    @property
-    def by_episode(self) -> bool:
-        return self.view.n_episodes > 1
-
     def start(self, sim: EpisodeSet) -> None:
-        """Its view of the batch's simulation; records agree with the checkpoint before anything else;
-        reporters learn the run starts."""
+        """Its view of the batch's simulation; reporters learn the run starts (the writer first: a
+        resumed run's histories agree with its checkpoint before anything else)."""
         self.view = sim.slice(self.rows.start, self.cfg.population)
-        if self.job.resume:
-            # history.csv may lag or lead the checkpoint (killed between the two writes, or damaged): the
-            # checkpoint's own copy is the truth, written back before anything else
-            self._write_histories()
+        self.writer.by_episode = self.view.n_episodes > 1
         self.reporters.run_start(self.cfg, self.out_dir, self.start_gen)
 
     def write_records(self, genomes: np.ndarray, fitness: np.ndarray) -> None:
-        """Everything the run has not written yet, its checkpoint last (a resumed run never lacks a
-        recording, and history.csv always agrees with the checkpoint), from the batch's bulk reads
-        (this run's rows taken here)."""
-        st = self.state
-        self.recorder.flush(self.out_dir)
-        if self.best_unsaved:
-            records.save_best(self.out_dir, st.best_genome, st.best_fitness, st.best_generation, self.cfg.layer_sizes)
-            self.best_unsaved = False
-        self._write_histories()
-        if self.evaluated is not None:  # the genomes the last fitness belongs to (else the checkpoint's own)
-            st.evaluated_genomes = self.evaluated()[self.rows]
-        st.generation, st.genomes, st.fitness = self.gen, genomes[self.rows], fitness[self.rows]
-        st.config_digest = self.cfg.digest()
-        st.save(self.out_dir, history_json=self.log.json(), by_episode=self.by_episode)
-        self.last_write = time.perf_counter()
+        """Its records from the batch's bulk reads (this run's rows taken here)."""
+        evaluated = self.evaluated()[self.rows] if self.evaluated is not None else None
+        self.writer.write(self.gen, genomes[self.rows], fitness[self.rows], evaluated)
 
-    def _write_histories(self) -> None:
-        """history.csv (and history_by_episode.csv) as the run holds them now."""
-        atomic.write_atomic(self.out_dir / "history.csv", self.log.csv())
-        if self.by_episode:
-            atomic.write_atomic(
-                self.out_dir / "history_by_episode.csv", records.episode_history_csv(self.state.episode_history)
-            )
+    def records_due(self) -> bool:
+        return self.writer.due(self.gen)
 
     def score(self, report: Generation, diversity: float, evaluated: "_Evaluated", wall_s: float) -> None:
         """The run's records of the generation just driven (report.episodes: its rows of the batch's results)."""
@@ -227,11 +197,10 @@ class _Run:
         stats = run_stats(episodes)
         self.evaluated = evaluated  # read from the GA only when the records or a new best need it
         best_i = int(recordings.ranking(fitness)[0][0])
-        if fitness[best_i] > st.best_fitness:
+        if fitness[best_i] > st.best_fitness:  # the writer saves best.npz with the next records
             st.best_genome = evaluated()[self.rows][best_i].copy()
             st.best_fitness = float(fitness[best_i])
             st.best_generation = gen
-            self.best_unsaved = True
         st.wall_s += wall_s
         row = records.generation_row(
             gen,
@@ -246,22 +215,13 @@ class _Run:
             max_route_fraction(episodes, report.sim.route_ahead()),
         )
         self.log.append(row)
-        if self.by_episode:
+        if self.writer.by_episode:
             st.episode_history += records.episode_rows(
                 gen, report.sim.labels, episodes["fitness"], episodes["progress_m"]
             )
         report.row, report.run_wall_s = row, st.wall_s
         self.reporters.generation_end(report)
         self.gen += 1
-
-    def records_due(self) -> bool:
-        """After a generation: at its end, and at multiples of checkpoint_every once RECORDS_EVERY_S
-        have passed since the last records (the first generation's are written at once)."""
-        if self.gen == self.cfg.generations:
-            return True
-        if self.gen % self.cfg.checkpoint_every != 0:
-            return False
-        return self.last_write is None or time.perf_counter() - self.last_write >= RECORDS_EVERY_S
 
     def finish(self, threads, arch) -> dict:
         summary = _write_summary(self.cfg, self.job.name, self.out_dir, self.state, threads, arch)

@@ -242,9 +242,10 @@ def test_records_are_written_together_at_most_every_interval_and_at_the_end(tmp_
     """With a long RECORDS_EVERY_S only generation 0's records and the last ones are written while the
     run goes; an interrupt writes everything done so far, so a resume still repeats the whole run."""
     from taichi_ads.run import evolve as evolve_mod
+    from taichi_ads.run import records_writer
     from taichi_ads.run.reporters import Reporter
 
-    monkeypatch.setattr(evolve_mod, "RECORDS_EVERY_S", 1e9)
+    monkeypatch.setattr(records_writer, "RECORDS_EVERY_S", 1e9)
     overrides = ["population=12", "generations=6", "episode.max_s=4", "record.every=1"]
     _, full, _ = run_in_process(tmp_path, "full", overrides)
     seen = []
