@@ -1,14 +1,16 @@
 """The any-city benchmark (issue 21): drivers trained on N maps, tested on cities they never saw.
 
     python benchmarks/any_city.py RUN_DIR [RUN_DIR ...] [--out DIR] [--spawns 2] [--plot FILE.png]
+                                  [--driver best|final]
 
-Each run's best driver, and the reference driver (`policy: follower`) on the run's own car, drives the
+Each run's best driver (--driver best: best.npz; final: the best of its last generation), and the reference driver (`policy: follower`) on the run's own car, drives the
 test set: 20 random routes of 500 m on each of Austin downtown and Greenville downtown
 (benchmarks/any_city/*_test.yaml, read from $TAICHI_ADS_OSM_DIR; never trained on), 2 spawns per
 route. Runs are grouped by what they trained on (their scenarios, or a sweep's configuration label);
 the table gives per (training set, test city) the success, crash, stalled, timeout and wrong-way
 rates and the mean fraction of the route driven, each the mean over the group's runs (seeds) with a
-95 % t-interval, and flags cells the map decides. Writes RUN_DIR/eval_any_city.csv per run, and
+95 % t-interval, and flags cells the map decides. Writes RUN_DIR/eval_any_city.csv per run
+(eval_any_city_final.csv for --driver final), and
 DIR/any_city.md, DIR/any_city.csv and, with --plot, success against the number of training maps.
 """
 
@@ -26,6 +28,12 @@ from taichi_ads.files import records
 
 HERE = Path(__file__).resolve().parent
 TEST_SET = [HERE / "any_city" / "austin_test.yaml", HERE / "any_city" / "greenville_test.yaml"]
+
+
+# a run's drivers (`eval --drivers`): best.npz, the best-ever genome by training fitness; or the best of
+# the last generation the checkpoint holds. Under route sampling a generation's fitness is capped by the
+# routes it drew, so the best-ever genome is the one with the luckiest draw, not always the best driver.
+DRIVERS = {"best": "best", "final": "top:1"}
 
 
 def training_label(cfg) -> str:
@@ -53,6 +61,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/any_city"))
     ap.add_argument("--spawns", type=int, default=2)
     ap.add_argument("--plot", type=Path, default=None)
+    ap.add_argument(
+        "--driver",
+        choices=tuple(DRIVERS),
+        default="best",
+        help="which of each run's drivers drives the test set (default best: best.npz)",
+    )
     args = ap.parse_args(argv)
 
     from taichi_ads import runtime
@@ -68,14 +82,16 @@ def main(argv=None) -> int:
         run = RunDir(run_dir)
         cfg = run.config()
         t0 = time.perf_counter()
-        rows = evaluate.evaluate(cfg, evaluate.saved_drivers(run, "best"), tests, args.spawns)
+        rows = evaluate.evaluate(cfg, evaluate.saved_drivers(run, DRIVERS[args.driver]), tests, args.spawns)
         if follower_rows is None:  # the reference driver on the first run's car: the same for every run here
             follower_rows = evaluate.evaluate(
                 evaluate.follower_config(cfg), evaluate.saved_drivers(run, "follower"), tests, args.spawns
             )
         rows = rows + follower_rows
-        records.write_eval(Path(run_dir) / "eval_any_city.csv", rows)
-        label = training_label(cfg)
+        records.write_eval(
+            Path(run_dir) / f"eval_any_city{'' if args.driver == 'best' else '_' + args.driver}.csv", rows
+        )
+        label = training_label(cfg) + ("" if args.driver == "best" else f" ({args.driver})")
         maps[label] = n_training_maps(cfg)
         groups.append((label, rows))
         print(f"{run_dir}: trained on {label}; evaluated in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
