@@ -1,16 +1,17 @@
 """The any-city benchmark (issue 21): drivers trained on N maps, tested on cities they never saw.
 
     python benchmarks/any_city.py RUN_DIR [RUN_DIR ...] [--out DIR] [--spawns 2] [--plot FILE.png]
-                                  [--driver best|final]
+                                  [--driver final|best]
 
-Each run's best driver (--driver best: best.npz; final: the best of its last generation), and the reference driver (`policy: follower`) on the run's own car, drives the
+Each run's driver (--driver final, the default: the best of its last generation; best: best.npz,
+the best-ever genome by training fitness), and the reference driver (`policy: follower`) on the run's own car, drives the
 test set: 20 random routes of 500 m on each of Austin downtown and Greenville downtown
 (benchmarks/any_city/*_test.yaml, read from $TAICHI_ADS_OSM_DIR; never trained on), 2 spawns per
 route. Runs are grouped by what they trained on (their scenarios, or a sweep's configuration label);
 the table gives per (training set, test city) the success, crash, stalled, timeout and wrong-way
 rates and the mean fraction of the route driven, each the mean over the group's runs (seeds) with a
 95 % t-interval, and flags cells the map decides. Writes RUN_DIR/eval_any_city.csv per run
-(eval_any_city_final.csv for --driver final), and
+(eval_any_city_best.csv for --driver best), and
 DIR/any_city.md, DIR/any_city.csv and, with --plot, success against the number of training maps.
 """
 
@@ -30,9 +31,10 @@ HERE = Path(__file__).resolve().parent
 TEST_SET = [HERE / "any_city" / "austin_test.yaml", HERE / "any_city" / "greenville_test.yaml"]
 
 
-# a run's drivers (`eval --drivers`): best.npz, the best-ever genome by training fitness; or the best of
-# the last generation the checkpoint holds. Under route sampling a generation's fitness is capped by the
-# routes it drew, so the best-ever genome is the one with the luckiest draw, not always the best driver.
+# a run's drivers (`eval --drivers`): the best of the last generation the checkpoint holds, or best.npz,
+# the best-ever genome by training fitness. Under route sampling a generation's fitness is capped by the
+# routes it drew, so the best-ever genome is the one with the luckiest draw, not the best driver: on the
+# test set the last generation's best did better in 6 runs of 6 (benchmarks/README.md).
 DRIVERS = {"best": "best", "final": "top:1"}
 
 
@@ -64,8 +66,9 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--driver",
         choices=tuple(DRIVERS),
-        default="best",
-        help="which of each run's drivers drives the test set (default best: best.npz)",
+        default="final",
+        help="which of each run's drivers drives the test set: final (default), the best of its last "
+        "generation; best, best.npz",
     )
     args = ap.parse_args(argv)
 
@@ -89,9 +92,9 @@ def main(argv=None) -> int:
             )
         rows = rows + follower_rows
         records.write_eval(
-            Path(run_dir) / f"eval_any_city{'' if args.driver == 'best' else '_' + args.driver}.csv", rows
+            Path(run_dir) / f"eval_any_city{'' if args.driver == 'final' else '_' + args.driver}.csv", rows
         )
-        label = training_label(cfg) + ("" if args.driver == "best" else f" ({args.driver})")
+        label = training_label(cfg) + ("" if args.driver == "final" else f" ({args.driver}.npz)")
         maps[label] = n_training_maps(cfg)
         groups.append((label, rows))
         print(f"{run_dir}: trained on {label}; evaluated in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
