@@ -125,12 +125,12 @@ def main(argv=None) -> int:
                 w.writerow([c.train, maps[c.train], c.test, c.n_runs, k, m, lo, hi, c.follower.get(k, ""), c.map_bound])
     print(table)
     if args.plot:
-        plot(cells, maps, args.plot)
+        plot(cells, maps, args.plot, args.driver)
         print(f"wrote {args.plot}")
     return 0
 
 
-def plot(cells, maps: dict, out: Path) -> None:
+def plot(cells, maps: dict, out: Path, driver: str = "final") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -180,7 +180,8 @@ def plot(cells, maps: dict, out: Path) -> None:
     ax.set_xlabel("maps trained on (a city counts as one)")
     ax.set_ylabel("routes completed [%]")
     ax.set_ylim(-2, 102)
-    ax.set_title("best drivers on cities never seen: routes completed (95 % CI over seeds)", fontsize=10)
+    who = "each run's last-generation best" if driver == "final" else "each run's best.npz"
+    ax.set_title(f"{who} on cities never seen: routes completed (95 % CI over seeds)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.text(0.01, 0.01, "test cities: © OpenStreetMap contributors", fontsize=7, color="0.4")
