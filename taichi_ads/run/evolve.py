@@ -26,19 +26,18 @@ from typing import Sequence
 import numpy as np
 
 from .. import interrupts, runtime
-from ..config import RunConfig, scenario_label
+from ..config import RunConfig
 from ..errors import ConfigError
 from ..files import records, recordings
 from ..files.rundir import RunDir, lock_directory, unlock_directory
 from ..ga import breed, seed_from_driver
 from ..ga.population import PopulationFields
-from ..scenario.store import load_scenario
 from ..sim.episodes import EpisodeSet, RunSlice, aggregate, max_route_fraction, run_stats
 from ..sim.policy import genome_size
 from .memory import check as check_memory
 from .records_writer import RecordsWriter
 from .reporters import Generation, Reporter, ReporterSet
-from .startup import RunJob
+from .startup import RunJob, load_scenarios
 
 
 class Interrupted(Exception):
@@ -96,7 +95,7 @@ def evolve(
     )
 
 
-def evolve_job(job: "RunJob", threads: int | None = None, arch: str = "cpu") -> dict:
+def evolve_job(job: RunJob, threads: int | None = None, arch: str = "cpu") -> dict:
     """`evolve` of one prepared job (`startup.start_run`); its summary, or the error that stopped it."""
     outcome = evolve_batch([job], threads=threads, arch=arch)[0]
     if isinstance(outcome, BaseException):
@@ -233,9 +232,8 @@ def _drive(runs: list[_Run], threads, arch, outcomes: list) -> None:
     """The batched generation loop over `runs` (already started); fills outcomes[run.index]."""
     cfg = runs[0].cfg
     n_pop, n_weights = cfg.population, runs[0].n_weights
-    scenarios = runs[0].job.scenarios or [
-        (scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m)) for ref in cfg.scenarios
-    ]  # the batch's runs share their scenarios (batch_key)
+    # the batch's runs share their scenarios (batch_key)
+    scenarios = runs[0].job.scenarios or load_scenarios(cfg, cfg.scenarios)
     recording = next((r.cfg for r in runs if r.cfg.records_poses), None)
     batch_cfg = dataclasses.replace(recording or cfg, population=n_pop * len(runs))
     if len(runs) > 1 or not runs[0].job.memory_checked:  # before Taichi allocates (a sweep's run reports it)

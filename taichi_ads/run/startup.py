@@ -41,6 +41,13 @@ class RunJob:
     memory_checked: bool = False  # `startup.start_run` checked this run alone fits: a batch of one skips it
 
 
+def load_scenarios(cfg: RunConfig, refs, fit_route: bool = True) -> list[tuple[str, object]]:
+    """[(label, Scenario)] of refs, each loaded once (an unknown one fails before Taichi starts).
+    fit_route: refuse a route shorter than the car (a run's scenarios; `eval` drives any)."""
+    length = cfg.vehicle.length_m if fit_route else None
+    return [(config_mod.scenario_label(ref), load_scenario(ref, car_length_m=length)) for ref in refs]
+
+
 def load_checked(
     cfg: RunConfig,
     refs,
@@ -54,9 +61,8 @@ def load_checked(
     """[(label, Scenario)] of refs, each loaded once (an unknown one fails before Taichi starts), after
     checking that n_genomes (default: the population) driving them fits in memory: `spawns` start poses
     (default episode.spawns) on each of the first `max_routes` routes (default all) of each scenario.
-    fit_route: refuse a route shorter than the car (a run's scenarios; `eval` drives any)."""
-    length = cfg.vehicle.length_m if fit_route else None
-    loaded = [(config_mod.scenario_label(ref), load_scenario(ref, car_length_m=length)) for ref in refs]
+    fit_route: as `load_scenarios`."""
+    loaded = load_scenarios(cfg, refs, fit_route)
     sized = cfg if n_genomes is None else dataclasses.replace(cfg, population=int(n_genomes), record_best=False)
     n_episodes = None
     if spawns is not None or max_routes is not None:
@@ -101,10 +107,7 @@ def start_run(
     if not by_sweep:  # a run that cannot fit is refused before anything is written
         scenarios = load_checked(cfg, cfg.scenarios)
     elif scenarios is None:
-        scenarios = [
-            (config_mod.scenario_label(ref), load_scenario(ref, car_length_m=cfg.vehicle.length_m))
-            for ref in cfg.scenarios
-        ]
+        scenarios = load_scenarios(cfg, cfg.scenarios)
     if not resume:
         RunDir.create(run_dir, cfg, name)
     job = RunJob(

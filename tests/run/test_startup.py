@@ -5,7 +5,6 @@ import pytest
 
 from taichi_ads import cli, config
 from taichi_ads.errors import ConfigError
-from taichi_ads.run import evolve as evolve_mod
 from taichi_ads.run import startup
 
 from .test_evolve import history_without_timing, run_in_process
@@ -14,15 +13,15 @@ SMALL = ["population=6", "generations=2", "episode.max_s=4", "record_best=false"
 
 
 def _count_loads(monkeypatch) -> list:
+    """Every scenario load of run, evolve and eval goes through startup.load_scenarios."""
     calls = []
-    for module in (startup, evolve_mod):
-        real = module.load_scenario
+    real = startup.load_scenario
 
-        def counted(ref, *a, _real=real, **k):
-            calls.append(ref)
-            return _real(ref, *a, **k)
+    def counted(ref, *a, **k):
+        calls.append(ref)
+        return real(ref, *a, **k)
 
-        monkeypatch.setattr(module, "load_scenario", counted)
+    monkeypatch.setattr(startup, "load_scenario", counted)
     return calls
 
 
